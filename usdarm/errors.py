@@ -1,0 +1,58 @@
+"""Errors and findings that name the prim and attribute they are about.
+
+Every problem usdarm reports about a stage reads ``prim-path[.attribute]:
+message`` so that a pipeline log line points at the exact property to fix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ERROR = "ERROR"
+WARNING = "WARNING"
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One problem found on a stage."""
+
+    severity: str  # ERROR or WARNING
+    prim: str  # prim path, or "" for the layer itself
+    attribute: str  # property name, or "" for the prim
+    message: str
+
+    @property
+    def where(self) -> str:
+        if self.attribute:
+            return f"{self.prim}.{self.attribute}"
+        return self.prim or "<stage>"
+
+    def __str__(self) -> str:
+        return f"{self.severity} {self.where}: {self.message}"
+
+
+class UsdArmError(ValueError):
+    """Bad input: a value usdarm cannot work with, named by prim and attribute.
+
+    A ValueError so that authoring calls fail the way Python users expect; the
+    CLI turns it into one line and exit code 2.
+    """
+
+    def __init__(self, prim: str, attribute: str, message: str, *, file: str | None = None):
+        self.prim = prim
+        self.attribute = attribute
+        self.message = message
+        self.file = file
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        where = f"{self.prim}.{self.attribute}" if self.attribute else (self.prim or "<stage>")
+        prefix = f"{self.file}: " if self.file else ""
+        return f"{prefix}{where}: {self.message}"
+
+    def with_file(self, file: str) -> "UsdArmError":
+        return UsdArmError(self.prim, self.attribute, self.message, file=file)
+
+    @classmethod
+    def from_finding(cls, finding: Finding, *, file: str | None = None) -> "UsdArmError":
+        return cls(finding.prim, finding.attribute, finding.message, file=file)

@@ -1,0 +1,77 @@
+"""Every USD spelling usdarm uses, in one place.
+
+Python code says ``tokens.ORIGIN_JOINT``; the stage says ``arm:originJoint``.
+Nothing else in the package spells a USD type or property name.
+"""
+
+# Prim types of the codeless schema (schemas/schema.usda).
+MUSCLE = "ArmMuscle"
+POINT_MUSCLE = "ArmPointMuscle"
+SEGMENT_MUSCLE = "ArmSegmentMuscle"
+TRIANGLE_MUSCLE = "ArmTriangleMuscle"
+MUSCLE_TYPES = (POINT_MUSCLE, SEGMENT_MUSCLE, TRIANGLE_MUSCLE)
+
+# Applied API schemas.
+SKELETON_API = "ArmSkeletonAPI"
+SKIN_API = "ArmSkinAPI"
+MUSCLE_PREVIEW_API = "ArmMusclePreviewAPI"
+
+# ArmMuscle properties.
+SKELETON = "arm:skeleton"
+ORIGIN_JOINT = "arm:originJoint"
+ORIGIN_POINT = "arm:originPoint"
+INSERTION_JOINT = "arm:insertionJoint"
+INSERTION_POINT = "arm:insertionPoint"
+FIELD_FUNCTION = "arm:fieldFunction"
+THRESHOLD = "arm:threshold"
+INTERPOLATION = "arm:interpolation"
+VOLUME_MODE = "arm:volumeMode"
+VOLUME = "arm:volume"
+# ArmPointMuscle
+AXES = "arm:axes"
+B_DIRECTION = "arm:bDirection"
+CENTER_FRACTION = "arm:centerFraction"
+# ArmSegmentMuscle / ArmTriangleMuscle
+POINTS = "arm:points"
+RADII = "arm:radii"
+TRIANGLE_INDICES = "arm:triangleIndices"
+
+# Allowed token values.
+FIELD_FUNCTIONS = ("wyvill", "nishimura", "blinn")
+INTERPOLATIONS = ("rigidBlend", "translate")
+VOLUME_MODES = ("trueVolume", "paperRule")
+PROJECTION_TARGETS = ("restValue", "alpha")
+
+# ArmSkeletonAPI: the paper's joint roles -> attribute names.
+ROLES = ("thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA")
+ROLE_ATTRIBUTES = {
+    "thorax": "arm:thoraxJoint",
+    "SC": "arm:scJoint",
+    "AC": "arm:acJoint",
+    "ST": "arm:stJoint",
+    "GH": "arm:ghJoint",
+    "UH": "arm:uhJoint",
+    "UR": "arm:urJoint",
+    "RA": "arm:raJoint",
+}
+BINDING_OFFSETS = "arm:bindingOffsets"
+
+# ArmSkinAPI
+MUSCLES = "arm:muscles"
+ALPHA = "arm:alpha"
+BLEND_BAND = "arm:blendBand"
+PROJECTION_TARGET = "arm:projectionTarget"
+WEIGHT_SMOOTHING = "arm:weightSmoothing"
+# Skin binding primvars written by `usdarm bind` (names without the "primvars:" prefix).
+PV_MUSCLE_INDEX = "arm:muscleIndex"
+PV_MUSCLE_ELEMENT = "arm:muscleElement"
+PV_MUSCLE_COORDS = "arm:muscleCoords"
+PV_REST_FIELD = "arm:restField"
+PV_LOCAL_WEIGHT = "arm:localWeight"
+SKIN_PRIMVARS = (PV_MUSCLE_INDEX, PV_MUSCLE_ELEMENT, PV_MUSCLE_COORDS, PV_REST_FIELD, PV_LOCAL_WEIGHT)
+
+# ArmMusclePreviewAPI
+PREVIEW_MUSCLE = "arm:muscle"
+
+# Layer metadata.
+CREATOR = "usdarm"
