@@ -1,0 +1,567 @@
+"""Skeleton-layer skinning: linear blend skinning and the paper's face binding.
+
+Min et al. 2000 §3.2 binds every skin polygon to one joint (the nearest by a
+point/segment metric with a per-joint offset delta), and a vertex takes the
+joints of its faces weighted by how many of its faces each joint holds. The
+result is authored as standard UsdSkel ``jointIndices`` / ``jointWeights`` so any
+viewer plays the global deformation; ``skin_points_lbs`` reproduces
+``UsdSkel.SkinPointsLBS`` for the frames the evaluator computes itself.
+
+Conventions (docs/CONTRACTS.md): points in stage units, float64 inside; 4x4
+float64 matrices in USD's row-vector convention, p' = [p, 1] @ M (translation in
+the last row). Skinning transforms are ``inverse(bind) @ joint skel-space``
+transforms, as UsdSkel's ``ComputeSkinningTransforms`` returns them. No ``pxr``
+here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse
+
+from .meshes import as_topology, face_centroids, unique_edges, vertex_adjacency
+
+try:  # numba is optional: the numpy path gives the same numbers, just slower.
+    import numba
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    numba = None
+
+__all__ = [
+    "PreparedLbs",
+    "bind_faces_to_joints",
+    "dense_joint_weights",
+    "face_joint_distances",
+    "prepare_lbs",
+    "skin_normals_lbs",
+    "skin_points_lbs",
+    "skin_prepared_lbs",
+    "vertex_weights_from_faces",
+]
+
+# Rows of faces per block in face/joint distance matrices: bounds memory at
+# roughly 16k x J x 8 bytes per temporary whatever the skin's size.
+_FACE_BLOCK = 16384
+
+# GfVec3f::GetNormalized divides by max(length, this), so a zero normal stays zero.
+_MIN_VECTOR_LENGTH = 1e-10
+
+
+# --------------------------------------------------------------------------- LBS
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedLbs:
+    """Frame-independent part of linear blend skinning, computed once per skin.
+
+    bind_points   : (n, 3) float64, rest points already multiplied by geomBindTransform
+    joint_indices : (n, k) int64, all >= 0
+    joint_weights : (n, k) float64, as authored (UsdSkel does not normalize them)
+    min_joints    : number of skinning transforms a frame must supply (max index + 1)
+    """
+
+    bind_points: np.ndarray
+    joint_indices: np.ndarray
+    joint_weights: np.ndarray
+    min_joints: int
+
+    @cached_property
+    def by_joint(self) -> "_InfluencesByJoint":
+        """Influences regrouped per joint, for the numpy path (built on first use)."""
+        return _group_by_joint(self)
+
+
+@dataclass(frozen=True, eq=False)
+class _InfluencesByJoint:
+    """Non-zero influences sorted by joint, so a frame is one matrix product per joint.
+
+    joints               : (J_used,) int64 joints carrying any weight
+    starts               : (J_used + 1,) int64 slice bounds of each joint's rows
+    weighted_homogeneous : (nnz, 4) float64, w * [p, 1] (blending is linear, so the
+                           weight can be folded into the point once)
+    point                : (nnz,) int64, the point each row belongs to
+    """
+
+    joints: np.ndarray
+    starts: np.ndarray
+    weighted_homogeneous: np.ndarray
+    point: np.ndarray
+
+
+def _transform_points(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """[p, 1] @ M with the homogeneous divide, as GfMatrix4d::Transform does."""
+    # einsum, not matmul: threaded OpenBLAS on a tall (n, 3) @ (3, 3) product was
+    # measured erratic here (1 to 100 ms for 200k points); einsum stays ~3 ms.
+    out = np.einsum("ni,ij->nj", points, matrix[:3, :3]) + matrix[3, :3]
+    if not np.array_equal(matrix[:3, 3], np.zeros(3)) or matrix[3, 3] != 1.0:
+        w = np.einsum("ni,i->n", points, matrix[:3, 3]) + matrix[3, 3]
+        # GfProject leaves a point with w == 0 undivided.
+        out /= np.where(w != 0.0, w, 1.0)[:, None]
+    return out
+
+
+def _influences(n: int, joint_indices, joint_weights) -> tuple[np.ndarray, np.ndarray]:
+    """(n, k) int64 indices and float64 weights; flat (n*k,) USD arrays are accepted."""
+    indices = np.asarray(joint_indices, dtype=np.int64)
+    weights = np.asarray(joint_weights, dtype=np.float64)
+    if indices.size != weights.size:
+        raise ValueError(
+            f"jointIndices has {indices.size} entries but jointWeights has {weights.size}"
+        )
+    if n == 0:
+        return np.zeros((0, 1), dtype=np.int64), np.zeros((0, 1))
+    if indices.size % n:
+        raise ValueError(f"{indices.size} influences do not divide among {n} points")
+    # Contiguous (n, k) so the numba kernel compiles one specialization.
+    return (
+        np.ascontiguousarray(indices.reshape(n, -1)),
+        np.ascontiguousarray(weights.reshape(n, -1)),
+    )
+
+
+def prepare_lbs(points, joint_indices, joint_weights, geom_bind=None) -> PreparedLbs:
+    """Precompute what linear blend skinning does not need to redo per frame.
+
+    points        : (n, 3) float, the skin's rest points, stage units
+    joint_indices : (n, k) int (or flat (n*k,) as USD stores it with elementSize k)
+    joint_weights : (n, k) float, same shape; used as authored, not normalized
+    geom_bind     : (4, 4) float geomBindTransform, None for identity
+    returns       : PreparedLbs for skin_prepared_lbs
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    geom_bind = np.eye(4) if geom_bind is None else np.asarray(geom_bind, dtype=np.float64)
+    if geom_bind.shape != (4, 4):
+        raise ValueError(f"geom_bind must be (4, 4), got {geom_bind.shape}")
+    indices, weights = _influences(points.shape[0], joint_indices, joint_weights)
+    # UsdSkel rejects any out-of-range index, weighted or not; so do we (the upper
+    # bound at skin time, once the number of joints is known).
+    lowest = int(indices.min()) if indices.size else 0
+    if lowest < 0:
+        point = int(np.argwhere(indices < 0)[0, 0])
+        raise ValueError(f"negative joint index {lowest} at point {point}")
+    return PreparedLbs(
+        bind_points=_transform_points(points, geom_bind),
+        joint_indices=indices,
+        joint_weights=weights,
+        min_joints=int(indices.max()) + 1 if indices.size else 0,
+    )
+
+
+def _group_by_joint(prepared: PreparedLbs) -> _InfluencesByJoint:
+    flat_joint = prepared.joint_indices.reshape(-1)
+    flat_weight = prepared.joint_weights.reshape(-1)
+    nonzero = np.flatnonzero(flat_weight != 0.0)
+    joint_of_nonzero = flat_joint[nonzero]
+    # Joint ids are small: a stable sort on int16 is numpy's radix sort (much
+    # faster than timsort on int64 for 10^6 entries).
+    key = joint_of_nonzero.astype(np.int16) if prepared.min_joints <= 32767 else joint_of_nonzero
+    order = nonzero[np.argsort(key, kind="stable")]
+    per_joint = np.bincount(joint_of_nonzero, minlength=prepared.min_joints)
+    joints = np.flatnonzero(per_joint)
+    starts = np.concatenate([[0], np.cumsum(per_joint[joints])]).astype(np.int64)
+    point = order // prepared.joint_indices.shape[1]
+    weighted_homogeneous = np.empty((order.size, 4))
+    weighted_homogeneous[:, :3] = prepared.bind_points[point]
+    weighted_homogeneous[:, 3] = 1.0
+    weighted_homogeneous *= flat_weight[order, None]
+    return _InfluencesByJoint(
+        joints=joints.astype(np.int64),
+        starts=starts,
+        weighted_homogeneous=weighted_homogeneous,
+        point=point,
+    )
+
+
+def _affine_rows(skinning_xforms, min_joints: int) -> np.ndarray:
+    """(J, 4, 3): the affine columns of each 4x4 (UsdSkel uses TransformAffine)."""
+    xforms = np.asarray(skinning_xforms, dtype=np.float64)
+    if xforms.ndim != 3 or xforms.shape[1:] != (4, 4):
+        raise ValueError(f"skinning_xforms must be (J, 4, 4), got {xforms.shape}")
+    if xforms.shape[0] < min_joints:
+        raise ValueError(
+            f"joint index {min_joints - 1} is out of range for {xforms.shape[0]} "
+            "skinning transforms"
+        )
+    return np.ascontiguousarray(xforms[:, :, :3])
+
+
+def _blend_numpy(prepared: PreparedLbs, affine: np.ndarray) -> np.ndarray:
+    """sum_j w_j [p, 1] @ A_j: one (nnz_j, 4) @ (4, 3) product per joint, then a scatter-add."""
+    grouped = prepared.by_joint
+    n = prepared.bind_points.shape[0]
+    contributions = np.empty((grouped.point.size, 3))
+    for slot, joint in enumerate(grouped.joints):
+        lo, hi = grouped.starts[slot], grouped.starts[slot + 1]
+        # einsum rather than BLAS matmul for the same reason as in _transform_points.
+        rows = slice(lo, hi)
+        np.einsum(
+            "ni,ij->nj", grouped.weighted_homogeneous[rows], affine[joint], out=contributions[rows]
+        )
+    out = np.empty((n, 3))
+    for axis in range(3):
+        out[:, axis] = np.bincount(grouped.point, weights=contributions[:, axis], minlength=n)
+    return out
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _blend_numba_kernel(bind_points, joint_indices, joint_weights, affine, out):
+        # One pass per point, like UsdSkel's inner loop (zero weights skipped).
+        n, k = joint_indices.shape
+        for i in range(n):
+            x = bind_points[i, 0]
+            y = bind_points[i, 1]
+            z = bind_points[i, 2]
+            ox = 0.0
+            oy = 0.0
+            oz = 0.0
+            for c in range(k):
+                w = joint_weights[i, c]
+                if w != 0.0:
+                    m = affine[joint_indices[i, c]]
+                    ox += w * (x * m[0, 0] + y * m[1, 0] + z * m[2, 0] + m[3, 0])
+                    oy += w * (x * m[0, 1] + y * m[1, 1] + z * m[2, 1] + m[3, 1])
+                    oz += w * (x * m[0, 2] + y * m[1, 2] + z * m[2, 2] + m[3, 2])
+            out[i, 0] = ox
+            out[i, 1] = oy
+            out[i, 2] = oz
+
+
+def _blend(prepared: PreparedLbs, affine: np.ndarray, backend: str) -> np.ndarray:
+    if backend not in ("auto", "numpy", "numba"):
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'numba', got {backend!r}")
+    if backend == "numba" and numba is None:
+        raise ValueError("backend 'numba' requested but numba is not installed")
+    if backend == "numpy" or numba is None:
+        return _blend_numpy(prepared, affine)
+    out = np.empty_like(prepared.bind_points)
+    _blend_numba_kernel(
+        prepared.bind_points, prepared.joint_indices, prepared.joint_weights, affine, out
+    )
+    return out
+
+
+def skin_prepared_lbs(
+    prepared: PreparedLbs, skinning_xforms, *, backend: str = "auto"
+) -> np.ndarray:
+    """Linear blend skinning of prepared points for one frame.
+
+    prepared        : PreparedLbs from prepare_lbs
+    skinning_xforms : (J, 4, 4) float, inverse bind @ current skel-space transform
+                      per joint, row-vector convention; only the affine part is used
+    backend         : "auto" (numba when installed), "numpy" or "numba"; same numbers
+    returns         : (n, 3) float64 skinned points, stage units (skeleton space)
+    """
+    affine = _affine_rows(skinning_xforms, prepared.min_joints)
+    return _blend(prepared, affine, backend)
+
+
+def skin_points_lbs(
+    points, joint_indices, joint_weights, skinning_xforms, geom_bind=None, *, backend: str = "auto"
+) -> np.ndarray:
+    """Linear blend skinning exactly as ``UsdSkel.SkinPointsLBS`` computes it.
+
+    points          : (n, 3) float, rest points, stage units
+    joint_indices   : (n, k) int (or flat (n*k,)); every index must be < J
+    joint_weights   : (n, k) float; used as authored: UsdSkel does not normalize at
+                      skinning time, so weights summing to s scale the result by s
+    skinning_xforms : (J, 4, 4) float, inverse bind @ skel-space transform per joint
+    geom_bind       : (4, 4) float geomBindTransform (None = identity), applied
+                      first with the homogeneous divide, as Gf's Transform does
+    returns         : (n, 3) float64, p' = sum_j w_j [p @ G, 1] @ S_j
+
+    UsdSkel computes in float32; this computes in float64, so results agree to
+    float32 rounding (about 1e-7 of the coordinates' magnitude). For many frames
+    of one skin, call prepare_lbs once and skin_prepared_lbs per frame.
+    """
+    prepared = prepare_lbs(points, joint_indices, joint_weights, geom_bind)
+    return skin_prepared_lbs(prepared, skinning_xforms, backend=backend)
+
+
+def _normal_matrices(xforms: np.ndarray) -> np.ndarray:
+    """Inverse-transpose of the upper 3x3 (normals co-vary with row-vector points)."""
+    return np.swapaxes(np.linalg.inv(xforms[..., :3, :3]), -1, -2)
+
+
+def skin_normals_lbs(
+    normals, joint_indices, joint_weights, skinning_xforms, geom_bind=None, *, backend: str = "auto"
+) -> np.ndarray:
+    """Skin vertex normals as ``UsdSkelSkinningQuery.ComputeSkinnedNormals`` does.
+
+    normals         : (n, 3) float, rest normals (vertex interpolation)
+    joint_indices   : (n, k) int;   joint_weights : (n, k) float
+    skinning_xforms : (J, 4, 4) float, the same transforms as for the points
+    geom_bind       : (4, 4) float or None
+    returns         : (n, 3) float64 unit normals (zero stays zero)
+
+    Each normal goes through the inverse-transpose of geomBind's 3x3, then the
+    weighted sum of the joints' inverse-transposed 3x3s, then is renormalized;
+    this is ``UsdSkel.SkinNormalsLBS`` fed the matrices the skinning query builds.
+    """
+    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    geom_bind = np.eye(4) if geom_bind is None else np.asarray(geom_bind, dtype=np.float64)
+    xforms = np.asarray(skinning_xforms, dtype=np.float64)
+    if xforms.ndim != 3 or xforms.shape[1:] != (4, 4):
+        raise ValueError(f"skinning_xforms must be (J, 4, 4), got {xforms.shape}")
+    # Translation-free 4x4s let the point machinery do the 3x3 blend.
+    normal_xforms = np.zeros_like(xforms)
+    normal_xforms[:, :3, :3] = _normal_matrices(xforms)
+    normal_xforms[:, 3, 3] = 1.0
+    normal_bind = np.eye(4)
+    normal_bind[:3, :3] = _normal_matrices(geom_bind)
+    blended = skin_points_lbs(
+        normals, joint_indices, joint_weights, normal_xforms, normal_bind, backend=backend
+    )
+    length = np.linalg.norm(blended, axis=1, keepdims=True)
+    return blended / np.maximum(length, _MIN_VECTOR_LENGTH)
+
+
+# ------------------------------------------------------------------ face binding
+
+
+def _bones(parent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(parent joints, child joints) of every bone, grouped by parent then child."""
+    children = np.flatnonzero(parent >= 0)
+    parents = parent[children]
+    order = np.lexsort((children, parents))
+    return parents[order], children[order]
+
+
+def _point_segment_distance(
+    x: np.ndarray, start: np.ndarray, end: np.ndarray, to_start: np.ndarray, to_end: np.ndarray
+) -> np.ndarray:
+    """(f, B) distances from points x (f, 3) to segments [start, end] (B, 3).
+
+    to_start, to_end : (f, B) point distances to the endpoints, reused where the
+    projection clamps to an end so the result equals them exactly: a face whose
+    nearest skeleton feature is a joint then ties exactly between that joint and
+    its parent, and the tie rule (not rounding) decides.
+    """
+    axis = end - start
+    length2 = np.einsum("ij,ij->i", axis, axis)
+    rel = x[:, None, :] - start[None, :, :]
+    along = np.einsum("fbi,bi->fb", rel, axis)
+    # A zero-length bone (child at its parent) degenerates to the point distance.
+    t = along / np.where(length2 > 0.0, length2, 1.0)
+    inside = np.linalg.norm(rel - np.clip(t, 0.0, 1.0)[:, :, None] * axis[None, :, :], axis=2)
+    return np.where(t <= 0.0, to_start, np.where(t >= 1.0, to_end, inside))
+
+
+def face_joint_distances(centroids, joint_positions, parent, delta=None) -> np.ndarray:
+    """The paper's distance d(f, v) from every face centroid to every joint.
+
+    centroids       : (F, 3) float face centroids, stage units
+    joint_positions : (J, 3) float, joints' bind positions in the skin's space
+    parent          : (J,) int, parent joint index, -1 for a root
+    delta           : (J,) float offsets added to the bone-segment term (stage
+                      units; None = 0). Positive delta pushes faces off a joint's bones.
+    returns         : (F, J) float64,
+                      d(f, v) = min(|fc - v|, min over children c of
+                                    min(|fc - c|, |fc - [v, c]| + delta(v)))
+                      and |fc - v| for a leaf joint (no bone leaves it).
+    A joint with several children has one segment per child (DESIGN.md §2).
+    """
+    centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+    joints = np.asarray(joint_positions, dtype=np.float64).reshape(-1, 3)
+    parent = np.asarray(parent, dtype=np.int64).reshape(-1)
+    n_joints = joints.shape[0]
+    if parent.size != n_joints:
+        raise ValueError(f"parent has {parent.size} entries for {n_joints} joints")
+    if np.any(parent >= n_joints) or np.any(parent < -1):
+        raise ValueError("parent entries must be -1 or a joint index")
+    delta = np.zeros(n_joints) if delta is None else np.broadcast_to(
+        np.asarray(delta, dtype=np.float64), (n_joints,)
+    )
+    bone_parent, bone_child = _bones(parent)
+    # Bones grouped by parent: one minimum.reduceat per parent over its segments.
+    has_children, group_start = np.unique(bone_parent, return_index=True)
+
+    distances = np.empty((centroids.shape[0], n_joints))
+    for lo in range(0, centroids.shape[0], _FACE_BLOCK):
+        fc = centroids[lo : lo + _FACE_BLOCK]
+        d = np.linalg.norm(fc[:, None, :] - joints[None, :, :], axis=2)
+        if bone_child.size:
+            segment = _point_segment_distance(
+                fc, joints[bone_parent], joints[bone_child], d[:, bone_parent], d[:, bone_child]
+            )
+            per_bone = np.minimum(d[:, bone_child], segment + delta[bone_parent])
+            per_parent = np.minimum.reduceat(per_bone, group_start, axis=1)
+            d[:, has_children] = np.minimum(d[:, has_children], per_parent)
+        distances[lo : lo + _FACE_BLOCK] = d
+    return distances
+
+
+def _joint_depths(parent: np.ndarray) -> np.ndarray:
+    """(J,) number of ancestors of each joint (roots 0); rejects cycles."""
+    if parent.size == 0:
+        raise ValueError("a skeleton needs at least one joint")
+    if np.any(parent >= parent.size) or np.any(parent < -1):
+        raise ValueError("parent entries must be -1 or a joint index")
+    depth = np.zeros(parent.size, dtype=np.int64)
+    ancestor = parent.copy()
+    for _ in range(parent.size + 1):
+        climbing = ancestor >= 0
+        if not climbing.any():
+            return depth
+        depth += climbing
+        ancestor = np.where(climbing, parent[np.maximum(ancestor, 0)], -1)
+    raise ValueError("parent array has a cycle")
+
+
+def bind_faces_to_joints(
+    points, face_vertex_counts, face_vertex_indices, joint_positions, parent, delta=None
+) -> np.ndarray:
+    """Bind every skin polygon to its nearest joint by the paper's metric (§3.2).
+
+    points              : (m, 3) float, skin rest points, stage units
+    face_vertex_counts  : (F,) int, any polygon size >= 1
+    face_vertex_indices : (sum(counts),) int
+    joint_positions     : (J, 3) float, joints' bind positions in the skin's space
+    parent              : (J,) int, -1 for a root
+    delta               : (J,) float per-joint offsets (stage units), or None
+    returns             : (F,) int64 face_joint, argmin over joints of d(f, v)
+                          (face_joint_distances). The centroid f_c is the mean of
+                          the polygon's vertices.
+
+    Ties go to the deeper joint (then the higher index). They are not rare: the
+    term |f_c - child(v)| gives a parent exactly its child's point distance, so a
+    face beyond a leaf (the hand past the wrist) ties between the leaf and its
+    parent; the leaf is the joint it should follow.
+    """
+    parent = np.asarray(parent, dtype=np.int64).reshape(-1)
+    centroids = face_centroids(points, face_vertex_counts, face_vertex_indices)
+    # Columns from deepest to shallowest, so argmin's first-minimum rule breaks ties
+    # towards depth.
+    depth = _joint_depths(parent)
+    preference = np.lexsort((-np.arange(parent.size), -depth))
+    face_joint = np.empty(centroids.shape[0], dtype=np.int64)
+    for lo in range(0, centroids.shape[0], _FACE_BLOCK):
+        block = face_joint_distances(
+            centroids[lo : lo + _FACE_BLOCK], joint_positions, parent, delta
+        )
+        face_joint[lo : lo + _FACE_BLOCK] = preference[np.argmin(block[:, preference], axis=1)]
+    return face_joint
+
+
+# ---------------------------------------------------------------- vertex weights
+
+
+def _umbrella_operator(adjacency: scipy.sparse.csr_matrix, step: float) -> scipy.sparse.csr_matrix:
+    """(1 - step) I + step D^-1 A; a point with no neighbours keeps its value."""
+    degree = np.asarray(adjacency.sum(axis=1)).reshape(-1)
+    inv_degree = np.divide(1.0, degree, out=np.zeros_like(degree), where=degree > 0)
+    keep = 1.0 - step * (degree > 0)
+    return (
+        scipy.sparse.diags(keep) + scipy.sparse.diags(step * inv_degree) @ adjacency
+    ).tocsr()
+
+
+def vertex_weights_from_faces(
+    n_points: int,
+    face_vertex_counts,
+    face_vertex_indices,
+    face_joint,
+    n_joints: int,
+    max_influences: int = 4,
+    smoothing_iterations: int = 0,
+    *,
+    smoothing_step: float = 0.5,
+    fallback_joint: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-vertex UsdSkel influences from a per-face joint binding.
+
+    n_points             : m, number of skin points
+    face_vertex_counts   : (F,) int;  face_vertex_indices : (sum(counts),) int
+    face_joint           : (F,) int, from bind_faces_to_joints
+    n_joints             : J
+    max_influences       : k, influences kept per vertex (the output width)
+    smoothing_iterations : umbrella passes over mesh neighbours (polygon edges)
+    smoothing_step       : each pass moves a vertex's weight vector this fraction
+                           of the way to its neighbours' mean (0.5 cannot
+                           oscillate on a checkerboard the way 1.0 can)
+    fallback_joint       : joint of points no face uses, weight 1 (a zero weight
+                           sum would send them to the origin under LBS)
+    returns              : (joint_indices (m, k) int32, joint_weights (m, k) float32),
+                           rows sorted by weight descending (ties: lower joint
+                           first), summing to 1, padded with index 0 weight 0.
+
+    The paper's rule: a vertex's weight for joint j is the fraction of its faces
+    bound to j. That is nearly rigid (weights change only in the one ring at a
+    binding seam), which tears an elbow at deep flexion; smoothing spreads the
+    transition over more rings before the top k are kept.
+    """
+    counts, indices = as_topology(face_vertex_counts, face_vertex_indices)
+    face_joint = np.asarray(face_joint, dtype=np.int64).reshape(-1)
+    if face_joint.size != counts.size:
+        raise ValueError(f"face_joint has {face_joint.size} entries for {counts.size} faces")
+    if face_joint.size and (face_joint.min() < 0 or face_joint.max() >= n_joints):
+        raise ValueError(f"face_joint entries must lie in [0, {n_joints})")
+    if indices.size and indices.max() >= n_points:
+        raise ValueError(f"face_vertex_indices refer past {n_points} points")
+    if max_influences < 1:
+        raise ValueError("max_influences must be >= 1")
+    if not 0.0 < smoothing_step <= 1.0:
+        raise ValueError("smoothing_step must lie in (0, 1]")
+
+    corner_joint = np.repeat(face_joint, counts)
+    face_counts = scipy.sparse.coo_matrix(
+        (np.ones(indices.size), (indices, corner_joint)), shape=(n_points, n_joints)
+    ).tocsr()
+    faces_per_point = np.asarray(face_counts.sum(axis=1)).reshape(-1)
+    orphan = faces_per_point == 0
+    if np.any(orphan):
+        orphans = np.flatnonzero(orphan)
+        face_counts = face_counts + scipy.sparse.coo_matrix(
+            (np.ones(orphans.size), (orphans, np.full(orphans.size, fallback_joint))),
+            shape=(n_points, n_joints),
+        ).tocsr()
+        faces_per_point = np.where(orphan, 1.0, faces_per_point)
+    weights = (scipy.sparse.diags(1.0 / faces_per_point) @ face_counts).tocsr()
+
+    if smoothing_iterations > 0:
+        edges = unique_edges(counts, indices)
+        smooth = _umbrella_operator(vertex_adjacency(n_points, edges), smoothing_step)
+        for _ in range(smoothing_iterations):
+            weights = (smooth @ weights).tocsr()
+
+    return _top_influences(weights, max_influences)
+
+
+def _top_influences(weights: scipy.sparse.csr_matrix, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the k largest weights per row, renormalized, sorted, zero-padded."""
+    coo = weights.tocoo()
+    keep = coo.data > 0.0
+    row, col, val = coo.row[keep].astype(np.int64), coo.col[keep].astype(np.int64), coo.data[keep]
+    # Deterministic: by row, then weight descending, then joint index ascending.
+    order = np.lexsort((col, -val, row))
+    row, col, val = row[order], col[order], val[order]
+    row_start = np.searchsorted(row, np.arange(weights.shape[0]))
+    rank = np.arange(row.size) - row_start[row]
+    top = rank < k
+    row, col, val, rank = row[top], col[top], val[top], rank[top]
+
+    joint_indices = np.zeros((weights.shape[0], k), dtype=np.int32)
+    joint_weights = np.zeros((weights.shape[0], k), dtype=np.float64)
+    joint_indices[row, rank] = col
+    joint_weights[row, rank] = val
+    total = joint_weights.sum(axis=1, keepdims=True)
+    joint_weights /= np.where(total > 0.0, total, 1.0)
+    return joint_indices, joint_weights.astype(np.float32)
+
+
+def dense_joint_weights(joint_indices, joint_weights, n_joints: int) -> np.ndarray:
+    """Scatter sparse influences into a dense per-vertex weight matrix.
+
+    joint_indices : (n, k) int;  joint_weights : (n, k) float
+    returns       : (n, J) float64, W[i, j] = sum of point i's weights on joint j
+    """
+    indices = np.asarray(joint_indices, dtype=np.int64)
+    weights = np.asarray(joint_weights, dtype=np.float64)
+    n = indices.shape[0]
+    dense = np.zeros((n, n_joints))
+    rows = np.repeat(np.arange(n), indices.shape[1])
+    np.add.at(dense, (rows, indices.reshape(-1)), weights.reshape(-1))
+    return dense
