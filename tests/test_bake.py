@@ -1,0 +1,135 @@
+"""The bake: a layer over the input that any USD client plays, written atomically and deterministically."""
+
+import hashlib
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom
+
+from usdarm import bake, binding, cli
+from usdarm.errors import UsdArmError
+from usdarm.evaluate import Evaluator
+from usdarm.rig import Rig
+
+from small_rigs import make_tube_rig
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def tube(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tube")
+    path = folder / "tube.usda"
+    make_tube_rig(path, frames=4, flex_deg=120)
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_bake_round_trip_plays_the_evaluated_points(tube, tmp_path, suffix):
+    before = _digest(tube)
+    out = tmp_path / f"baked{suffix}"
+    assert cli.main(["bake", str(tube), "-o", str(out), "-q"]) == 0
+    assert _digest(tube) == before, "the input must never change"
+
+    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(tube))))
+    evaluator = Evaluator(rig)
+    baked = Usd.Stage.Open(str(out))
+    assert baked.GetPrimAtPath("/Arm").GetTypeName() == "Xform", "SkelRoot retyped so nothing skins twice"
+    assert UsdGeom.GetStageUpAxis(baked) == "Y" and UsdGeom.GetStageMetersPerUnit(baked) == pytest.approx(0.01)
+    assert baked.GetTimeCodesPerSecond() == 24
+    assert baked.GetRootLayer().customLayerData["creator"].startswith("usdarm")
+    mesh = UsdGeom.Mesh(baked.GetPrimAtPath("/Arm/Skin"))
+    assert mesh.GetSubdivisionSchemeAttr().Get() == "none"
+    for time in rig.time_codes():
+        expected = evaluator.evaluate(time)
+        points = np.array(mesh.GetPointsAttr().Get(time))
+        np.testing.assert_allclose(points, expected.skin_points[0], atol=1e-4)
+        extent = np.array(mesh.GetExtentAttr().Get(time))
+        np.testing.assert_allclose(extent, [points.min(axis=0), points.max(axis=0)], atol=1e-6)
+        for m, muscle in enumerate(rig.muscles):
+            preview = UsdGeom.Mesh(baked.GetPrimAtPath(f"/Arm/MusclePreviews/{muscle.spec.name}"))
+            np.testing.assert_allclose(np.array(preview.GetPointsAttr().Get(time)), expected.muscle_points[m], atol=1e-4)
+            volume = baked.GetPrimAtPath(muscle.spec.path).GetAttribute("arm:volume").Get(time)
+            assert volume == pytest.approx(expected.muscle_volumes[m], rel=1e-6)
+            assert volume == pytest.approx(muscle.rest_volume, rel=0.01)
+
+
+def test_bake_plays_in_plain_usd_core_without_usdarm(tube, tmp_path):
+    out = tmp_path / "baked.usdc"
+    bake.bake_file(tube, out, progress=False)
+    script = (
+        "import json, sys\n"
+        "from pxr import Usd, UsdGeom\n"
+        "s = Usd.Stage.Open(sys.argv[1])\n"
+        "m = UsdGeom.Mesh(s.GetPrimAtPath('/Arm/Skin'))\n"
+        "print(json.dumps([[list(p) for p in m.GetPointsAttr().Get(t)] for t in (0, 3)]))\n"
+        "assert 'usdarm' not in sys.modules\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True, check=True)
+    plain = np.array(json.loads(result.stdout))
+    ours = Usd.Stage.Open(str(out))
+    mesh = UsdGeom.Mesh(ours.GetPrimAtPath("/Arm/Skin"))
+    np.testing.assert_allclose(plain[1], np.array(mesh.GetPointsAttr().Get(3)))
+    assert not np.allclose(plain[0], plain[1]), "the arm moves"
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_bakes_are_byte_identical(tube, tmp_path, suffix):
+    first, second = tmp_path / f"a{suffix}", tmp_path / f"b{suffix}"
+    bake.bake_file(tube, first, progress=False)
+    bake.bake_file(tube, second, progress=False)
+    assert first.read_bytes() == second.read_bytes()
+
+
+def test_bind_then_bake_equals_bake_on_the_fly(tube, tmp_path):
+    bound = tmp_path / "bound.usda"
+    bake.bind_file(tube, bound)
+    via_bind, direct = tmp_path / "via_bind.usdc", tmp_path / "direct.usdc"
+    bake.bake_file(bound, via_bind, progress=False)
+    bake.bake_file(tube, direct, progress=False)
+    a, b = Usd.Stage.Open(str(via_bind)), Usd.Stage.Open(str(direct))
+    for time in (0, 1, 2, 3):
+        pa = np.array(UsdGeom.Mesh(a.GetPrimAtPath("/Arm/Skin")).GetPointsAttr().Get(time))
+        pb = np.array(UsdGeom.Mesh(b.GetPrimAtPath("/Arm/Skin")).GetPointsAttr().Get(time))
+        assert np.array_equal(pa, pb), time
+
+
+def test_bind_writes_usdskel_weights_any_viewer_plays(tube, tmp_path):
+    from pxr import UsdSkel
+
+    bound = tmp_path / "bound.usda"
+    bake.bind_file(tube, bound)
+    stage = Usd.Stage.Open(str(bound))
+    skin = stage.GetPrimAtPath("/Arm/Skin")
+    api = UsdSkel.BindingAPI(skin)
+    assert api.GetJointIndicesPrimvar().GetElementSize() == binding.MAX_INFLUENCES
+    weights = np.array(api.GetJointWeightsPrimvar().Get()).reshape(-1, binding.MAX_INFLUENCES)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-6)
+    index = np.array(UsdGeom.PrimvarsAPI(skin).GetPrimvar("arm:muscleIndex").Get())
+    assert (index >= 0).any() and (index == -1).any()
+
+
+def test_refuses_to_write_over_its_input(tube):
+    before = _digest(tube)
+    with pytest.raises(UsdArmError, match="never writes over its input"):
+        bake.bake_file(tube, tube, progress=False)
+    assert _digest(tube) == before
+
+
+def test_failed_bake_leaves_no_output_and_keeps_a_previous_one(tube, tmp_path, monkeypatch):
+    out = tmp_path / "baked.usda"
+    out.write_text("previous")
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(bake, "write_bake", boom)
+    with pytest.raises(RuntimeError):
+        bake.bake_file(tube, out, progress=False)
+    assert out.read_text() == "previous"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["baked.usda"], "no temporary files left behind"

@@ -1,0 +1,341 @@
+"""The only writer: output layers over the input, time samples, extents.
+
+Everything is read and computed first (rig.py, evaluate.py), then written
+through the Sdf API inside one Sdf.ChangeBlock (the Usd API is unsafe inside a
+change block), into a temporary file beside the output that is renamed into
+place only when complete. The input layers are never opened for writing, and
+an output that is one of the input's layers is refused.
+
+Output layers sublayer the input (by a path relative to the output), copy its
+upAxis, metersPerUnit and time-code metadata, stamp customLayerData creator,
+and (for bakes) retype the SkelRoot to Xform so that no client skins twice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, Vt
+
+from . import __version__, tokens
+from .errors import UsdArmError
+from .rig import Rig, layer_stack_paths, open_stage
+
+log = logging.getLogger("usdarm")
+
+SUFFIXES = (".usda", ".usdc", ".usd")
+PREVIEW_SCOPE = "MusclePreviews"
+
+
+# --------------------------------------------------------------------------- atomic files
+
+
+def _check_output(output: Path, inputs: list[Path]) -> Path:
+    output = Path(output)
+    if output.suffix.lower() not in SUFFIXES:
+        raise UsdArmError("", "", f"has extension {output.suffix or '(none)'!r}; use .usda or .usdc", file=str(output))
+    if output.is_dir():
+        raise UsdArmError("", "", "is a directory; give a file name", file=str(output))
+    resolved = output.resolve()
+    for path in inputs:
+        if resolved == Path(path).resolve():
+            raise UsdArmError("", "", "is a layer of the input; usdarm never writes over its input", file=str(output))
+    if not resolved.parent.is_dir():
+        raise UsdArmError("", "", f"cannot be written: folder {resolved.parent} does not exist", file=str(output))
+    return resolved
+
+
+class _Terminated(Exception):
+    pass
+
+
+@contextlib.contextmanager
+def _terminate_as_exception():
+    """Turn SIGTERM into an exception so temporary files are removed on the way out."""
+    if sys.platform == "win32" or signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, None):
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _Terminated()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (a Dask worker): no signal handling there
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def atomic_output(output: Path, *, inputs: list[Path]):
+    """Yield a temporary path beside ``output``; rename it to ``output`` only on success.
+
+    On any failure (an exception, Ctrl-C, SIGTERM) the temporary file is
+    removed and a previous ``output`` stays as it was. SIGKILL leaves at most
+    a hidden ``.NAME.tmp*`` file, never a partial ``output``.
+    """
+    target = _check_output(output, inputs)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp", suffix=target.suffix, dir=target.parent)
+    os.close(fd)
+    os.unlink(tmp_name)  # Sdf wants to create the file itself
+    tmp = Path(tmp_name)
+    try:
+        with _terminate_as_exception():
+            yield tmp
+            if not tmp.is_file():
+                raise UsdArmError("", "", "was not written", file=str(output))
+            os.replace(tmp, target)
+    except _Terminated:
+        raise KeyboardInterrupt from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+# --------------------------------------------------------------------------- layer helpers
+
+
+def _relative_sublayer(output: Path, source: Path) -> str:
+    rel = os.path.relpath(Path(source).resolve(), Path(output).resolve().parent)
+    return rel.replace(os.sep, "/")
+
+
+def new_layer_over(stage: Usd.Stage, path: Path, *, final_path: Path, comment: str) -> Sdf.Layer:
+    """A new layer at ``path`` that sublayers the stage's root layer (relative to ``final_path``)."""
+    root = stage.GetRootLayer()
+    layer = Sdf.Layer.CreateNew(str(path))
+    if layer is None:
+        raise UsdArmError("", "", "cannot be created", file=str(path))
+    layer.subLayerPaths.append(_relative_sublayer(final_path, Path(root.realPath)))
+    layer.comment = comment
+    for key in ("upAxis", "metersPerUnit"):
+        if stage.HasAuthoredMetadata(key):
+            layer.pseudoRoot.SetInfo(key, stage.GetMetadata(key))
+    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
+    layer.framesPerSecond = stage.GetFramesPerSecond()
+    if stage.HasAuthoredTimeCodeRange():
+        layer.startTimeCode = stage.GetStartTimeCode()
+        layer.endTimeCode = stage.GetEndTimeCode()
+    if root.defaultPrim:
+        layer.defaultPrim = root.defaultPrim
+    data = dict(layer.customLayerData)
+    data["creator"] = f"{tokens.CREATOR} {__version__}"
+    layer.customLayerData = data
+    return layer
+
+
+def _over(layer: Sdf.Layer, path: str) -> Sdf.PrimSpec:
+    return Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
+
+
+def _attribute(prim_spec: Sdf.PrimSpec, name: str, type_name, *, uniform=False, interpolation=None) -> Sdf.AttributeSpec:
+    spec = prim_spec.attributes.get(name)
+    if spec is None:
+        variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+        spec = Sdf.AttributeSpec(prim_spec, name, type_name, variability)
+    if interpolation:
+        spec.SetInfo("interpolation", interpolation)
+    return spec
+
+
+def _vec3f(points: np.ndarray) -> Vt.Vec3fArray:
+    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, dtype=np.float32))
+
+
+def _extent(points: np.ndarray) -> Vt.Vec3fArray:
+    p = np.asarray(points, dtype=np.float32)
+    return Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)]))
+
+
+# --------------------------------------------------------------------------- bind
+
+
+def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
+    """Author every skin's joint weights and muscle binding into ``layer`` (Sdf only)."""
+    for skin in rig.skins:
+        binding = skin.binding
+        prim = _over(layer, skin.path)
+        api = list(prim.GetInfo("apiSchemas").prependedItems) if prim.HasInfo("apiSchemas") else []
+        n, k = binding.joint_indices.shape
+        if not binding.joints_authored:
+            indices = _attribute(prim, "primvars:skel:jointIndices", Sdf.ValueTypeNames.IntArray, interpolation="vertex")
+            indices.SetInfo("elementSize", k)
+            indices.default = Vt.IntArray.FromNumpy(np.ascontiguousarray(binding.joint_indices.reshape(-1), dtype=np.int32))
+            weights = _attribute(prim, "primvars:skel:jointWeights", Sdf.ValueTypeNames.FloatArray, interpolation="vertex")
+            weights.SetInfo("elementSize", k)
+            weights.default = Vt.FloatArray.FromNumpy(np.ascontiguousarray(binding.joint_weights.reshape(-1), dtype=np.float32))
+            if "SkelBindingAPI" not in api:
+                api.append("SkelBindingAPI")
+        if skin.settings is not None and not binding.muscles_authored:
+            values = (
+                (tokens.PV_MUSCLE_INDEX, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_index)),
+                (tokens.PV_MUSCLE_ELEMENT, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_element)),
+                (tokens.PV_MUSCLE_COORDS, Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray.FromNumpy(binding.muscle_coords)),
+                (tokens.PV_REST_FIELD, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(binding.rest_field)),
+                (tokens.PV_LOCAL_WEIGHT, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(binding.local_weight)),
+            )
+            for name, type_name, value in values:
+                spec = _attribute(prim, f"primvars:{name}", type_name, interpolation="vertex")
+                spec.default = value
+        if api:
+            prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=api))
+
+
+def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> None:
+    """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings."""
+    from . import binding
+
+    stage = open_stage(input_path)
+    rig = Rig(stage, file=str(input_path))
+    binding.bind_rig(rig, rebind=rebind)
+    with atomic_output(output_path, inputs=layer_stack_paths(stage)) as tmp:
+        layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
+        with Sdf.ChangeBlock():
+            if rebind:
+                for skin in rig.skins:
+                    skin.binding.joints_authored = False
+                    skin.binding.muscles_authored = False
+            write_binding(layer, rig)
+        layer.Save()
+
+
+# --------------------------------------------------------------------------- bake
+
+
+@dataclass
+class BakeReport:
+    """What a bake computed, for logs and tests."""
+
+    times: list[float]
+    muscle_names: list[str]
+    volumes: np.ndarray  # (F, M) true volume per frame and muscle
+    rest_volumes: np.ndarray  # (M,)
+    paper_volumes: np.ndarray | None = None  # (F, M) with the paper's rule only, where measured
+    extra: dict = field(default_factory=dict)
+
+    def drift(self) -> np.ndarray:
+        """(F, M) relative drift of each muscle's volume from rest."""
+        return self.volumes / self.rest_volumes[None, :] - 1.0
+
+    def summary_lines(self) -> list[str]:
+        if not self.muscle_names:
+            return [f"baked {len(self.times)} time samples (no muscles)"]
+        drift = self.drift()
+        lines = [f"baked {len(self.times)} time samples, {len(self.muscle_names)} muscles"]
+        for m, name in enumerate(self.muscle_names):
+            worst = int(np.argmax(np.abs(drift[:, m])))
+            lines.append(f"  {name}: worst volume drift {drift[worst, m] * 100:+.3f}% at time {self.times[worst]:g}")
+        return lines
+
+
+def _preview_path(rig: Rig, muscle_index: int) -> str:
+    return f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}/{rig.muscles[muscle_index].spec.name}"
+
+
+def write_bake(layer: Sdf.Layer, rig: Rig, frames: list, *, write_binding_too: bool = True) -> None:
+    """Author every frame's skin points, previews and volumes into ``layer`` (Sdf only).
+
+    frames: evaluate.FrameResult list, in time order.
+    """
+    from .evaluate import preview_topology
+
+    if write_binding_too:
+        write_binding(layer, rig)
+    root = _over(layer, str(rig.skel_root.GetPath()))
+    root.typeName = "Xform"  # nothing skins twice: the points below are final
+
+    for s, skin in enumerate(rig.skins):
+        prim = _over(layer, skin.path)
+        points = _attribute(prim, "points", Sdf.ValueTypeNames.Point3fArray)
+        extent = _attribute(prim, "extent", Sdf.ValueTypeNames.Float3Array)
+        normals = _attribute(prim, "normals", Sdf.ValueTypeNames.Normal3fArray) if skin.has_normals else None
+        subdiv = _attribute(prim, "subdivisionScheme", Sdf.ValueTypeNames.Token, uniform=True)
+        subdiv.default = "none"
+        for frame in frames:
+            layer.SetTimeSample(points.path, frame.time, _vec3f(frame.skin_points[s]))
+            layer.SetTimeSample(extent.path, frame.time, _extent(frame.skin_points[s]))
+            if normals is not None and frame.skin_normals[s] is not None:
+                layer.SetTimeSample(normals.path, frame.time, _vec3f(frame.skin_normals[s]))
+
+    if rig.muscles:
+        scope = _over(layer, f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}")
+        scope.specifier = Sdf.SpecifierDef
+        scope.typeName = "Scope"
+    for m, muscle in enumerate(rig.muscles):
+        counts, indices = preview_topology(muscle)
+        prim = _over(layer, _preview_path(rig, m))
+        prim.specifier = Sdf.SpecifierDef
+        prim.typeName = "Mesh"
+        prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=[tokens.MUSCLE_PREVIEW_API]))
+        rel = Sdf.RelationshipSpec(prim, tokens.PREVIEW_MUSCLE, custom=False)
+        rel.targetPathList.explicitItems = [Sdf.Path(muscle.spec.path)]
+        _attribute(prim, "faceVertexCounts", Sdf.ValueTypeNames.IntArray).default = Vt.IntArray.FromNumpy(counts)
+        _attribute(prim, "faceVertexIndices", Sdf.ValueTypeNames.IntArray).default = Vt.IntArray.FromNumpy(indices)
+        _attribute(prim, "subdivisionScheme", Sdf.ValueTypeNames.Token, uniform=True).default = "none"
+        _attribute(prim, "orientation", Sdf.ValueTypeNames.Token, uniform=True).default = "rightHanded"
+        points = _attribute(prim, "points", Sdf.ValueTypeNames.Point3fArray)
+        extent = _attribute(prim, "extent", Sdf.ValueTypeNames.Float3Array)
+        for frame in frames:
+            layer.SetTimeSample(points.path, frame.time, _vec3f(frame.muscle_points[m]))
+            layer.SetTimeSample(extent.path, frame.time, _extent(frame.muscle_points[m]))
+        muscle_spec = _over(layer, muscle.spec.path)
+        volume = _attribute(muscle_spec, tokens.VOLUME, Sdf.ValueTypeNames.Float)
+        volume.default = float(muscle.rest_volume)
+        for frame in frames:
+            layer.SetTimeSample(volume.path, frame.time, float(frame.muscle_volumes[m]))
+        # A codeless Boundable has no extent plugin: author the rest extent of its preview.
+        _attribute(muscle_spec, "extent", Sdf.ValueTypeNames.Float3Array).default = _extent(muscle.preview_rest_points)
+
+
+def bake_rig_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, progress=None) -> list:
+    """Evaluate every time (no writes); ``progress`` is called once per frame."""
+    from .evaluate import Evaluator
+
+    evaluator = Evaluator(rig, volume_mode=volume_mode)
+    frames = []
+    for t in times:
+        frames.append(evaluator.evaluate(t))
+        if progress is not None:
+            progress()
+    return frames
+
+
+def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
+              progress: bool = True, clip_range: bool = False) -> BakeReport:
+    """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
+    from . import binding
+    from .progress import ProgressBar
+
+    stage = open_stage(input_path)
+    inputs = layer_stack_paths(stage)
+    _check_output(output_path, inputs)  # fail before the work, not after
+    rig = Rig(stage, file=str(input_path))
+    binding.bind_rig(rig)
+    times = rig.time_codes(start, end)
+    with ProgressBar(len(times), label="bake", enabled=progress) as bar:
+        frames = bake_rig_frames(rig, times, volume_mode=volume_mode, progress=bar.advance)
+    with atomic_output(output_path, inputs=inputs) as tmp:
+        layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
+        if clip_range:  # value-clip chunks carry their own range (UsdUtils.StitchClips needs it)
+            layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
+        with Sdf.ChangeBlock():
+            write_bake(layer, rig, frames)
+        layer.Save()
+    return BakeReport(
+        times=times,
+        muscle_names=[m.spec.name for m in rig.muscles],
+        volumes=np.array([f.muscle_volumes for f in frames]).reshape(len(frames), len(rig.muscles)),
+        rest_volumes=np.array([m.rest_volume for m in rig.muscles]),
+    )

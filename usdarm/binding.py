@@ -1,0 +1,175 @@
+"""Bind-time computation: muscle rest shapes and previews, skin-to-joint and skin-to-muscle bindings.
+
+Runs once per rig, before any frame is evaluated (usdSkel's "bind" role). The
+results are stored on the rig in exactly the dtypes they are authored with
+(float32 / int32), so that baking a stage bound on the fly gives the same
+bytes as ``usdarm bind`` followed by ``usdarm bake``.
+
+Skin-to-muscle binding (paper section 4.3, DESIGN.md section 4, one change):
+the paper binds a vertex to the muscle whose field exceeds alpha, the
+strongest winning. Two seams follow from that rule: where a muscle's field
+crosses alpha (bound next to unbound) and where two muscles' fields cross
+(bound to one next to bound to the other). The local weight here is a smooth
+step of ``f_best - f_second`` across the band [alpha - blendBand, alpha]:
+with no competing muscle (f_second = 0) it is exactly the design's band below
+alpha, and where two muscles tie it fades to the global motion, so the skin
+is continuous across both kinds of seam.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from .kernels import muscles as kmuscles
+from .kernels import skinning as kskinning
+from .kernels import volume as kvolume
+from .kernels.parameterize import parameterize
+from .rig import Muscle, Rig, Skin, SkinBinding
+
+log = logging.getLogger("usdarm")
+
+#: Marching-cubes resolution of the muscle preview meshes (cells along the longest side).
+PREVIEW_RESOLUTION = kvolume.PREVIEW_RESOLUTION
+#: Influences per vertex written by the paper's binding.
+MAX_INFLUENCES = 4
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def rest_shape(muscle: Muscle):
+    """The kernel shape of a muscle at rest, in bind space."""
+    spec = muscle.spec
+    common = dict(field_function=spec.field_function, threshold=spec.threshold)
+    if spec.kind == "point":
+        a_dir = _unit(spec.insertion_point - spec.origin_point)
+        b_dir = spec.b_direction - (spec.b_direction @ a_dir) * a_dir
+        b_dir = _unit(b_dir)
+        c_dir = np.cross(a_dir, b_dir)
+        center = spec.origin_point + spec.center_fraction * (spec.insertion_point - spec.origin_point)
+        return kmuscles.EllipsoidShape(center=center, frame=np.stack([a_dir, b_dir, c_dir]), axes=spec.axes, **common)
+    if spec.kind == "segment":
+        return kmuscles.ChainShape(points=spec.points, radii=spec.radii, **common)
+    return kmuscles.TriangleMeshShape(points=spec.points, triangles=spec.triangles, radii=spec.radii, **common)
+
+
+def control_fractions(muscle: Muscle, shape) -> np.ndarray | None:
+    """Fraction t of each control point from origin (0) to insertion (1); None for an ellipsoid."""
+    spec = muscle.spec
+    if spec.kind == "segment":
+        return kmuscles.chain_fractions(shape.points)
+    if spec.kind == "triangle":
+        return kmuscles.mesh_fractions(shape.points, spec.origin_point, spec.insertion_point)
+    return None
+
+
+class MuscleRest:
+    """Rest state of one muscle for the evaluator: shape, control fractions, preview mesh."""
+
+    def __init__(self, muscle: Muscle, *, preview_resolution: int = PREVIEW_RESOLUTION):
+        self.shape = rest_shape(muscle)
+        self.fractions = control_fractions(muscle, self.shape)
+        self.preview = kvolume.make_preview(self.shape, preview_resolution)
+
+
+def prepare_muscles(rig: Rig, *, preview_resolution: int = PREVIEW_RESOLUTION) -> None:
+    """Rest shapes, previews and rest volumes of every muscle of the rig (once)."""
+    for muscle in rig.muscles:
+        if muscle.rest is not None:
+            continue
+        rest = MuscleRest(muscle, preview_resolution=preview_resolution)
+        muscle.rest = rest
+        muscle.preview_rest_points = rest.preview.rest_points
+        muscle.preview_triangles = rest.preview.faces
+        muscle.rest_volume = float(rest.preview.rest_volume)
+
+
+def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's face-to-joint binding (section 3.2) as UsdSkel influences, skeleton joint order."""
+    joint_positions = rig.bind_transforms[:, 3, :3]
+    face_joint = kskinning.bind_faces_to_joints(
+        skin.bind_points, skin.face_vertex_counts, skin.face_vertex_indices, joint_positions,
+        rig.parents, rig.skeleton_settings.binding_offsets,
+    )
+    smoothing = skin.settings.weight_smoothing if skin.settings is not None else 12
+    indices, weights = kskinning.vertex_weights_from_faces(
+        len(skin.points), skin.face_vertex_counts, skin.face_vertex_indices, face_joint, len(rig.joints),
+        max_influences=MAX_INFLUENCES, smoothing_iterations=smoothing,
+    )
+    return indices.astype(np.int32), weights.astype(np.float32)
+
+
+def smooth_step(x: np.ndarray) -> np.ndarray:
+    """C1 ramp 0 -> 1 over x in [0, 1]: 3x^2 - 2x^3."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def muscle_binding_for(rig: Rig, skin: Skin) -> dict[str, np.ndarray]:
+    """Per-vertex muscle binding of a skin at rest (arrays in their authored dtypes)."""
+    n = len(skin.points)
+    settings = skin.settings
+    out = dict(
+        muscle_index=np.full(n, -1, dtype=np.int32),
+        muscle_element=np.zeros(n, dtype=np.int32),
+        muscle_coords=np.zeros((n, 3), dtype=np.float32),
+        rest_field=np.zeros(n, dtype=np.float32),
+        local_weight=np.zeros(n, dtype=np.float32),
+    )
+    if not skin.muscle_ids:
+        return out
+    x = skin.bind_points
+    fields = np.stack([rig.muscles[m].rest.shape.field(x) for m in skin.muscle_ids])  # (M, n)
+    order = np.argsort(-fields, axis=0, kind="stable")
+    best = order[0]
+    f_best = np.take_along_axis(fields, order[:1], axis=0)[0]
+    f_second = np.take_along_axis(fields, order[1:2], axis=0)[0] if len(skin.muscle_ids) > 1 else np.zeros(n)
+    low = settings.alpha - settings.blend_band
+    score = f_best - f_second
+    if settings.blend_band > 0:
+        weight = smooth_step((score - low) / settings.blend_band)
+    else:
+        weight = (score > settings.alpha).astype(np.float64)
+    bound = (f_best > max(low, 0.0)) & (weight > 0.0)
+    for slot, m in enumerate(skin.muscle_ids):
+        rows = np.flatnonzero(bound & (best == slot))
+        if rows.size == 0:
+            continue
+        element, coords = parameterize(rig.muscles[m].rest.shape, x[rows])
+        out["muscle_index"][rows] = slot
+        out["muscle_element"][rows] = element
+        out["muscle_coords"][rows] = coords
+    out["rest_field"][bound] = f_best[bound]
+    out["local_weight"][bound] = weight[bound]
+    return out
+
+
+def bind_rig(rig: Rig, *, rebind: bool = False) -> Rig:
+    """Complete every skin's binding: keep what the stage authors unless ``rebind``; compute the rest.
+
+    Also prepares the muscles (rest shapes, previews, rest volumes).
+    """
+    prepare_muscles(rig)
+    for skin in rig.skins:
+        binding = skin.binding
+        if binding is None or rebind or not binding.joints_authored:
+            indices, weights = joint_weights_for(rig, skin)
+            binding = SkinBinding(joint_indices=indices, joint_weights=weights)
+            skin.joint_order = list(rig.joints)
+            skin.joint_mapper = np.arange(len(rig.joints))
+            skin.binding = binding
+        if skin.settings is not None and (rebind or not binding.muscles_authored):
+            values = muscle_binding_for(rig, skin)
+            binding.muscle_index = values["muscle_index"]
+            binding.muscle_element = values["muscle_element"]
+            binding.muscle_coords = values["muscle_coords"]
+            binding.rest_field = values["rest_field"]
+            binding.local_weight = values["local_weight"]
+            binding.muscles_authored = False
+        if skin.settings is not None:
+            bound = binding.muscle_index >= 0
+            log.debug("%s: %d of %d vertices bound to muscles", skin.path, int(bound.sum()), len(bound))
+    return rig

@@ -1,0 +1,249 @@
+"""The ``usdarm`` command: parses, calls the library, prints, sets exit codes.
+
+Exit codes: 0 success; 1 ``check`` found errors (or an internal error);
+2 bad input or bad arguments (one line naming the file, prim and attribute;
+``--debug`` shows the traceback). Nothing is written when a command fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import textwrap
+from pathlib import Path
+
+from .errors import UsdArmError
+
+EXIT_OK = 0
+EXIT_FINDINGS = 1
+EXIT_BAD_INPUT = 2
+
+log = logging.getLogger("usdarm")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits 2 with one line (its default also exits 2, but prints usage)."""
+
+    def error(self, message):  # noqa: D401 - argparse's API
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"usdarm: error: {message}\n")
+
+
+def _sub(subparsers, name: str, help_text: str, example: str, description: str = "") -> argparse.ArgumentParser:
+    parser = subparsers.add_parser(
+        name,
+        help=help_text,
+        description=(description or help_text),
+        epilog="example:\n" + textwrap.indent(example, "  "),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar, only errors")
+    return parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="usdarm",
+        description="Anatomically based arm rig for USD: bind, bake, check and render a skeleton, "
+        "soft-object muscles and skin (Min et al. 2000).",
+        epilog="Run `usdarm demo -o demo` for the whole flow on the built-in sample.",
+    )
+    parser.add_argument("--version", action="version", version=f"usdarm {__import__('usdarm').__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = _sub(sub, "sample", "write the built-in sample arm rig", "usdarm sample -o arm.usda")
+    p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
+
+    p = _sub(
+        sub, "bind", "bind the skin to joints and muscles, as a layer over the input",
+        "usdarm bind arm.usda -o arm_bound.usda\nusdarm bind arm.usda -o arm_bound.usda --rebind",
+        "Author UsdSkel jointIndices/jointWeights (the paper's face-to-joint binding) and the skin's "
+        "muscle binding primvars in a new layer that sublayers INPUT; INPUT is never modified.",
+    )
+    p.add_argument("input", type=Path, help="input stage")
+    p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
+    p.add_argument("--rebind", action="store_true", help="replace existing UsdSkel weights with the paper's binding")
+
+    p = _sub(
+        sub, "bake", "bake time-sampled skin and muscle points into a layer over the input",
+        "usdarm bake arm.usda -o arm_baked.usdc\nusdarm bake arm.usda -o shot.usda --start 0 --end 24",
+        "Evaluate every time sample in range (authored animation samples and whole frames) and write "
+        "the skin's points and extent, muscle preview meshes and muscle volumes into a new layer that "
+        "sublayers INPUT. The write is atomic and INPUT is never modified.",
+    )
+    p.add_argument("input", type=Path, help="input stage (bound or not: unbound skins are bound on the fly)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
+    p.add_argument("--start", type=float, default=None, help="first time code (default: the stage's start)")
+    p.add_argument("--end", type=float, default=None, help="last time code (default: the stage's end)")
+    p.add_argument(
+        "--volume-mode", choices=["auto", "trueVolume", "paperRule"], default="auto",
+        help="override every muscle's arm:volumeMode (default: as authored)",
+    )
+    p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
+                   help="bake in chunks of N frames on Dask and stitch them with value clips")
+    p.add_argument("--workers", type=int, default=2, metavar="K", help="local Dask workers for --chunk-frames")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running Dask scheduler for --chunk-frames")
+
+    p = _sub(
+        sub, "stitch", "stitch chunk layers baked separately into one stage (USD value clips)",
+        "usdarm bake arm.usda -o chunk_000.usdc --start 0 --end 23\n"
+        "usdarm bake arm.usda -o chunk_001.usdc --start 24 --end 48\n"
+        "usdarm stitch chunk_000.usdc chunk_001.usdc -o shot.usda",
+    )
+    p.add_argument("chunks", nargs="+", type=Path, help="chunk layers from `usdarm bake --start --end`")
+    p.add_argument("-o", "--output", required=True, type=Path, help="stitched layer to write")
+
+    p = _sub(
+        sub, "check", "validate a stage: usd-core's validators plus usdarm's own",
+        "usdarm check arm.usda",
+        "Print one line per finding, `SEVERITY prim-path[.attribute]: message`. Exit 0 when clean, "
+        "1 when errors were found, 2 when the input cannot be read.",
+    )
+    p.add_argument("input", type=Path, help="stage to check")
+
+    p = _sub(
+        sub, "render", "render a stage (baked or not) to PNG, GIF or MP4",
+        "usdarm render arm.usda -o rest.png\nusdarm render arm_baked.usdc -o flex.png --frame 24\n"
+        "usdarm render arm_baked.usdc -o arm.gif",
+    )
+    p.add_argument("input", type=Path, help="stage to render")
+    p.add_argument("-o", "--output", required=True, type=Path, help=".png (one frame), .gif or .mp4 (the range)")
+    p.add_argument("--frame", type=float, default=None, help="time code for a .png (default: the start)")
+    p.add_argument("--view", choices=["front", "side", "three-quarter"], default="front", help="camera")
+    p.add_argument("--size", type=int, default=800, help="image size in pixels (square)")
+
+    p = _sub(
+        sub, "demo", "the whole flow on the built-in sample: sample, bind, bake, check, render",
+        "usdarm demo -o demo",
+    )
+    p.add_argument("-o", "--output", type=Path, default=Path("usdarm_demo"), help="folder to write into")
+    p.add_argument("--frames", type=int, default=None, help="bake only the first N frames (quick look)")
+
+    p = _sub(sub, "schema-path", "print the folder to add to PXR_PLUGINPATH_NAME",
+             'export PXR_PLUGINPATH_NAME="$(usdarm schema-path)${PXR_PLUGINPATH_NAME:+:$PXR_PLUGINPATH_NAME}"\nusdview arm_baked.usdc')
+    return parser
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _cmd_sample(args) -> int:
+    from . import sample, bake
+
+    with bake.atomic_output(args.output, inputs=[]) as tmp:
+        sample.write_sample(tmp)
+    print(args.output)
+    return EXIT_OK
+
+
+def _cmd_bind(args) -> int:
+    from . import bake
+
+    bake.bind_file(args.input, args.output, rebind=args.rebind)
+    print(args.output)
+    return EXIT_OK
+
+
+def _cmd_bake(args) -> int:
+    from . import bake
+
+    volume_mode = None if args.volume_mode == "auto" else args.volume_mode
+    if args.chunk_frames is not None:
+        from . import farm
+
+        if args.chunk_frames < 1:
+            raise UsdArmError("", "", f"--chunk-frames must be >= 1, got {args.chunk_frames}")
+        farm.bake_chunked(args.input, args.output, start=args.start, end=args.end, chunk_frames=args.chunk_frames,
+                          workers=args.workers, scheduler=args.scheduler, volume_mode=volume_mode,
+                          progress=not args.quiet)
+    else:
+        report = bake.bake_file(args.input, args.output, start=args.start, end=args.end,
+                                volume_mode=volume_mode, progress=not args.quiet)
+        for line in report.summary_lines():
+            log.info(line)
+    print(args.output)
+    return EXIT_OK
+
+
+def _cmd_stitch(args) -> int:
+    from . import farm
+
+    farm.stitch(args.chunks, args.output)
+    print(args.output)
+    return EXIT_OK
+
+
+def _cmd_check(args) -> int:
+    from . import check
+
+    findings = check.check_file(args.input)
+    for finding in findings:
+        print(finding)
+    return EXIT_FINDINGS if any(f.severity == "ERROR" for f in findings) else EXIT_OK
+
+
+def _cmd_render(args) -> int:
+    from . import show
+
+    show.render_file(args.input, args.output, frame=args.frame, view=args.view,
+                     size=args.size, progress=not args.quiet)
+    print(args.output)
+    return EXIT_OK
+
+
+def _cmd_demo(args) -> int:
+    from . import demo
+
+    for path in demo.run_demo(args.output, frames=args.frames, progress=not args.quiet):
+        print(path)
+    return EXIT_OK
+
+
+def _cmd_schema_path(args) -> int:
+    from . import schema_path
+
+    print(schema_path())
+    return EXIT_OK
+
+
+COMMANDS = {
+    "sample": _cmd_sample,
+    "bind": _cmd_bind,
+    "bake": _cmd_bake,
+    "stitch": _cmd_stitch,
+    "check": _cmd_check,
+    "render": _cmd_render,
+    "demo": _cmd_demo,
+    "schema-path": _cmd_schema_path,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="usdarm: %(message)s",
+                        stream=sys.stderr)
+    try:
+        return COMMANDS[args.command](args)
+    except UsdArmError as exc:
+        if args.debug:
+            raise
+        print(f"usdarm: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("usdarm: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal error: still one line unless --debug
+        if args.debug:
+            raise
+        text = " ".join(str(exc).split())[:300]
+        print(f"usdarm: internal error: {type(exc).__name__}: {text} (rerun with --debug for a traceback)",
+              file=sys.stderr)
+        return EXIT_FINDINGS
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,181 @@
+"""One time -> skin points and muscle preview points. Writes nothing.
+
+Per frame, in one direction:
+
+    skeleton pose (skinning transforms)
+    -> muscles: attachments follow their joints, the paper's volume rule,
+       then (trueVolume) the radius scale that restores the rest volume
+    -> skin: global = linear blend skinning with the UsdSkel weights;
+       local = each bound vertex rebuilt from its rest parameters on the
+       deformed muscle and projected to its target field value;
+       skin = global + local_weight * (local - global)
+
+The Evaluator holds the frame-independent part (prepared skinning, bound
+vertex subsets) and a rig that is already bound (usdarm.binding.bind_rig).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .kernels import meshes as kmeshes
+from .kernels import muscles as kmuscles
+from .kernels import skinning as kskinning
+from .kernels import volume as kvolume
+from .kernels.parameterize import project_to_level, reconstruct
+from .rig import Muscle, Rig, Skin
+
+
+@dataclass
+class FrameResult:
+    """Everything a bake writes for one time.
+
+    skin_points: per rig skin, (n, 3) float64 in the mesh's local space.
+    skin_normals: per skin, (n, 3) or None (only where the input authors normals).
+    muscle_points: per rig muscle, (p, 3) preview points in the SkelRoot's space.
+    muscle_volumes: (M,) true volume of each muscle (preview mesh volume).
+    paper_volumes: (M,) the volume the paper's rule alone would give.
+    muscle_scales: (M,) radius scale applied on top of the paper's rule (1: none).
+    """
+
+    time: float
+    skin_points: list[np.ndarray]
+    skin_normals: list[np.ndarray | None]
+    muscle_points: list[np.ndarray] = field(default_factory=list)
+    muscle_volumes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    paper_volumes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    muscle_scales: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    muscle_shapes: list = field(default_factory=list)
+
+
+def preview_topology(muscle: Muscle) -> tuple[np.ndarray, np.ndarray]:
+    """USD faceVertexCounts (t,) and faceVertexIndices (3t,) int32 of a muscle's preview mesh."""
+    tris = np.asarray(muscle.preview_triangles, dtype=np.int32)
+    return np.full(len(tris), 3, dtype=np.int32), np.ascontiguousarray(tris.reshape(-1))
+
+
+def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    if np.array_equal(matrix, np.eye(4)):
+        return points
+    return points @ matrix[:3, :3] + matrix[3, :3]
+
+
+class _LocalSubset:
+    """The vertices of one skin bound to one muscle, with their rest parameters."""
+
+    def __init__(self, rows, element, coords, target, weight):
+        self.rows = rows
+        self.element = element
+        self.coords = coords
+        self.target = target
+        self.weight = weight[:, None]
+
+
+class _SkinEvaluator:
+    def __init__(self, rig: Rig, skin: Skin, *, muscles: bool):
+        binding = skin.binding
+        self.skin = skin
+        self.prepared = kskinning.prepare_lbs(skin.points, binding.joint_indices, binding.joint_weights, skin.geom_bind)
+        self.mapper = skin.joint_mapper
+        self.identity_mapper = np.array_equal(self.mapper, np.arange(len(rig.joints)))
+        self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+        self.subsets: dict[int, _LocalSubset] = {}
+        if not muscles or skin.settings is None or binding.muscle_index is None:
+            return
+        use_alpha = skin.settings.projection_target == "alpha"
+        for slot, m in enumerate(skin.muscle_ids):
+            rows = np.flatnonzero((binding.muscle_index == slot) & (binding.local_weight > 0))
+            if rows.size == 0:
+                continue
+            target = (np.full(rows.size, skin.settings.alpha) if use_alpha
+                      else binding.rest_field[rows].astype(np.float64))
+            self.subsets[m] = _LocalSubset(
+                rows,
+                binding.muscle_element[rows].astype(np.int64),
+                binding.muscle_coords[rows].astype(np.float64),
+                target,
+                binding.local_weight[rows].astype(np.float64),
+            )
+
+    def points(self, skinning: np.ndarray, shapes: list) -> np.ndarray:
+        """(n, 3) skeleton-space points: global skinning blended with the muscles' local motion."""
+        xforms = skinning if self.identity_mapper else skinning[self.mapper]
+        points = kskinning.skin_prepared_lbs(self.prepared, xforms)
+        for m, subset in self.subsets.items():
+            rest_shape, shape_now = shapes[m]
+            local = reconstruct(rest_shape, shape_now, subset.element, subset.coords)
+            local = project_to_level(shape_now, local, subset.target)
+            glob = points[subset.rows]
+            points[subset.rows] = glob + subset.weight * (local - glob)
+        return points
+
+
+class Evaluator:
+    """Evaluates a bound rig at any time; ``evaluate(time)`` writes nothing.
+
+    muscles=False gives the global deformation only (plain linear blend
+    skinning with the rig's weights), for comparisons and benchmarks.
+    volume_mode overrides every muscle's arm:volumeMode when given.
+    """
+
+    def __init__(self, rig: Rig, *, muscles: bool = True, volume_mode: str | None = None):
+        self.rig = rig
+        self.use_muscles = muscles
+        self.volume_mode = volume_mode
+        for m in rig.muscles:
+            if m.rest is None:
+                raise ValueError("the rig is not bound: call usdarm.binding.bind_rig(rig) first")
+        self.skins = [_SkinEvaluator(rig, skin, muscles=muscles) for skin in rig.skins]
+        self.skel_to_root = rig.skel_to_root
+
+    def muscle_state(self, muscle: Muscle, skinning: np.ndarray):
+        """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle."""
+        rest = muscle.rest
+        spec = muscle.spec
+        paper = kmuscles.deform_muscle(
+            rest.shape, spec.origin_point, spec.insertion_point,
+            skinning[muscle.origin_joint], skinning[muscle.insertion_joint],
+            mode=spec.interpolation, fractions=rest.fractions,
+        )
+        mode = self.volume_mode or spec.volume_mode
+        if mode == "trueVolume":
+            held = kvolume.hold_volume(rest.preview, rest.shape, paper)
+            return held.shape, held.points, held.volume, held.paper_volume, held.scale
+        points, volume = kvolume.preview_volume(rest.preview, rest.shape, paper)
+        return paper, points, volume, volume, 1.0
+
+    def evaluate(self, time: float) -> FrameResult:
+        rig = self.rig
+        skinning = rig.skinning_transforms(time)
+        shapes, muscle_points, volumes, paper_volumes, scales = [], [], [], [], []
+        for muscle in rig.muscles:
+            shape_now, points, volume, paper_volume, scale = self.muscle_state(muscle, skinning)
+            shapes.append((muscle.rest.shape, shape_now))
+            muscle_points.append(_transform(points, self.skel_to_root))
+            volumes.append(volume)
+            paper_volumes.append(paper_volume)
+            scales.append(scale)
+        skin_points, skin_normals = [], []
+        for evaluator in self.skins:
+            skel_points = evaluator.points(skinning, shapes)
+            local = _transform(skel_points, evaluator.skin.skel_to_local)
+            skin_points.append(local)
+            if evaluator.skin.has_normals:
+                normals = kmeshes.vertex_normals(local, evaluator.triangles)
+                if evaluator.skin.normals_interpolation == "faceVarying":
+                    normals = normals[evaluator.skin.face_vertex_indices]
+                skin_normals.append(normals)
+            else:
+                skin_normals.append(None)
+        return FrameResult(
+            time=float(time),
+            skin_points=skin_points,
+            skin_normals=skin_normals,
+            muscle_points=muscle_points,
+            muscle_volumes=np.array(volumes, dtype=np.float64),
+            paper_volumes=np.array(paper_volumes, dtype=np.float64),
+            muscle_scales=np.array(scales, dtype=np.float64),
+            muscle_shapes=[s for _, s in shapes],
+        )

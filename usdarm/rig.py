@@ -1,0 +1,436 @@
+"""The rig: a read-only view of a stage's skeleton, muscles and skins.
+
+Built once from a stage (rest data, bindings, preview meshes computed here and
+never again), then asked for time-dependent data with the time as an argument
+(``rig.skinning_transforms(time)``), like UsdSkel's SkeletonQuery. Nothing
+here writes to the stage; evaluate.py turns a rig and a time into points and
+bake.py is the only writer.
+
+Validation happens here, before any work: every problem that would make the
+evaluation meaningless raises UsdArmError naming the prim and attribute.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
+
+from . import authoring, tokens
+from .authoring import MuscleSpec, SkinSettings
+from .errors import ERROR, Finding, UsdArmError
+
+
+def _np_matrices(values) -> np.ndarray:
+    """Vt.Matrix4dArray -> (J, 4, 4) float64 (row-vector convention, as stored)."""
+    if values is None or len(values) == 0:
+        return np.zeros((0, 4, 4))
+    return np.array([np.array(m, dtype=np.float64) for m in values]).reshape(-1, 4, 4)
+
+
+def _np_matrix(value) -> np.ndarray:
+    return np.array(value, dtype=np.float64).reshape(4, 4)
+
+
+@dataclass
+class SkinBinding:
+    """How one skin is bound, as stored on the stage (so a bind on the fly equals a bind on disk).
+
+    joint_indices, joint_weights: (n, k) int32 / float32, UsdSkel's layout,
+    indices into the skin's own joint order (see Skin.joint_mapper).
+    muscle_index (n,) int32 (-1: none), muscle_element (n,) int32,
+    muscle_coords (n, 3) float32, rest_field (n,) float32, local_weight (n,) float32.
+    """
+
+    joint_indices: np.ndarray
+    joint_weights: np.ndarray
+    muscle_index: np.ndarray | None = None
+    muscle_element: np.ndarray | None = None
+    muscle_coords: np.ndarray | None = None
+    rest_field: np.ndarray | None = None
+    local_weight: np.ndarray | None = None
+    joints_authored: bool = False  # jointIndices/jointWeights came from the stage
+    muscles_authored: bool = False  # the arm:* primvars came from the stage
+
+
+@dataclass
+class Skin:
+    """A skinned mesh at rest.
+
+    points: (n, 3) float64 mesh-local rest points; bind_points = points @ geom_bind,
+    the skeleton's bind space. face_vertex_counts / face_vertex_indices as
+    stored; triangles (t, 3) a fan triangulation for volumes and renders.
+    """
+
+    path: str
+    points: np.ndarray
+    bind_points: np.ndarray
+    face_vertex_counts: np.ndarray
+    face_vertex_indices: np.ndarray
+    geom_bind: np.ndarray
+    joint_order: list[str]  # the skin's own skel:joints, or the skeleton's
+    joint_mapper: np.ndarray  # (len(joint_order),) index of each skin joint in the skeleton
+    settings: SkinSettings | None  # ArmSkinAPI, None for a skin with no muscles
+    binding: SkinBinding | None = None
+    muscle_ids: list[int] = field(default_factory=list)  # rig muscle index per arm:muscles target
+    has_normals: bool = False
+    normals_interpolation: str = ""
+    skel_to_local: np.ndarray = field(default_factory=lambda: np.eye(4))  # skeleton space -> mesh space
+
+
+@dataclass
+class Muscle:
+    """A muscle at rest, ready to deform: its spec, joints and kernel shape."""
+
+    spec: MuscleSpec
+    origin_joint: int  # index into the skeleton's joint order
+    insertion_joint: int
+    # Made once by usdarm.binding.prepare_muscles: the kernel's rest shape and
+    # attachment fractions, the rest preview mesh and the rest volume.
+    rest: object = None
+    preview_rest_points: np.ndarray | None = None  # (p, 3) skeleton bind space
+    preview_triangles: np.ndarray | None = None  # (t, 3) int
+    rest_volume: float = float("nan")
+
+
+class Rig:
+    """Everything needed to evaluate one skeleton's arm at any time."""
+
+    def __init__(self, stage: Usd.Stage, *, file: str | None = None, skeleton: str | None = None):
+        self.stage = stage
+        self.file = file
+        self._cache = UsdSkel.Cache()
+        self.skel_root, self.skeleton = self._find_skeleton(skeleton)
+        self._cache.Populate(UsdSkel.Root(self.skel_root), Usd.PrimDefaultPredicate)
+        self.skel_query = self._cache.GetSkelQuery(UsdSkel.Skeleton(self.skeleton))
+        if not self.skel_query:
+            raise UsdArmError(str(self.skeleton.GetPath()), "", "is not a valid Skeleton (check skel:joints)")
+        self.joints: list[str] = [str(j) for j in self.skel_query.GetJointOrder()]
+        self._validate_skeleton()
+        topology = self.skel_query.GetTopology()
+        self.parents = np.array([topology.GetParent(i) for i in range(len(self.joints))], dtype=np.int64)
+        self.bind_transforms = _np_matrices(self.skel_query.GetJointWorldBindTransforms())
+        self.skeleton_settings = authoring.read_skeleton_settings(self.skeleton)
+        self._validate_skeleton_settings()
+        self.anim_query = self.skel_query.GetAnimQuery()
+        self.muscles: list[Muscle] = self._read_muscles()
+        self.skins: list[Skin] = self._read_skins()
+        # Muscle previews live under the SkelRoot: skeleton space -> SkelRoot space.
+        rest_xforms = UsdGeom.XformCache(Usd.TimeCode.EarliestTime())
+        self.skel_to_root = _np_matrix(rest_xforms.GetLocalToWorldTransform(self.skeleton)) @ np.linalg.inv(
+            _np_matrix(rest_xforms.GetLocalToWorldTransform(self.skel_root))
+        )
+
+    # ------------------------------------------------------------------ time
+
+    def skinning_transforms(self, time: float) -> np.ndarray:
+        """(J, 4, 4) inverse(bind) * joint skel-space transform at ``time``, skeleton joint order."""
+        return _np_matrices(self.skel_query.ComputeSkinningTransforms(Usd.TimeCode(time)))
+
+    def joint_skel_transforms(self, time: float) -> np.ndarray:
+        """(J, 4, 4) joint transforms in skeleton space at ``time``."""
+        return _np_matrices(self.skel_query.ComputeJointSkelTransforms(Usd.TimeCode(time)))
+
+    def animation_times(self) -> list[float]:
+        """Authored time samples of the skeleton's animation (empty when static)."""
+        if not self.anim_query:
+            return []
+        return [float(t) for t in self.anim_query.GetJointTransformTimeSamples()]
+
+    def time_codes(self, start: float | None = None, end: float | None = None) -> list[float]:
+        """Times to evaluate in [start, end]: the union of authored samples and whole frames.
+
+        The range defaults to the stage's start/end time codes (or the
+        animation's samples when those are unauthored).
+        """
+        samples = self.animation_times()
+        if start is None:
+            start = self.stage.GetStartTimeCode() if self.stage.HasAuthoredTimeCodeRange() else (min(samples) if samples else 0.0)
+        if end is None:
+            end = self.stage.GetEndTimeCode() if self.stage.HasAuthoredTimeCodeRange() else (max(samples) if samples else start)
+        if not (math.isfinite(start) and math.isfinite(end)) or end < start:
+            raise UsdArmError("", "", f"the time range [{start}, {end}] is empty")
+        times = {float(t) for t in samples if start <= t <= end}
+        times.update(float(f) for f in range(math.ceil(start), math.floor(end) + 1))
+        if not times:
+            times = {float(start)}
+        return sorted(times)
+
+    # ------------------------------------------------------------------ reading
+
+    def _error(self, prim, attribute: str, message: str) -> UsdArmError:
+        return UsdArmError(str(prim.GetPath()) if hasattr(prim, "GetPath") else str(prim), attribute, message, file=self.file)
+
+    def _find_skeleton(self, wanted: str | None):
+        skeletons = [p for p in self.stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
+        if wanted:
+            skeletons = [p for p in skeletons if str(p.GetPath()) == wanted]
+        if not skeletons:
+            raise UsdArmError("", "", "has no UsdSkel Skeleton" if not wanted else f"has no Skeleton at {wanted}", file=self.file)
+        skeleton = skeletons[0]
+        root = skeleton.GetParent()
+        while root and not root.IsA(UsdSkel.Root):
+            root = root.GetParent()
+        if not root or root.IsPseudoRoot():
+            raise self._error(skeleton, "", "is not under a SkelRoot")
+        return root, skeleton
+
+    def _validate_skeleton(self) -> None:
+        skel = UsdSkel.Skeleton(self.skeleton)
+        n = len(self.joints)
+        if n == 0:
+            raise self._error(self.skeleton, "skel:joints", "is empty")
+        binds = skel.GetBindTransformsAttr().Get()
+        if binds is None or len(binds) != n:
+            raise self._error(
+                self.skeleton, "bindTransforms", f"has {0 if binds is None else len(binds)} matrices for {n} joints"
+            )
+        if not np.all(np.isfinite(_np_matrices(binds))):
+            raise self._error(self.skeleton, "bindTransforms", "holds a value that is not finite")
+        rest = skel.GetRestTransformsAttr().Get()
+        if rest is not None and len(rest) not in (0, n):
+            raise self._error(self.skeleton, "restTransforms", f"has {len(rest)} matrices for {n} joints")
+        if rest is not None and len(rest) and not np.all(np.isfinite(_np_matrices(rest))):
+            raise self._error(self.skeleton, "restTransforms", "holds a value that is not finite")
+        binding = UsdSkel.BindingAPI(self.skeleton)
+        anim_targets = binding.GetAnimationSourceRel().GetForwardedTargets() if binding.GetAnimationSourceRel() else []
+        if anim_targets:
+            anim_prim = self.stage.GetPrimAtPath(anim_targets[0])
+            if not anim_prim or not anim_prim.IsA(UsdSkel.Animation):
+                raise self._error(self.skeleton, "skel:animationSource", f"targets {anim_targets[0]}, which is not a SkelAnimation")
+            self._validate_animation(UsdSkel.Animation(anim_prim))
+
+    def _validate_animation(self, anim: UsdSkel.Animation) -> None:
+        prim = anim.GetPrim()
+        joints = anim.GetJointsAttr().Get() or []
+        for name, attr in (("translations", anim.GetTranslationsAttr()), ("rotations", anim.GetRotationsAttr()),
+                           ("scales", anim.GetScalesAttr())):
+            times = attr.GetTimeSamples() or ([Usd.TimeCode.Default()] if attr.HasAuthoredValue() else [])
+            for t in times:
+                value = attr.Get(t)
+                if value is None:
+                    continue
+                if len(value) != len(joints):
+                    raise self._error(prim, name, f"has {len(value)} values for {len(joints)} joints at time {t}")
+                if not np.all(np.isfinite(np.array(value, dtype=np.float64))):
+                    raise self._error(prim, name, f"holds a value that is not finite at time {t}")
+
+    def _validate_skeleton_settings(self) -> None:
+        settings = self.skeleton_settings
+        for role, joint in settings.roles.items():
+            if joint and joint not in self.joints:
+                raise self._error(self.skeleton, tokens.ROLE_ATTRIBUTES[role], f"names {joint!r}, which is not in skel:joints")
+        offsets = settings.binding_offsets
+        if offsets.size not in (0, len(self.joints)):
+            raise self._error(self.skeleton, tokens.BINDING_OFFSETS, f"has {offsets.size} values for {len(self.joints)} joints")
+        if not np.all(np.isfinite(offsets)):
+            raise self._error(self.skeleton, tokens.BINDING_OFFSETS, "holds a value that is not finite")
+        if offsets.size == 0:
+            settings.binding_offsets = np.zeros(len(self.joints))
+
+    def _read_muscles(self) -> list[Muscle]:
+        muscles = []
+        for prim in authoring.find_muscles(self.stage, str(self.skel_root.GetPath())):
+            spec = authoring.read_muscle(prim)
+            if spec.skeleton and spec.skeleton != str(self.skeleton.GetPath()):
+                continue  # belongs to another skeleton
+            findings = authoring.muscle_findings(spec, self.joints)
+            errors = [f for f in findings if f.severity == ERROR]
+            if errors:
+                raise UsdArmError.from_finding(errors[0], file=self.file)
+            muscles.append(
+                Muscle(spec=spec, origin_joint=self.joints.index(spec.origin_joint),
+                       insertion_joint=self.joints.index(spec.insertion_joint))
+            )
+        return muscles
+
+    def muscle_index(self, path: str) -> int:
+        for i, m in enumerate(self.muscles):
+            if m.spec.path == path:
+                return i
+        raise KeyError(path)
+
+    def _skinned_meshes(self) -> list[Usd.Prim]:
+        """Meshes under the SkelRoot bound to this skeleton (by UsdSkel's inherited binding)."""
+        found = []
+        skel_path = self.skeleton.GetPath()
+        for prim in Usd.PrimRange(self.skel_root):
+            if not prim.IsA(UsdGeom.Mesh):
+                continue
+            if tokens.MUSCLE_PREVIEW_API in prim.GetAppliedSchemas():
+                continue
+            bound = UsdSkel.BindingAPI(prim).GetInheritedSkeleton()
+            if bound and bound.GetPrim().GetPath() == skel_path:
+                found.append(prim)
+        return found
+
+    def _read_skins(self) -> list[Skin]:
+        skins = []
+        xform_cache = UsdGeom.XformCache(Usd.TimeCode.EarliestTime())
+        skel_l2w = _np_matrix(xform_cache.GetLocalToWorldTransform(self.skeleton))
+        for prim in self._skinned_meshes():
+            skins.append(self._read_skin(prim, skel_l2w, xform_cache))
+        if not skins:
+            raise self._error(self.skel_root, "", f"has no mesh bound to {self.skeleton.GetPath()} (skel:skeleton)")
+        return skins
+
+    def _read_skin(self, prim: Usd.Prim, skel_l2w: np.ndarray, xform_cache) -> Skin:
+        mesh = UsdGeom.Mesh(prim)
+        path = str(prim.GetPath())
+        points = mesh.GetPointsAttr().Get(Usd.TimeCode.Default())
+        if points is None or len(points) == 0:
+            raise self._error(prim, "points", "is empty")
+        points = np.array(points, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(points)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(points), axis=1))[0])
+            raise self._error(prim, "points", f"point {bad} is not finite")
+        counts = np.array(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int64)
+        indices = np.array(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int64)
+        if counts.size == 0:
+            raise self._error(prim, "faceVertexCounts", "is empty")
+        if np.any(counts < 3):
+            raise self._error(prim, "faceVertexCounts", "has a face with fewer than 3 vertices")
+        if int(counts.sum()) != indices.size:
+            raise self._error(prim, "faceVertexIndices", f"has {indices.size} indices; faceVertexCounts sums to {int(counts.sum())}")
+        if indices.min() < 0 or indices.max() >= len(points):
+            raise self._error(prim, "faceVertexIndices", f"holds indices outside [0, {len(points)})")
+
+        binding_api = UsdSkel.BindingAPI(prim)
+        geom_bind_attr = binding_api.GetGeomBindTransformAttr()
+        geom_bind = _np_matrix(geom_bind_attr.Get()) if geom_bind_attr and geom_bind_attr.HasAuthoredValue() else np.eye(4)
+        if not np.all(np.isfinite(geom_bind)):
+            raise self._error(prim, "primvars:skel:geomBindTransform", "holds a value that is not finite")
+        joints_attr = binding_api.GetJointsAttr()
+        skin_joints = [str(j) for j in joints_attr.Get()] if joints_attr and joints_attr.HasAuthoredValue() else list(self.joints)
+        mapper = []
+        for j in skin_joints:
+            if j not in self.joints:
+                raise self._error(prim, "skel:joints", f"names {j!r}, which is not a joint of {self.skeleton.GetPath()}")
+            mapper.append(self.joints.index(j))
+        bind_points = points @ geom_bind[:3, :3] + geom_bind[3, :3]
+
+        settings = authoring.read_skin_settings(prim) if authoring.has_skin_api(prim) else None
+        muscle_ids = []
+        if settings is not None:
+            targets = settings.muscles or [m.spec.path for m in self.muscles]
+            for target in targets:
+                try:
+                    muscle_ids.append(self.muscle_index(target))
+                except KeyError:
+                    raise self._error(prim, tokens.MUSCLES, f"targets {target}, which is not a muscle of this skeleton")
+            if not (0.0 < settings.alpha < 1.0):
+                raise self._error(prim, tokens.ALPHA, f"is {settings.alpha}; it must lie in (0, 1)")
+            if not (0.0 <= settings.blend_band <= settings.alpha):
+                raise self._error(prim, tokens.BLEND_BAND, f"is {settings.blend_band}; it must lie in [0, arm:alpha]")
+            if settings.projection_target not in tokens.PROJECTION_TARGETS:
+                raise self._error(prim, tokens.PROJECTION_TARGET, f"is {settings.projection_target!r}")
+
+        normals_attr = mesh.GetNormalsAttr()
+        has_normals = bool(normals_attr and normals_attr.HasAuthoredValue())
+        mesh_l2w = _np_matrix(xform_cache.GetLocalToWorldTransform(prim))
+        skin = Skin(
+            path=path,
+            points=points,
+            bind_points=bind_points,
+            face_vertex_counts=counts,
+            face_vertex_indices=indices,
+            geom_bind=geom_bind,
+            joint_order=skin_joints,
+            joint_mapper=np.array(mapper, dtype=np.int64),
+            settings=settings,
+            muscle_ids=muscle_ids,
+            has_normals=has_normals,
+            normals_interpolation=str(mesh.GetNormalsInterpolation()) if has_normals else "",
+            skel_to_local=skel_l2w @ np.linalg.inv(mesh_l2w),
+        )
+        skin.binding = self._read_binding(prim, skin)
+        return skin
+
+    def _read_binding(self, prim: Usd.Prim, skin: Skin) -> SkinBinding | None:
+        """Bindings authored on the stage; missing parts are computed later by usdarm.binding."""
+        n = len(skin.points)
+        api = UsdSkel.BindingAPI(prim)
+        indices_pv, weights_pv = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
+        binding = None
+        if indices_pv and indices_pv.HasAuthoredValue() and weights_pv and weights_pv.HasAuthoredValue():
+            raw_i = np.array(indices_pv.Get(), dtype=np.int32)
+            raw_w = np.array(weights_pv.Get(), dtype=np.float32)
+            if indices_pv.GetInterpolation() == UsdGeom.Tokens.constant:
+                raise self._error(prim, "primvars:skel:jointIndices", "constant (rigid) influences are not supported; use vertex interpolation")
+            k = indices_pv.GetElementSize()
+            if raw_i.size != n * k or raw_w.size != raw_i.size:
+                raise self._error(
+                    prim, "primvars:skel:jointWeights" if raw_i.size == n * k else "primvars:skel:jointIndices",
+                    f"has {raw_w.size if raw_i.size == n * k else raw_i.size} values for {n} points x {k} influences",
+                )
+            if raw_i.min() < 0 or raw_i.max() >= len(skin.joint_order):
+                raise self._error(prim, "primvars:skel:jointIndices", f"holds indices outside [0, {len(skin.joint_order)})")
+            if not np.all(np.isfinite(raw_w)):
+                raise self._error(prim, "primvars:skel:jointWeights", "holds a value that is not finite")
+            binding = SkinBinding(joint_indices=raw_i.reshape(n, k), joint_weights=raw_w.reshape(n, k), joints_authored=True)
+        if skin.settings is None:
+            return binding
+        pvapi = UsdGeom.PrimvarsAPI(prim)
+        values = {}
+        for name in tokens.SKIN_PRIMVARS:
+            pv = pvapi.GetPrimvar(name)
+            values[name] = pv.Get() if pv and pv.HasAuthoredValue() else None
+        if all(v is not None for v in values.values()):
+            if binding is None:
+                raise self._error(prim, "primvars:skel:jointIndices", "is missing while the arm:* muscle binding is authored; run `usdarm bind --rebind`")
+            arrays = {
+                tokens.PV_MUSCLE_INDEX: np.array(values[tokens.PV_MUSCLE_INDEX], dtype=np.int32),
+                tokens.PV_MUSCLE_ELEMENT: np.array(values[tokens.PV_MUSCLE_ELEMENT], dtype=np.int32),
+                tokens.PV_MUSCLE_COORDS: np.array(values[tokens.PV_MUSCLE_COORDS], dtype=np.float32).reshape(-1, 3),
+                tokens.PV_REST_FIELD: np.array(values[tokens.PV_REST_FIELD], dtype=np.float32),
+                tokens.PV_LOCAL_WEIGHT: np.array(values[tokens.PV_LOCAL_WEIGHT], dtype=np.float32),
+            }
+            for name, array in arrays.items():
+                if len(array) != n:
+                    raise self._error(prim, f"primvars:{name}", f"has {len(array)} values for {n} points")
+                if not np.all(np.isfinite(array)):
+                    raise self._error(prim, f"primvars:{name}", "holds a value that is not finite")
+            index = arrays[tokens.PV_MUSCLE_INDEX]
+            if index.max(initial=-1) >= len(skin.muscle_ids) or index.min(initial=-1) < -1:
+                raise self._error(prim, f"primvars:{tokens.PV_MUSCLE_INDEX}", f"holds indices outside [-1, {len(skin.muscle_ids)})")
+            binding.muscle_index = index
+            binding.muscle_element = arrays[tokens.PV_MUSCLE_ELEMENT]
+            binding.muscle_coords = arrays[tokens.PV_MUSCLE_COORDS]
+            binding.rest_field = arrays[tokens.PV_REST_FIELD]
+            binding.local_weight = arrays[tokens.PV_LOCAL_WEIGHT]
+            binding.muscles_authored = True
+        return binding
+
+
+def open_stage(path: str | Path) -> Usd.Stage:
+    """Open a layer for reading, turning every failure into one UsdArmError line."""
+    path = Path(path)
+    if not path.exists():
+        raise UsdArmError("", "", "does not exist", file=str(path))
+    if path.is_dir():
+        raise UsdArmError("", "", "is a directory, not a USD layer", file=str(path))
+    try:
+        if Sdf.Layer.FindOrOpen(str(path)) is None:
+            raise UsdArmError("", "", "cannot be read as a USD layer", file=str(path))
+        stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
+    except UsdArmError:
+        raise
+    except Exception as exc:  # pxr raises Tf.ErrorException with multi-line text
+        first = str(exc).strip().splitlines()
+        detail = next((line.strip() for line in first if "Error" in line or "error" in line), first[-1] if first else "")
+        raise UsdArmError("", "", f"cannot be read as a USD layer ({detail[:200]})", file=str(path)) from None
+    if stage is None:
+        raise UsdArmError("", "", "cannot be read as a USD layer", file=str(path))
+    return stage
+
+
+def layer_stack_paths(stage: Usd.Stage) -> list[Path]:
+    """Every file of the stage's root layer stack and references (for refusing to overwrite an input)."""
+    paths = []
+    for layer in stage.GetUsedLayers():
+        if layer.realPath:
+            paths.append(Path(layer.realPath).resolve())
+    return paths
