@@ -11,16 +11,39 @@ from usdarm import authoring
 JOINTS = ["Shoulder", "Shoulder/Elbow", "Shoulder/Elbow/Wrist"]
 
 
-def tube_mesh(length=50.0, radius=4.5, sections=48, segments=24):
-    """Closed tube along -Y from y=0 to y=-length (caps included), triangles."""
-    mesh = trimesh.creation.capsule(height=length, radius=radius, count=[segments, sections])
-    # capsule is along Z centred at the origin: rotate to -Y, shift to start at y=0
-    rot = trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0])
-    mesh.apply_transform(rot)
-    mesh.apply_translation([0, -length / 2, 0])
-    # the capsule has rings only at its caps: split long edges so the tube has vertices to bend
-    vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=1.6)
-    return np.asarray(vertices), np.asarray(faces)
+def tube_mesh(length=50.0, radius=4.5, sections=48, spacing=1.0, cap_rings=8):
+    """Closed tube along -Y from y=0 to y=-length with hemispherical caps: (points (n, 3), triangles (t, 3)).
+
+    Rings every ``spacing`` along the tube so the skin has vertices to bend.
+    """
+    angles = np.linspace(0.0, 2 * np.pi, sections, endpoint=False)
+    circle = np.stack([np.cos(angles), np.zeros_like(angles), np.sin(angles)], axis=1)
+    rings = []  # (y, ring radius), top pole first
+    for k in range(cap_rings, 0, -1):  # top cap, above y = 0
+        phi = 0.5 * np.pi * k / cap_rings
+        rings.append((radius * np.sin(phi), radius * np.cos(phi)))
+    for y in np.linspace(0.0, -length, int(round(length / spacing)) + 1):
+        rings.append((y, radius))
+    for k in range(1, cap_rings + 1):  # bottom cap, below y = -length
+        phi = 0.5 * np.pi * k / cap_rings
+        rings.append((-length - radius * np.sin(phi), radius * np.cos(phi)))
+    points = [np.array([[0.0, radius, 0.0]])]
+    points += [circle * r + [0.0, y, 0.0] for y, r in rings[1:-1]]
+    points.append(np.array([[0.0, -length - radius, 0.0]]))
+    points = np.concatenate(points)
+    n_rings = len(rings) - 2
+    faces = []
+    ring = lambda i: 1 + i * sections + (np.arange(sections) % sections)
+    nxt = lambda i: 1 + i * sections + ((np.arange(sections) + 1) % sections)
+    # outward orientation: the tube runs along -Y, angles go from +X towards +Z
+    faces.append(np.stack([np.zeros(sections, int), nxt(0), ring(0)], axis=1))
+    for i in range(n_rings - 1):
+        a, b, c, d = ring(i), nxt(i), ring(i + 1), nxt(i + 1)
+        faces.append(np.stack([a, b, d], axis=1))
+        faces.append(np.stack([a, d, c], axis=1))
+    last = len(points) - 1
+    faces.append(np.stack([ring(n_rings - 1), nxt(n_rings - 1), np.full(sections, last)], axis=1))
+    return points, np.concatenate(faces).astype(np.int64)
 
 
 def _matrix(translation, rotation_deg_z=0.0):

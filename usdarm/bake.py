@@ -315,15 +315,16 @@ def bake_rig_frames(rig: Rig, times: list[float], *, volume_mode: str | None = N
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
               progress: bool = True, clip_range: bool = False) -> BakeReport:
     """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
-    from . import binding
     from .progress import ProgressBar
 
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     _check_output(output_path, inputs)  # fail before the work, not after
     rig = Rig(stage, file=str(input_path))
+    times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
+    from . import binding  # imports numba and scipy: only once the input is known to be good
+
     binding.bind_rig(rig)
-    times = rig.time_codes(start, end)
     with ProgressBar(len(times), label="bake", enabled=progress) as bar:
         frames = bake_rig_frames(rig, times, volume_mode=volume_mode, progress=bar.advance)
     with atomic_output(output_path, inputs=inputs) as tmp:
@@ -338,4 +339,5 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
         muscle_names=[m.spec.name for m in rig.muscles],
         volumes=np.array([f.muscle_volumes for f in frames]).reshape(len(frames), len(rig.muscles)),
         rest_volumes=np.array([m.rest_volume for m in rig.muscles]),
+        paper_volumes=np.array([f.paper_volumes for f in frames]).reshape(len(frames), len(rig.muscles)),
     )

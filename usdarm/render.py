@@ -42,6 +42,17 @@ from pxr import Usd, UsdGeom, UsdSkel
 from . import tokens
 from .errors import UsdArmError
 
+# Off-screen only, and keep VTK's own logging (e.g. "bad X server connection"
+# on a machine with no display, where it falls back to off-screen GL) out of
+# the command's stderr, which carries usdarm's one-line errors.
+pv.OFF_SCREEN = True
+try:
+    from vtkmodules.vtkCommonCore import vtkLogger
+
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
+except ImportError:  # pragma: no cover - older VTK
+    pass
+
 logger = logging.getLogger(__name__)
 
 ROLES = ("skin", "muscle", "bone", "other")

@@ -13,6 +13,7 @@ evaluation meaningless raises UsdArmError naming the prim and attribute.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -104,12 +105,14 @@ class Rig:
         self.file = file
         self._cache = UsdSkel.Cache()
         self.skel_root, self.skeleton = self._find_skeleton(skeleton)
+        # Validate before UsdSkel's cache reads the skeleton: it prints warnings of its own on stderr.
+        self.joints: list[str] = [str(j) for j in (UsdSkel.Skeleton(self.skeleton).GetJointsAttr().Get() or [])]
+        self._validate_skeleton()
         self._cache.Populate(UsdSkel.Root(self.skel_root), Usd.PrimDefaultPredicate)
         self.skel_query = self._cache.GetSkelQuery(UsdSkel.Skeleton(self.skeleton))
         if not self.skel_query:
-            raise UsdArmError(str(self.skeleton.GetPath()), "", "is not a valid Skeleton (check skel:joints)")
-        self.joints: list[str] = [str(j) for j in self.skel_query.GetJointOrder()]
-        self._validate_skeleton()
+            raise self._error(self.skeleton, "skel:joints", "does not make a valid Skeleton")
+        self.joints = [str(j) for j in self.skel_query.GetJointOrder()]
         topology = self.skel_query.GetTopology()
         self.parents = np.array([topology.GetParent(i) for i in range(len(self.joints))], dtype=np.int64)
         self.bind_transforms = _np_matrices(self.skel_query.GetJointWorldBindTransforms())
@@ -152,7 +155,7 @@ class Rig:
         if end is None:
             end = self.stage.GetEndTimeCode() if self.stage.HasAuthoredTimeCodeRange() else (max(samples) if samples else start)
         if not (math.isfinite(start) and math.isfinite(end)) or end < start:
-            raise UsdArmError("", "", f"the time range [{start}, {end}] is empty")
+            raise UsdArmError("", "", f"the time range [{start:g}, {end:g}] is empty (start after end)", file=self.file)
         times = {float(t) for t in samples if start <= t <= end}
         times.update(float(f) for f in range(math.ceil(start), math.floor(end) + 1))
         if not times:
@@ -169,6 +172,12 @@ class Rig:
         if wanted:
             skeletons = [p for p in skeletons if str(p.GetPath()) == wanted]
         if not skeletons:
+            for prim in self.stage.Traverse():  # name a skin whose skeleton is gone, where there is one
+                rel = prim.GetRelationship("skel:skeleton")
+                targets = rel.GetForwardedTargets() if rel else []
+                target = self.stage.GetPrimAtPath(targets[0]) if targets else None
+                if targets and not (target and target.IsA(UsdSkel.Skeleton)):
+                    raise self._error(prim, "skel:skeleton", f"targets {targets[0]}, which is not a Skeleton on the stage")
             raise UsdArmError("", "", "has no UsdSkel Skeleton" if not wanted else f"has no Skeleton at {wanted}", file=self.file)
         skeleton = skeletons[0]
         root = skeleton.GetParent()
@@ -419,8 +428,10 @@ def open_stage(path: str | Path) -> Usd.Stage:
     except UsdArmError:
         raise
     except Exception as exc:  # pxr raises Tf.ErrorException with multi-line text
-        first = str(exc).strip().splitlines()
-        detail = next((line.strip() for line in first if "Error" in line or "error" in line), first[-1] if first else "")
+        text = str(exc).strip()
+        # "Error in 'pxr::Function' at line N in file F : 'message'": keep the message, on one line.
+        quoted = re.search(r" : '(.*)'\s*$", text, re.DOTALL)
+        detail = " ".join((quoted.group(1) if quoted else text).split())
         raise UsdArmError("", "", f"cannot be read as a USD layer ({detail[:200]})", file=str(path)) from None
     if stage is None:
         raise UsdArmError("", "", "cannot be read as a USD layer", file=str(path))
