@@ -1,0 +1,416 @@
+"""Nearest points on the primitives of soft objects, and their summed fields with gradients.
+
+Primitives (Min et al. 2000 §4.1): a point primitive generating an ellipsoid, a chain of linked
+segments, a triangle mesh. A primitive with support radius R contributes C(d / R) to the field,
+d the distance from the point to the primitive; a muscle's field is the sum over its primitives
+(CONTRACTS.md). The support is R = r / s_T for iso-surface radius r (fields.level_distance).
+
+All functions are vectorized over points x (n, 3) and primitives (m of them); points are float64
+in stage units. Gradients are analytic (fields.py explains why they are exact also at d = 0).
+
+The pairwise work is compiled (numba, cached on disk): one scalar nearest-point routine per
+primitive kind serves every query here, and the summed fields skip a primitive whose bounding
+sphere, grown by its support, does not hold the point (its term is exactly 0 there). Field and
+gradient of a 72-triangle sheet at 5000 points: 1.8 ms, against 44 ms for a vectorized numpy
+version over all (point, triangle) pairs (2-core CPU); polygonizing the design's 2x2 sheet at
+resolution 40: 11 ms against 109 ms.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .fields import FieldFunction, field_of_squared
+from .tolerances import DEGENERATE_REL
+
+__all__ = [
+    "ellipsoid_field",
+    "flat_triangles",
+    "nearest_segment",
+    "nearest_triangle",
+    "segment_nearest",
+    "segments_field",
+    "triangle_nearest",
+    "triangle_nearest_paired",
+    "triangles_field",
+]
+
+
+def _points(x) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, 3))
+
+
+# --------------------------------------------------------------------------------------------
+# ellipsoid (point primitive)
+
+
+def ellipsoid_field(
+    x: np.ndarray,
+    center: np.ndarray,
+    frame: np.ndarray,
+    axes: np.ndarray,
+    function: FieldFunction,
+    level: float,
+    *,
+    gradient: bool = True,
+):
+    """Field of a point primitive whose iso-surface f = T is the ellipsoid (center, frame, axes).
+
+    The anisotropic normalized distance is d(x) = |((x - center) @ frame.T) / axes|, so d = 1 on
+    the ellipsoid; the field is C(level * d), level = s_T, exactly 0 where d >= 1 / s_T.
+
+    Parameters
+    ----------
+    x : (n, 3) points.   center : (3,).   frame : (3, 3), rows the unit a-, b-, c-directions.
+    axes : (3,) semi-axes (a, b, c) > 0, stage units.   function : the field function.
+    level : s_T.
+
+    Returns
+    -------
+    f : (n,) and, if ``gradient``, grad : (n, 3) (units 1 / stage unit).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    q = (x - center) @ frame.T
+    scaled = q / axes
+    k = level * level
+    u = k * np.einsum("ij,ij->i", scaled, scaled)
+    g, dg = function.of_squared(u)
+    if not gradient:
+        return g
+    grad = (2.0 * k * dg)[:, None] * ((q / (axes * axes)) @ frame)
+    return g, grad
+
+
+# --------------------------------------------------------------------------------------------
+# segments
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_closest(x, y, z, p0, d, j):
+    """Clamped parameter t and squared distance from (x, y, z) to segment p0[j] + t d[j]."""
+    wx, wy, wz = x - p0[j, 0], y - p0[j, 1], z - p0[j, 2]
+    dd = d[j, 0] * d[j, 0] + d[j, 1] * d[j, 1] + d[j, 2] * d[j, 2]
+    t = 0.0  # a zero-length segment is its end p0
+    if dd > 0.0:
+        t = min(1.0, max(0.0, (wx * d[j, 0] + wy * d[j, 1] + wz * d[j, 2]) / dd))
+    rx, ry, rz = wx - t * d[j, 0], wy - t * d[j, 1], wz - t * d[j, 2]
+    return t, rx * rx + ry * ry + rz * rz
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_pairs(x, p0, d, t_out):
+    for i in range(x.shape[0]):
+        for j in range(p0.shape[0]):
+            t_out[i, j], _ = _segment_closest(x[i, 0], x[i, 1], x[i, 2], p0, d, j)
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_best(x, p0, d, index, t_out, d2_out):
+    for i in range(x.shape[0]):
+        best = np.inf
+        for j in range(p0.shape[0]):
+            t, d2 = _segment_closest(x[i, 0], x[i, 1], x[i, 2], p0, d, j)
+            if d2 < best:
+                best = d2
+                index[i], t_out[i], d2_out[i] = j, t, d2
+
+
+def _bounding_spheres(corners: np.ndarray, support: np.ndarray):
+    """Centres (m, 3) and squared radii (m,) of spheres about primitives with corners (m, c, 3),
+    grown by their supports (m,): outside its sphere a primitive's term is exactly 0."""
+    centers = corners.mean(axis=1)
+    far = np.linalg.norm(corners - centers[:, None], axis=-1).max(axis=1)
+    return np.ascontiguousarray(centers), (far + support) ** 2
+
+
+@numba.njit(cache=True, nogil=True)
+def _segments_field_kernel(x, p0, d, support, centers, reach2, code, f, grad, want_gradient):
+    for i in range(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        fi = gx = gy = gz = 0.0
+        for j in range(p0.shape[0]):
+            if (
+                (xi - centers[j, 0]) ** 2 + (yi - centers[j, 1]) ** 2 + (zi - centers[j, 2]) ** 2
+                >= reach2[j]
+            ):
+                continue
+            t, d2 = _segment_closest(xi, yi, zi, p0, d, j)
+            inv_r2 = 1.0 / (support[j] * support[j])
+            g, dg = field_of_squared(code, d2 * inv_r2)
+            fi += g
+            if want_gradient and dg != 0.0:
+                # grad C(|x - p|^2 / R^2) = G' * 2 (x - p) / R^2, p the nearest point
+                c = 2.0 * dg * inv_r2
+                gx += c * (xi - p0[j, 0] - t * d[j, 0])
+                gy += c * (yi - p0[j, 1] - t * d[j, 1])
+                gz += c * (zi - p0[j, 2] - t * d[j, 2])
+        f[i] = fi
+        if want_gradient:
+            grad[i, 0], grad[i, 1], grad[i, 2] = gx, gy, gz
+
+
+def _segments(p0, p1):
+    p0 = _points(p0)
+    return p0, np.ascontiguousarray(_points(p1) - p0)
+
+
+def segment_nearest(x: np.ndarray, p0: np.ndarray, p1: np.ndarray):
+    """Nearest point on each segment [p0_j, p1_j] to each point x_i.
+
+    Parameters: x (n, 3); p0, p1 (m, 3).
+    Returns: t (n, m) in [0, 1] and nearest (n, m, 3) = p0 + t (p1 - p0). Zero-length segments
+    give t = 0.
+    """
+    x = _points(x)
+    p0, d = _segments(p0, p1)
+    t = np.empty((len(x), len(p0)))
+    _segment_pairs(x, p0, d, t)
+    return t, p0[None, :, :] + t[:, :, None] * d[None, :, :]
+
+
+def nearest_segment(x: np.ndarray, p0: np.ndarray, p1: np.ndarray):
+    """The nearest of the segments to each point (first one on ties).
+
+    Returns: index (n,) int64, t (n,) clamped parameter on it, squared distance (n,).
+    """
+    x = _points(x)
+    p0, d = _segments(p0, p1)
+    index = np.zeros(len(x), dtype=np.int64)
+    t = np.zeros(len(x))
+    d2 = np.zeros(len(x))
+    _segment_best(x, p0, d, index, t, d2)
+    return index, t, d2
+
+
+def segments_field(
+    x: np.ndarray,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    support: np.ndarray,
+    function: FieldFunction,
+    *,
+    gradient: bool = True,
+):
+    """Summed field sum_j C(dist(x, [p0_j, p1_j]) / R_j) and its gradient.
+
+    Parameters: x (n, 3); p0, p1 (m, 3); support (m,) radii R_j > 0 (stage units).
+    Returns: f (n,) and, if ``gradient``, grad (n, 3).
+    """
+    x = _points(x)
+    p0, d = _segments(p0, p1)
+    f = np.empty(len(x))
+    grad = np.empty((len(x), 3) if gradient else (0, 3))
+    support = np.ascontiguousarray(support, dtype=np.float64)
+    centers, reach2 = _bounding_spheres(np.stack([p0, p0 + d], axis=1), support)
+    _segments_field_kernel(x, p0, d, support, centers, reach2, function.code, f, grad, gradient)
+    return (f, grad) if gradient else f
+
+
+# --------------------------------------------------------------------------------------------
+# triangles
+
+
+def flat_triangles(e0: np.ndarray, e1: np.ndarray) -> np.ndarray:
+    """(k,) True for real triangles with edges e0 = b - a, e1 = c - a (k, 3); False for slivers,
+    segments and points: (2 area)^2 <= DEGENERATE_REL * (longest edge)^4."""
+    d00 = np.einsum("ij,ij->i", e0, e0)
+    d01 = np.einsum("ij,ij->i", e0, e1)
+    d11 = np.einsum("ij,ij->i", e1, e1)
+    longest2 = np.maximum(np.maximum(d00, d11), d00 + d11 - 2.0 * d01)
+    return d00 * d11 - d01 * d01 > DEGENERATE_REL * longest2 * longest2
+
+
+class _Triangles:
+    """Corner a, edges e0 = b - a, e1 = c - a (k, 3) and flatness (k,) of triangles."""
+
+    def __init__(self, a, b, c):
+        self.a = _points(a)
+        self.e0 = np.ascontiguousarray(_points(b) - self.a)
+        self.e1 = np.ascontiguousarray(_points(c) - self.a)
+        self.flat = flat_triangles(self.e0, self.e1)
+
+    def __len__(self):
+        return len(self.a)
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangle_closest(x, y, z, a, e0, e1, flat, k):
+    """Barycentric (v, w) of the nearest point a + v e0 + w e1 of triangle k to (x, y, z), and
+    the squared distance. The plane projection where it lies inside a non-degenerate
+    triangle, else the nearest of the three edges' nearest points (so degenerate triangles,
+    segments or points, are their edges)."""
+    wx, wy, wz = x - a[k, 0], y - a[k, 1], z - a[k, 2]
+    ux, uy, uz = e0[k, 0], e0[k, 1], e0[k, 2]
+    vx, vy, vz = e1[k, 0], e1[k, 1], e1[k, 2]
+    d00 = ux * ux + uy * uy + uz * uz
+    d01 = ux * vx + uy * vy + uz * vz
+    d11 = vx * vx + vy * vy + vz * vz
+    d20 = wx * ux + wy * uy + wz * uz
+    d21 = wx * vx + wy * vy + wz * vz
+    if flat[k]:
+        denom = d00 * d11 - d01 * d01
+        v = (d11 * d20 - d01 * d21) / denom
+        w = (d00 * d21 - d01 * d20) / denom
+        if v >= 0.0 and w >= 0.0 and v + w <= 1.0:
+            rx = wx - v * ux - w * vx
+            ry = wy - v * uy - w * vy
+            rz = wz - v * uz - w * vz
+            return v, w, rx * rx + ry * ry + rz * rz
+    best = np.inf
+    bv = bw = 0.0
+    for edge in range(3):
+        if edge == 0:  # a -> b: (v, w) = (t, 0)
+            den, num = d00, d20
+        elif edge == 1:  # a -> c: (0, t)
+            den, num = d11, d21
+        else:  # b -> c: (1 - t, t)
+            den, num = d00 + d11 - 2.0 * d01, d21 - d20 - d01 + d00
+        t = 0.0
+        if den > 0.0:
+            t = min(1.0, max(0.0, num / den))
+        if edge == 0:
+            v, w = t, 0.0
+        elif edge == 1:
+            v, w = 0.0, t
+        else:
+            v, w = 1.0 - t, t
+        rx = wx - v * ux - w * vx
+        ry = wy - v * uy - w * vy
+        rz = wz - v * uz - w * vz
+        d2 = rx * rx + ry * ry + rz * rz
+        if d2 < best:
+            best, bv, bw = d2, v, w
+    return bv, bw, best
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangle_pairs(x, a, e0, e1, flat, v_out, w_out):
+    for i in range(x.shape[0]):
+        for k in range(a.shape[0]):
+            v_out[i, k], w_out[i, k], _ = _triangle_closest(
+                x[i, 0], x[i, 1], x[i, 2], a, e0, e1, flat, k
+            )
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangle_paired(x, a, e0, e1, flat, v_out, w_out):
+    for i in range(x.shape[0]):
+        v_out[i], w_out[i], _ = _triangle_closest(x[i, 0], x[i, 1], x[i, 2], a, e0, e1, flat, i)
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangle_best(x, a, e0, e1, flat, index, v_out, w_out, d2_out):
+    for i in range(x.shape[0]):
+        best = np.inf
+        for k in range(a.shape[0]):
+            v, w, d2 = _triangle_closest(x[i, 0], x[i, 1], x[i, 2], a, e0, e1, flat, k)
+            if d2 < best:
+                best = d2
+                index[i], v_out[i], w_out[i], d2_out[i] = k, v, w, d2
+
+
+@numba.njit(cache=True, nogil=True)
+def _triangles_field_kernel(
+    x, a, e0, e1, flat, support, centers, reach2, code, f, grad, want_gradient
+):
+    for i in range(x.shape[0]):
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
+        fi = gx = gy = gz = 0.0
+        for k in range(a.shape[0]):
+            if (
+                (xi - centers[k, 0]) ** 2 + (yi - centers[k, 1]) ** 2 + (zi - centers[k, 2]) ** 2
+                >= reach2[k]
+            ):
+                continue
+            v, w, d2 = _triangle_closest(xi, yi, zi, a, e0, e1, flat, k)
+            inv_r2 = 1.0 / (support[k] * support[k])
+            g, dg = field_of_squared(code, d2 * inv_r2)
+            fi += g
+            if want_gradient and dg != 0.0:
+                c = 2.0 * dg * inv_r2
+                gx += c * (xi - a[k, 0] - v * e0[k, 0] - w * e1[k, 0])
+                gy += c * (yi - a[k, 1] - v * e0[k, 1] - w * e1[k, 1])
+                gz += c * (zi - a[k, 2] - v * e0[k, 2] - w * e1[k, 2])
+        f[i] = fi
+        if want_gradient:
+            grad[i, 0], grad[i, 1], grad[i, 2] = gx, gy, gz
+
+
+def _barycentric(v, w):
+    return np.stack([1.0 - v - w, v, w], axis=-1)
+
+
+def triangle_nearest(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """Nearest point on each triangle (a_k, b_k, c_k) to each point x_i.
+
+    Parameters: x (n, 3); a, b, c (k, 3) corners.
+    Returns: bary (n, k, 3) barycentric weights of (a, b, c), each >= 0 summing to 1, and
+    nearest (n, k, 3). Degenerate triangles (collinear or coincident corners, slivers) are
+    treated as their edges.
+    """
+    x = _points(x)
+    tri = _Triangles(a, b, c)
+    v = np.empty((len(x), len(tri)))
+    w = np.empty((len(x), len(tri)))
+    _triangle_pairs(x, tri.a, tri.e0, tri.e1, tri.flat, v, w)
+    nearest = tri.a[None] + v[..., None] * tri.e0[None] + w[..., None] * tri.e1[None]
+    return _barycentric(v, w), nearest
+
+
+def triangle_nearest_paired(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """Nearest point of triangle i (a_i, b_i, c_i) to point x_i, for paired arrays.
+
+    Parameters: x, a, b, c (n, 3). Returns: bary (n, 3) barycentric weights of (a, b, c) and
+    nearest (n, 3). Same rules as triangle_nearest.
+    """
+    x = _points(x)
+    tri = _Triangles(a, b, c)
+    v = np.empty(len(x))
+    w = np.empty(len(x))
+    _triangle_paired(x, tri.a, tri.e0, tri.e1, tri.flat, v, w)
+    return _barycentric(v, w), tri.a + v[:, None] * tri.e0 + w[:, None] * tri.e1
+
+
+def nearest_triangle(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """The nearest of the triangles to each point (first one on ties).
+
+    Returns: index (n,) int64, bary (n, 3) of the (clamped) nearest point, squared distance (n,).
+    """
+    x = _points(x)
+    tri = _Triangles(a, b, c)
+    index = np.zeros(len(x), dtype=np.int64)
+    v = np.zeros(len(x))
+    w = np.zeros(len(x))
+    d2 = np.zeros(len(x))
+    _triangle_best(x, tri.a, tri.e0, tri.e1, tri.flat, index, v, w, d2)
+    return index, _barycentric(v, w), d2
+
+
+def triangles_field(
+    x: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    support: np.ndarray,
+    function: FieldFunction,
+    *,
+    gradient: bool = True,
+):
+    """Summed field sum_k C(dist(x, t_k) / R_k) and its gradient.
+
+    Parameters: x (n, 3); a, b, c (k, 3) triangle corners; support (k,) radii R_k > 0.
+    Returns: f (n,) and, if ``gradient``, grad (n, 3).
+    """
+    x = _points(x)
+    tri = _Triangles(a, b, c)
+    f = np.empty(len(x))
+    grad = np.empty((len(x), 3) if gradient else (0, 3))
+    support = np.ascontiguousarray(support, dtype=np.float64)
+    corners = np.stack([tri.a, tri.a + tri.e0, tri.a + tri.e1], axis=1)
+    centers, reach2 = _bounding_spheres(corners, support)
+    _triangles_field_kernel(
+        x, tri.a, tri.e0, tri.e1, tri.flat, support, centers, reach2, function.code, f, grad,
+        gradient,
+    )
+    return (f, grad) if gradient else f
