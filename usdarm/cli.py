@@ -160,8 +160,11 @@ def _cmd_bake(args) -> int:
                           workers=args.workers, scheduler=args.scheduler, volume_mode=volume_mode,
                           progress=not args.quiet)
     else:
+        # A bake of a sub-range carries that range, so its layer is a self-describing
+        # chunk for `usdarm stitch` (UsdUtils.StitchClips reads each chunk's range).
+        partial = args.start is not None or args.end is not None
         report = bake.bake_file(args.input, args.output, start=args.start, end=args.end,
-                                volume_mode=volume_mode, progress=not args.quiet)
+                                volume_mode=volume_mode, progress=not args.quiet, clip_range=partial)
         for line in report.summary_lines():
             log.info(line)
     print(args.output)

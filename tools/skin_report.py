@@ -1,0 +1,78 @@
+"""Skin quality over a rig's animation, usdarm beside plain LBS with the same weights.
+
+    python tools/skin_report.py RIG.usda [--alpha A --band B] [--every K]
+
+Prints, per evaluator: worst closed-volume ratio, worst edge stretch and squash,
+and the front-of-upper-arm distance from the humerus axis at full flexion vs rest.
+The rig needs ArmSkeletonAPI roles GH and UH (the sample has them).
+"""
+
+import argparse
+import sys
+
+import numpy as np
+from pxr import Usd
+
+import usdarm  # noqa: F401
+from usdarm import binding, metrics
+from usdarm.evaluate import Evaluator
+from usdarm.kernels import meshes as kmeshes
+from usdarm.rig import Rig
+
+
+def report(rig, evaluator, times, front_rows, gh, uh, triangles, edges, flex_time):
+    skin = rig.skins[0]
+    rest_d = metrics.point_line_distance(skin.points[front_rows], rig.bind_transforms[gh, 3, :3],
+                                         rig.bind_transforms[uh, 3, :3]).mean()
+    worst = dict(vol_lo=1.0, vol_hi=1.0, stretch=1.0, squash=1.0, finite=True)
+    flex = None
+    for t in times:
+        frame = evaluator.evaluate(t)
+        joints = rig.joint_skel_transforms(t)[:, 3, :3]
+        m = metrics.skin_frame_metrics(skin.points, frame.skin_points[0], triangles, edges, front_rows,
+                                       joints[gh], joints[uh])
+        worst["vol_lo"] = min(worst["vol_lo"], m.volume_ratio)
+        worst["vol_hi"] = max(worst["vol_hi"], m.volume_ratio)
+        worst["stretch"] = max(worst["stretch"], m.max_stretch)
+        worst["squash"] = max(worst["squash"], m.max_squash)
+        worst["finite"] &= m.finite
+        if t == flex_time:
+            flex = m.front_distance
+    return worst, rest_d, flex
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("rig")
+    parser.add_argument("--alpha", type=float)
+    parser.add_argument("--band", type=float)
+    parser.add_argument("--every", type=int, default=1)
+    parser.add_argument("--flex-frame", type=float, default=24)
+    parser.add_argument("--anterior", type=float, nargs=3, default=(0, 0, 1))
+    args = parser.parse_args(argv)
+    rig = Rig(Usd.Stage.Open(args.rig))
+    skin = rig.skins[0]
+    if args.alpha is not None:
+        skin.settings.alpha = args.alpha
+    if args.band is not None:
+        skin.settings.blend_band = args.band
+    binding.bind_rig(rig)
+    roles = rig.skeleton_settings.roles
+    gh, uh = rig.joints.index(roles["GH"]), rig.joints.index(roles["UH"])
+    triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+    edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+    front = metrics.front_of_upper_arm(skin.points, rig.bind_transforms[gh, 3, :3], rig.bind_transforms[uh, 3, :3],
+                                       np.array(args.anterior, dtype=float), max_radius=8.0)
+    times = rig.time_codes()[:: args.every]
+    if args.flex_frame not in times:
+        times = sorted(set(times) | {args.flex_frame})
+    print(f"{len(front_rows := front)} front-of-upper-arm points; {len(times)} frames")
+    for name, ev in (("usdarm", Evaluator(rig)), ("LBS", Evaluator(rig, muscles=False))):
+        worst, rest_d, flex = report(rig, ev, times, front_rows, gh, uh, triangles, edges, args.flex_frame)
+        print(f"{name:7s} volume ratio [{worst['vol_lo']:.4f}, {worst['vol_hi']:.4f}]  max stretch {worst['stretch']:.2f}x"
+              f"  max squash {worst['squash']:.2f}x  front distance {rest_d:.3f} -> {flex:.3f}"
+              f" ({(flex / rest_d - 1) * 100:+.2f}%)  finite {worst['finite']}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""`usdarm demo`: the whole flow on the built-in sample, printing each file it writes.
+
+sample -> bind -> bake -> check -> render (rest and full-flexion PNGs, a GIF of
+the bake, the muscle-volume plot). Every step is the same library call the
+matching subcommand makes, so the demo is also a smoke test of the pipeline.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from . import bake, check, sample, sample_data, show
+from .errors import UsdArmError
+
+log = logging.getLogger("usdarm")
+
+
+def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
+    """Run the demo into ``folder``; yields each path as it is written."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise UsdArmError("", "", "exists and is not a folder", file=str(folder))
+    folder.mkdir(parents=True, exist_ok=True)
+
+    rig_path = folder / "arm.usda"
+    with bake.atomic_output(rig_path, inputs=[]) as tmp:
+        sample.write_sample(tmp)
+    yield rig_path
+
+    bound_path = folder / "arm_bound.usda"
+    bake.bind_file(rig_path, bound_path)
+    yield bound_path
+
+    end = None if frames is None else sample_data.FIRST_FRAME + max(frames, 1) - 1
+    baked_path = folder / "arm_baked.usdc"
+    report = bake.bake_file(bound_path, baked_path, end=end, progress=progress)
+    for line in report.summary_lines():
+        log.info(line)
+    yield baked_path
+
+    findings = check.check_file(baked_path)
+    errors = [f for f in findings if f.severity == "ERROR"]
+    for finding in findings:
+        log.info("check: %s", finding)
+    if errors:
+        raise UsdArmError("", "", f"usdarm check found {len(errors)} errors in the bake; first: {errors[0]}",
+                          file=str(baked_path))
+    log.info("check: %s is clean (%d warnings)", baked_path.name, len(findings))
+
+    rest_png = folder / "arm_rest.png"
+    show.render_file(baked_path, rest_png, frame=sample_data.FIRST_FRAME, view="three-quarter", progress=False)
+    yield rest_png
+    last = report.times[-1]
+    flex_time = min(float(sample_data.FULL_FLEXION_FRAME), last)
+    flex_png = folder / "arm_flexion.png"
+    show.render_file(baked_path, flex_png, frame=flex_time, view="three-quarter", progress=False)
+    yield flex_png
+    if sample_data.FULL_ABDUCTION_FRAME <= last:
+        abduction_png = folder / "arm_abduction.png"
+        show.render_file(baked_path, abduction_png, frame=float(sample_data.FULL_ABDUCTION_FRAME), view="front",
+                         progress=False)
+        yield abduction_png
+    gif = folder / "arm.gif"
+    show.render_file(baked_path, gif, view="three-quarter", size=480, progress=progress)
+    yield gif
+
+    from . import render
+
+    plot = folder / "muscle_volumes.png"
+    rest = dict(zip(report.muscle_names, report.rest_volumes))
+    volumes = {name: report.volumes[:, m] for m, name in enumerate(report.muscle_names)}
+    render.plot_volumes(report.times, volumes, plot, rest=rest, title="muscle volume drift from rest (true volume held)")
+    yield plot
+    if report.paper_volumes is not None:
+        paper_plot = folder / "muscle_volumes_paper_rule.png"
+        paper = {name: report.paper_volumes[:, m] for m, name in enumerate(report.muscle_names)}
+        render.plot_volumes(report.times, paper, paper_plot, rest=rest,
+                            title="muscle volume drift from rest (the paper's rule alone)")
+        yield paper_plot

@@ -1,0 +1,147 @@
+"""The built-in sample arm as a USD stage: skin, skeleton, animation, seven muscles.
+
+The data (geometry, anatomy, motion) lives in sample_data.py as plain numpy;
+this module only authors it, through the authoring API, so the sample is
+exactly what a rigger would get by calling that API themselves. The same bytes
+come out on every run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from . import authoring, sample_data, tokens
+
+ROOT = "/Arm"
+SKELETON = f"{ROOT}/Skeleton"
+ANIMATION = f"{ROOT}/Skeleton/Motion"
+SKIN = f"{ROOT}/Skin"
+MUSCLES = f"{ROOT}/Muscles"
+#: Neighbour-averaging passes over the paper's per-face joint binding: the sample's skin has
+#: ~0.55 cm edges, so this spreads each joint's transition over a few centimetres.
+WEIGHT_SMOOTHING = 40
+
+
+def muscle_prim_name(name: str) -> str:
+    """'bicepsBrachii' -> 'BicepsBrachii': prim names say what each thing is."""
+    return name[:1].upper() + name[1:]
+
+
+def _matrices(values: np.ndarray) -> Vt.Matrix4dArray:
+    return Vt.Matrix4dArray([Gf.Matrix4d(*[float(v) for v in m.reshape(-1)]) for m in values])
+
+
+def _quats(values: np.ndarray) -> Vt.QuatfArray:
+    return Vt.QuatfArray([Gf.Quatf(float(q[0]), Gf.Vec3f(float(q[1]), float(q[2]), float(q[3]))) for q in values])
+
+
+def build_sample(stage: Usd.Stage) -> Usd.Stage:
+    """Author the sample into an empty stage (its root layer) and return it."""
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, sample_data.METERS_PER_UNIT)
+    stage.SetTimeCodesPerSecond(sample_data.FPS)
+    stage.SetFramesPerSecond(sample_data.FPS)
+    stage.SetStartTimeCode(sample_data.FIRST_FRAME)
+    stage.SetEndTimeCode(sample_data.LAST_FRAME)
+    stage.GetRootLayer().comment = "usdarm built-in sample: left arm, shoulder and upper torso (Min et al. 2000)"
+
+    root = UsdSkel.Root.Define(stage, ROOT)
+    stage.SetDefaultPrim(root.GetPrim())
+    Usd.ModelAPI(root).SetKind("component")
+
+    # skeleton: the paper's joints under a thorax root, bind = rest = frame 0
+    skeleton = UsdSkel.Skeleton.Define(stage, SKELETON)
+    skeleton.GetJointsAttr().Set(Vt.TokenArray(sample_data.JOINT_PATHS))
+    skeleton.GetJointNamesAttr().Set(Vt.TokenArray([p.split("/")[-1] for p in sample_data.JOINT_PATHS]))
+    skeleton.GetBindTransformsAttr().Set(_matrices(sample_data.bind_transforms()))
+    skeleton.GetRestTransformsAttr().Set(_matrices(sample_data.rest_local_transforms()))
+    roles = {role: path for path, role in sample_data.JOINTS}
+    authoring.apply_skeleton_settings(
+        skeleton.GetPrim(), roles=roles, binding_offsets=sample_data.binding_offsets()
+    )
+
+    # animation: every whole frame, local rotations; translations and scales constant
+    times, rotations, translations = sample_data.animation()
+    anim = UsdSkel.Animation.Define(stage, ANIMATION)
+    anim.GetJointsAttr().Set(Vt.TokenArray(sample_data.JOINT_PATHS))
+    anim.GetTranslationsAttr().Set(Vt.Vec3fArray.FromNumpy(translations[0].astype(np.float32)))
+    anim.GetScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(sample_data.JOINT_PATHS)))
+    rotations_attr = anim.GetRotationsAttr()
+    for time, frame_rotations in zip(times, rotations):
+        rotations_attr.Set(_quats(frame_rotations), Usd.TimeCode(float(time)))
+    UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+
+    # muscles
+    UsdGeom.Scope.Define(stage, MUSCLES)
+    muscle_paths = []
+    for muscle in sample_data.MUSCLES:
+        path = f"{MUSCLES}/{muscle_prim_name(muscle['name'])}"
+        common = dict(
+            skeleton=SKELETON,
+            origin_joint=muscle["origin_joint"],
+            origin_point=muscle["origin_point"],
+            insertion_joint=muscle["insertion_joint"],
+            insertion_point=muscle["insertion_point"],
+            field_function=muscle.get("field_function", "wyvill"),
+            threshold=muscle.get("threshold", 0.5),
+        )
+        if muscle["kind"] == "point":
+            prim = authoring.define_point_muscle(
+                stage, path, axes=muscle["axes"], b_direction=muscle["b_direction"],
+                center_fraction=muscle["center_fraction"], **common,
+            )
+        elif muscle["kind"] == "segment":
+            prim = authoring.define_segment_muscle(stage, path, points=muscle["points"], radii=muscle["radii"], **common)
+        else:
+            prim = authoring.define_triangle_muscle(
+                stage, path, points=muscle["points"], triangles=muscle["triangles"], radii=muscle["radii"], **common,
+            )
+        note = muscle.get("note")
+        if note:
+            prim.SetDocumentation(str(note))
+        muscle_paths.append(path)
+    _author_muscle_extents(stage, muscle_paths)
+
+    # skin: a closed 2-manifold standing in for a scan, bound to the skeleton (weights come from `usdarm bind`)
+    points, counts, indices = sample_data.skin_mesh()
+    mesh = UsdGeom.Mesh.Define(stage, SKIN)
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(points, dtype=np.float32)))
+    mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.asarray(counts, dtype=np.int32)))
+    mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(np.asarray(indices, dtype=np.int32)))
+    mesh.GetSubdivisionSchemeAttr().Set(UsdGeom.Tokens.none)
+    mesh.GetOrientationAttr().Set(UsdGeom.Tokens.rightHanded)
+    p32 = np.asarray(points, dtype=np.float32)
+    mesh.GetExtentAttr().Set(Vt.Vec3fArray.FromNumpy(np.stack([p32.min(axis=0), p32.max(axis=0)])))
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
+                                            UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(0.87, 0.69, 0.6)]))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    authoring.apply_skin_settings(
+        mesh.GetPrim(), muscles=muscle_paths, alpha=sample_data.ALPHA, blend_band=sample_data.BLEND_BAND,
+        projection_target="restValue", weight_smoothing=WEIGHT_SMOOTHING,
+    )
+    return stage
+
+
+def _author_muscle_extents(stage: Usd.Stage, paths: list[str]) -> None:
+    """A codeless Boundable has no extent plugin: author each muscle's rest bounds (of f > T)."""
+    from .binding import rest_shape
+    from .rig import Muscle
+
+    for path in paths:
+        spec = authoring.read_muscle(stage.GetPrimAtPath(path))
+        shape = rest_shape(Muscle(spec=spec, origin_joint=0, insertion_joint=0))
+        bounds = np.asarray(shape.bounds(spec.threshold), dtype=np.float32)
+        stage.GetPrimAtPath(path).GetAttribute("extent").Set(Vt.Vec3fArray.FromNumpy(bounds))
+
+
+def write_sample(path: Path) -> Path:
+    """Write the sample to ``path`` (.usda or .usdc)."""
+    layer = Sdf.Layer.CreateNew(str(path))
+    stage = Usd.Stage.Open(layer)
+    build_sample(stage)
+    layer.Save()
+    return Path(path)
