@@ -209,8 +209,9 @@ def test_cli_bake_ranges_then_stitch_plays_like_a_serial_bake(shot, capsys):
     work.mkdir()
     c0, c1, c2 = _cli_chunks(work, rig, [(0, 2), (3, 6), (7, 8)])
     capsys.readouterr()
-    # the trap: a plain `usdarm bake --start --end` layer carries the input's whole range, not its own
-    assert Sdf.Layer.FindOrOpen(str(c1)).endTimeCode == FRAMES - 1
+    # a sub-range bake carries its own range, so it is a self-describing chunk (StitchClips needs that)
+    layer = Sdf.Layer.FindOrOpen(str(c1))
+    assert (layer.startTimeCode, layer.endTimeCode) == (3, 6)
     out = work / "out.usda"
     assert cli.main(["stitch", str(c2), str(c0), str(c1), "-o", str(out), "-q"]) == 0  # any order
     assert_plays_like(out, serial)

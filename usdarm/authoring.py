@@ -88,6 +88,8 @@ class SkinSettings:
     blend_band: float = 0.1
     projection_target: str = "restValue"
     weight_smoothing: int = 12
+    local_deformation: str = "bulge"
+    relax_iterations: int = 0
 
 
 # --------------------------------------------------------------------------- validation
@@ -424,6 +426,8 @@ def apply_skin_settings(
     blend_band: float = 0.1,
     projection_target: str = "restValue",
     weight_smoothing: int = 12,
+    local_deformation: str = "bulge",
+    relax_iterations: int = 0,
 ) -> None:
     """Apply ArmSkinAPI to a skin mesh: the muscles that deform it and how it binds to them."""
     path = str(mesh.GetPath())
@@ -435,6 +439,12 @@ def apply_skin_settings(
         raise UsdArmError(
             path, tokens.PROJECTION_TARGET, f"is {projection_target!r}; allowed: {', '.join(tokens.PROJECTION_TARGETS)}"
         )
+    if local_deformation not in tokens.LOCAL_DEFORMATIONS:
+        raise UsdArmError(
+            path, tokens.LOCAL_DEFORMATION, f"is {local_deformation!r}; allowed: {', '.join(tokens.LOCAL_DEFORMATIONS)}"
+        )
+    if int(relax_iterations) != relax_iterations or relax_iterations < 0:
+        raise UsdArmError(path, tokens.RELAX_ITERATIONS, f"is {relax_iterations}; it must be a whole number >= 0")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
         raise UsdArmError(path, tokens.WEIGHT_SMOOTHING, f"is {weight_smoothing}; it must be a whole number >= 0")
     stage = mesh.GetStage()
@@ -448,6 +458,8 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.BLEND_BAND).Set(float(blend_band))
     mesh.GetAttribute(tokens.PROJECTION_TARGET).Set(projection_target)
     mesh.GetAttribute(tokens.WEIGHT_SMOOTHING).Set(int(weight_smoothing))
+    mesh.GetAttribute(tokens.LOCAL_DEFORMATION).Set(local_deformation)
+    mesh.GetAttribute(tokens.RELAX_ITERATIONS).Set(int(relax_iterations))
 
 
 def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
@@ -459,6 +471,8 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         blend_band=float(_get(mesh, tokens.BLEND_BAND, 0.1)),
         projection_target=str(_get(mesh, tokens.PROJECTION_TARGET, "restValue")),
         weight_smoothing=int(_get(mesh, tokens.WEIGHT_SMOOTHING, 12)),
+        local_deformation=str(_get(mesh, tokens.LOCAL_DEFORMATION, "bulge")),
+        relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
     )
 
 

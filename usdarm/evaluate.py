@@ -22,6 +22,7 @@ import numpy as np
 
 from .kernels import meshes as kmeshes
 from .kernels import muscles as kmuscles
+from .kernels import relax as krelax
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
 from .kernels.parameterize import project_to_level, reconstruct
@@ -82,9 +83,13 @@ class _SkinEvaluator:
         self.identity_mapper = np.array_equal(self.mapper, np.arange(len(rig.joints)))
         self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
         self.subsets: dict[int, _LocalSubset] = {}
+        self.mush = None
         if not muscles or skin.settings is None or binding.muscle_index is None:
             return
+        if skin.settings.relax_iterations > 0:
+            self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations)
         use_alpha = skin.settings.projection_target == "alpha"
+        self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):
             rows = np.flatnonzero((binding.muscle_index == slot) & (binding.local_weight > 0))
             if rows.size == 0:
@@ -105,10 +110,25 @@ class _SkinEvaluator:
         points = kskinning.skin_prepared_lbs(self.prepared, xforms)
         for m, subset in self.subsets.items():
             rest_shape, shape_now = shapes[m]
-            local = reconstruct(rest_shape, shape_now, subset.element, subset.coords)
-            local = project_to_level(shape_now, local, subset.target)
             glob = points[subset.rows]
+            local = reconstruct(rest_shape, shape_now, subset.element, subset.coords)
+            if self.bulge:
+                # Joint motion from skinning, shape change from the muscle (see ArmSkinAPI).
+                # The projection only pushes out: skin that skinning drove into the muscle
+                # comes back to its rest field value, but where muscle and skin move apart
+                # (a muscle spanning two joints against skin weighted to one) the skin is
+                # not dragged after the muscle.
+                moved = reconstruct(rest_shape, kmuscles.with_sizes_of(shape_now, rest_shape), subset.element,
+                                    subset.coords)
+                local = glob + (local - moved)
+                inside = np.flatnonzero(shape_now.field(local) > subset.target)
+                if inside.size:
+                    local[inside] = project_to_level(shape_now, local[inside], subset.target[inside])
+            else:
+                local = project_to_level(shape_now, local, subset.target)
             points[subset.rows] = glob + subset.weight * (local - glob)
+        if self.mush is not None:
+            points = self.mush.apply(points)
         return points
 
 

@@ -23,6 +23,13 @@ MUSCLES = f"{ROOT}/Muscles"
 #: Neighbour-averaging passes over the paper's per-face joint binding: the sample's skin has
 #: ~0.55 cm edges, so this spreads each joint's transition over a few centimetres.
 WEIGHT_SMOOTHING = 40
+#: Skin-to-muscle binding of the sample: the schema's alpha and band. sample_data.ALPHA (0.05)
+#: binds more skin to the thin sheets, but also skin far past the ellipsoids' tips, whose
+#: rebuilt positions then swing with the muscle axis (measured: 45x edge stretch at the elbow).
+ALPHA = 0.15
+BLEND_BAND = 0.1
+#: Delta-Mush passes over the deformed skin (elbow: worst edge stretch 6.8x -> 2.2x at 130 deg).
+RELAX_ITERATIONS = 20
 
 
 def muscle_prim_name(name: str) -> str:
@@ -120,8 +127,9 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
     binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
     authoring.apply_skin_settings(
-        mesh.GetPrim(), muscles=muscle_paths, alpha=sample_data.ALPHA, blend_band=sample_data.BLEND_BAND,
-        projection_target="restValue", weight_smoothing=WEIGHT_SMOOTHING,
+        mesh.GetPrim(), muscles=muscle_paths, alpha=ALPHA, blend_band=BLEND_BAND,
+        projection_target="restValue", weight_smoothing=WEIGHT_SMOOTHING, local_deformation="bulge",
+        relax_iterations=RELAX_ITERATIONS,
     )
     return stage
 

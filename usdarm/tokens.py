@@ -41,6 +41,7 @@ FIELD_FUNCTIONS = ("wyvill", "nishimura", "blinn")
 INTERPOLATIONS = ("rigidBlend", "translate")
 VOLUME_MODES = ("trueVolume", "paperRule")
 PROJECTION_TARGETS = ("restValue", "alpha")
+LOCAL_DEFORMATIONS = ("bulge", "follow")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
 ROLES = ("thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA")
@@ -62,6 +63,8 @@ ALPHA = "arm:alpha"
 BLEND_BAND = "arm:blendBand"
 PROJECTION_TARGET = "arm:projectionTarget"
 WEIGHT_SMOOTHING = "arm:weightSmoothing"
+LOCAL_DEFORMATION = "arm:localDeformation"
+RELAX_ITERATIONS = "arm:relaxIterations"
 # Skin binding primvars written by `usdarm bind` (names without the "primvars:" prefix).
 PV_MUSCLE_INDEX = "arm:muscleIndex"
 PV_MUSCLE_ELEMENT = "arm:muscleElement"

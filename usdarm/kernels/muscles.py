@@ -374,7 +374,8 @@ def deform_ellipsoid(
 ) -> EllipsoidShape:
     """S^P after its attachments moved, with the paper's volume rule.
 
-    a' = a |i' - o'| / |i - o|; k = c / b kept; b' = b sqrt(a / a'); c' = k b' (so a b c is kept).
+    a' = a + (|i' - o'| - |i - o|) / 2 (tendons inextensible; the paper's a' = a |i' - o'| / |i - o| when
+    the belly spans the muscle); k = c / b kept; b' = b sqrt(a / a'); c' = k b' (so a b c is kept).
     The a-direction becomes (i' - o') / |i' - o'|. The b-direction follows the origin joint's
     rotation and is then carried to the new a-direction by the minimal rotation (the frame stays
     orthonormal and right-handed). The centre keeps its rest fraction along origin -> insertion,
@@ -395,8 +396,13 @@ def deform_ellipsoid(
     if length2 > 0.0:
         frame = frame @ minimal_rotation(frame[0], axis2 / length2)
     a, b, c = rest.axes
-    ratio = max(length2, COLLAPSE_FLOOR_REL * length) / length if length > 0.0 else 1.0
-    a2 = a * ratio
+    # The belly takes the whole change of length; the tendons between the belly's
+    # tips and the attachments do not stretch: a' = a + (|i'-o'| - |i-o|) / 2. When
+    # the belly spans origin to insertion (2a = |i - o|) this is the paper's rule
+    # a' = a |i'-o'| / |i-o|; for a belly shorter than its muscle (the biceps) it
+    # thickens more, as a real belly does.
+    a2 = max(a + 0.5 * (length2 - length), COLLAPSE_FLOOR_REL * a) if length > 0.0 else a
+    ratio = a2 / a
     b2 = b / np.sqrt(ratio)
     axes = np.array([a2, b2, b2 * (c / b)])
     # centre: axial fraction along o -> i, plus the rest off-axis offset in the (b, c) frame
@@ -510,3 +516,20 @@ def deform_muscle(
         )
         return deform_mesh(rest, moved)
     raise TypeError(f"not a muscle shape: {type(rest).__name__}")
+
+
+def with_sizes_of(shape: MuscleShape, sizes_from: MuscleShape) -> MuscleShape:
+    """``shape`` (placed, bent, stretched) with the sizes of ``sizes_from`` (usually the rest shape).
+
+    The skin's "bulge" deformation rebuilds a vertex on the deformed muscle and on
+    this copy of it: the difference is the muscle's change of shape (thickening,
+    thinning) without its motion, which the joints already give the skin.
+    Sizes are cross-section sizes: the ellipsoid's b and c (its a follows the
+    muscle's length, which is motion along the bone, not a bulge); the radii of
+    a chain or a sheet.
+    """
+    if isinstance(shape, EllipsoidShape):
+        axes = np.array(shape.axes, dtype=np.float64)
+        axes[1:] = np.asarray(sizes_from.axes, dtype=np.float64)[1:]
+        return replace(shape, axes=axes)
+    return replace(shape, radii=np.array(sizes_from.radii, dtype=np.float64))
