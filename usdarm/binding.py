@@ -66,16 +66,32 @@ def control_fractions(muscle: Muscle, shape) -> np.ndarray | None:
     return None
 
 
+#: Finest preview grid (cells along the muscle's longest side), to bound bind and hold time.
+PREVIEW_MAX_RESOLUTION = 160
+#: Grid cells across the thinnest part of a muscle: fewer and a thin tendon end breaks up.
+PREVIEW_CELLS_ACROSS = 2.5
+
+
+def preview_resolution_for(shape) -> int:
+    """Grid resolution that resolves a muscle's thinnest part (a 0.4 cm tendon end on a 36 cm chain)."""
+    sizes = shape.axes if isinstance(shape, kmuscles.EllipsoidShape) else shape.radii
+    box = shape.bounds(shape.threshold)
+    longest = float(np.max(box[1] - box[0]))
+    wanted = longest / (float(np.min(sizes)) / PREVIEW_CELLS_ACROSS)
+    return int(np.clip(np.ceil(wanted), PREVIEW_RESOLUTION, PREVIEW_MAX_RESOLUTION))
+
+
 class MuscleRest:
     """Rest state of one muscle for the evaluator: shape, control fractions, preview mesh."""
 
-    def __init__(self, muscle: Muscle, *, preview_resolution: int = PREVIEW_RESOLUTION):
+    def __init__(self, muscle: Muscle, *, preview_resolution: int | None = None):
         self.shape = rest_shape(muscle)
         self.fractions = control_fractions(muscle, self.shape)
-        self.preview = kvolume.make_preview(self.shape, preview_resolution)
+        resolution = preview_resolution or preview_resolution_for(self.shape)
+        self.preview = kvolume.make_preview(self.shape, resolution)
 
 
-def prepare_muscles(rig: Rig, *, preview_resolution: int = PREVIEW_RESOLUTION) -> None:
+def prepare_muscles(rig: Rig, *, preview_resolution: int | None = None) -> None:
     """Rest shapes, previews and rest volumes of every muscle of the rig (once)."""
     for muscle in rig.muscles:
         if muscle.rest is not None:

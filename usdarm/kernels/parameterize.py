@@ -139,7 +139,57 @@ def _chain_parameterize(shape: ChainShape, x: np.ndarray):
     return j, np.stack([axial, r, theta], axis=1)
 
 
+#: Near a knot of a chain, a point's rebuilt position blends the rebuilds on the two segments
+#: that meet there, over this fraction of a segment's length on either side of the knot. The
+#: nearest segment changes across the knot's bisector; rebuilt on one segment only, points
+#: on the two sides part on the outside of a bend and overlap on its inside (a preview mesh
+#: of a chain bent 130 degrees at the elbow then measures +9% volume).
+KNOT_BLEND = 0.25
+
+
+def _smooth01(u):
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
 def _chain_reconstruct(rest: ChainShape, now: ChainShape, j, coords):
+    """Rebuild on segment j, blended with the neighbouring segment near a knot (KNOT_BLEND)."""
+    x = _chain_reconstruct_on(rest, now, j, coords)
+    n = len(rest.radii)
+    if n < 2:
+        return x
+    axial = coords[:, 0]
+    # weight of the neighbour: 1/2 at the knot, 0 at KNOT_BLEND of the segment from it
+    before = (axial < KNOT_BLEND) & (j > 0)
+    after = (axial > 1.0 - KNOT_BLEND) & (j < n - 1) & ~before
+    rows = np.flatnonzero(before | after)
+    if rows.size == 0:
+        return x
+    k = np.where(before[rows], j[rows] - 1, j[rows] + 1)
+    near = np.where(before[rows], axial[rows], 1.0 - axial[rows])
+    weight = 0.5 * (1.0 - _smooth01(np.maximum(near, 0.0) / KNOT_BLEND))
+    x_rest = _chain_reconstruct_on(rest, rest, j[rows], coords[rows])
+    coords_k = _chain_coords_on(rest, k, x_rest)
+    x_k = _chain_reconstruct_on(rest, now, k, coords_k)
+    x[rows] += weight[:, None] * (x_k - x[rows])
+    return x
+
+
+def _chain_coords_on(shape: ChainShape, j, x):
+    """Cylindrical coordinates (axial fraction, r, theta) of points x on given segments j."""
+    p = shape.points
+    vec = np.diff(p, axis=0)[j]
+    length2 = np.einsum("ij,ij->i", vec, vec)
+    _, e1, e2 = shape.theta_frames()
+    w = x - p[j]
+    axial = np.einsum("ij,ij->i", w, vec) / length2
+    radial = w - axial[:, None] * vec
+    r = np.linalg.norm(radial, axis=1)
+    theta = np.arctan2(np.einsum("ij,ij->i", radial, e2[j]), np.einsum("ij,ij->i", radial, e1[j]))
+    return np.stack([axial, r, theta], axis=1)
+
+
+def _chain_reconstruct_on(rest: ChainShape, now: ChainShape, j, coords):
     if now.theta_references is not None:
         d_now, e1_now, e2_now = now.theta_frames()
     else:
