@@ -1,0 +1,100 @@
+"""The built-in sample as a stage, and the skin it bakes: better than plain skinning where it counts."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pxr import Usd
+
+from usdarm import binding, metrics, sample, sample_data
+from usdarm.evaluate import Evaluator
+from usdarm.kernels import meshes as kmeshes
+from usdarm.rig import Rig
+
+
+@pytest.fixture(scope="module")
+def sample_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sample") / "arm.usda"
+    sample.write_sample(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def rig(sample_path):
+    return binding.bind_rig(Rig(Usd.Stage.Open(str(sample_path))))
+
+
+def test_sample_in_a_fresh_python_is_a_valid_three_layer_arm(sample_path):
+    script = r"""
+import sys, json
+import usdarm
+from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
+from usdarm.kernels import meshes
+import numpy as np
+s = Usd.Stage.Open(sys.argv[1])
+types = sorted({str(p.GetTypeName()) for p in s.Traverse() if str(p.GetTypeName()).startswith('Arm')})
+skel = [p for p in s.Traverse() if p.IsA(UsdSkel.Skeleton)][0]
+joints = len(UsdSkel.Skeleton(skel).GetJointsAttr().Get())
+anims = [p for p in s.Traverse() if p.IsA(UsdSkel.Animation)]
+frames = len(UsdSkel.Animation(anims[0]).GetRotationsAttr().GetTimeSamples())
+mesh = UsdGeom.Mesh(s.GetPrimAtPath('/Arm/Skin'))
+n = len(mesh.GetPointsAttr().Get())
+closed = bool(meshes.is_closed_manifold(mesh.GetFaceVertexCountsAttr().Get(), mesh.GetFaceVertexIndicesAttr().Get()))
+ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+errors = [str(e.GetMessage()) for e in ctx.Validate(s) if e.GetType() == UsdValidation.ValidationErrorType.Error]
+print(json.dumps(dict(types=types, joints=joints, frames=frames, n=n, closed=closed, errors=errors,
+                      up=UsdGeom.GetStageUpAxis(s), mpu=UsdGeom.GetStageMetersPerUnit(s),
+                      fps=s.GetTimeCodesPerSecond(), default=s.GetDefaultPrim().GetName(),
+                      subdiv=mesh.GetSubdivisionSchemeAttr().Get())))
+"""
+    import json
+
+    out = subprocess.run([sys.executable, "-c", script, str(sample_path)], capture_output=True, text=True, check=True)
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert info["types"] == ["ArmPointMuscle", "ArmSegmentMuscle", "ArmTriangleMuscle"]
+    assert info["joints"] >= 8 and info["frames"] >= 48
+    assert 10_000 <= info["n"] <= 60_000 and info["closed"]
+    assert info["errors"] == []
+    assert (info["up"], info["mpu"], info["fps"], info["default"], info["subdiv"]) == ("Y", 0.01, 24.0, "Arm", "none")
+
+
+def test_sample_bytes_are_the_same_on_every_run(sample_path, tmp_path):
+    again = tmp_path / "again.usda"
+    sample.write_sample(again)
+    assert again.read_bytes() == sample_path.read_bytes()
+
+
+def test_bind_pose_reproduces_the_rest_skin(rig):
+    skin = rig.skins[0]
+    frame = Evaluator(rig).evaluate(sample_data.FIRST_FRAME)
+    diagonal = np.linalg.norm(skin.points.max(axis=0) - skin.points.min(axis=0))
+    assert np.abs(frame.skin_points[0] - skin.points).max() <= 1e-5 * diagonal
+
+
+def test_elbow_flexion_better_than_lbs(rig):
+    """Frames 0..24 (elbow 0 -> 130 deg with pronation): finite, volume and stretch bounded, biceps side bulges."""
+    skin = rig.skins[0]
+    triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+    edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+    roles = rig.skeleton_settings.roles
+    gh, uh = rig.joints.index(roles["GH"]), rig.joints.index(roles["UH"])
+    front = metrics.front_of_upper_arm(skin.points, rig.bind_transforms[gh, 3, :3], rig.bind_transforms[uh, 3, :3],
+                                       np.array([0.0, 0.0, 1.0]), max_radius=8.0)
+    assert len(front) > 100
+    rest_distance = metrics.point_line_distance(skin.points[front], rig.bind_transforms[gh, 3, :3],
+                                                rig.bind_transforms[uh, 3, :3]).mean()
+    usdarm, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
+    for time in range(sample_data.FIRST_FRAME, sample_data.FULL_FLEXION_FRAME + 1, 4):
+        joints = rig.joint_skel_transforms(time)[:, 3, :3]
+        m = metrics.skin_frame_metrics(skin.points, usdarm.evaluate(time).skin_points[0], triangles, edges, front,
+                                       joints[gh], joints[uh])
+        assert m.finite
+        assert abs(m.volume_ratio - 1.0) <= 0.03, time
+        assert m.max_stretch <= 2.5, time
+    flex = sample_data.FULL_FLEXION_FRAME
+    joints = rig.joint_skel_transforms(flex)[:, 3, :3]
+    ours = metrics.point_line_distance(usdarm.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
+    theirs = metrics.point_line_distance(lbs.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
+    assert theirs < rest_distance, "plain LBS pulls the front of the upper arm in"
+    assert ours > rest_distance, "usdarm's biceps pushes it out"
