@@ -40,6 +40,7 @@ def test_bake_round_trip_plays_the_evaluated_points(tube, tmp_path, suffix):
     evaluator = Evaluator(rig)
     baked = Usd.Stage.Open(str(out))
     assert baked.GetPrimAtPath("/Arm").GetTypeName() == "Xform", "SkelRoot retyped so nothing skins twice"
+    assert not baked.GetPrimAtPath("/Arm/Skel").IsActive(), "skeleton off: Blender binds skins regardless of the root"
     assert UsdGeom.GetStageUpAxis(baked) == "Y" and UsdGeom.GetStageMetersPerUnit(baked) == pytest.approx(0.01)
     assert baked.GetTimeCodesPerSecond() == 24
     assert baked.GetRootLayer().customLayerData["creator"].startswith("usdarm")

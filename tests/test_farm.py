@@ -62,7 +62,9 @@ def assert_plays_like(stitched: Path, serial: Path, *, times=None):
             "arm:volume").Get(t)
     # non-animated data: the baked topology, the retype, the input's own prims
     assert b.GetPrimAtPath("/Arm").GetTypeName() == "Xform"
-    assert b.GetPrimAtPath("/Arm/Skel").IsA(Usd.Typed) and b.GetPrimAtPath("/Arm/Skel/Anim")
+    # the input's skeleton is there, deactivated as in the serial bake (so no client skins twice)
+    assert b.GetPrimAtPath("/Arm/Skel") and not b.GetPrimAtPath("/Arm/Skel").IsActive()
+    assert a.GetPrimAtPath("/Arm/Skel") and not a.GetPrimAtPath("/Arm/Skel").IsActive()
     for path in [SKIN, *PREVIEWS]:
         for name in ("faceVertexCounts", "faceVertexIndices", "subdivisionScheme"):
             assert b.GetPrimAtPath(path).GetAttribute(name).Get() == a.GetPrimAtPath(path).GetAttribute(name).Get()

@@ -14,6 +14,7 @@ and (for bakes) retype the SkelRoot to Xform so that no client skins twice.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import signal
@@ -76,6 +77,25 @@ def _terminate_as_exception():
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_as_interrupt(function):
+    """Decorator: SIGTERM during ``function`` raises KeyboardInterrupt, as Ctrl-C does.
+
+    A farm stops a job with SIGTERM at any time, mostly while frames are being
+    computed (before atomic_output's own handler is installed): the command then
+    exits 130 like an interrupted one instead of dying by the signal.
+    """
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        try:
+            with _terminate_as_exception():
+                return function(*args, **kwargs)
+        except _Terminated:
+            raise KeyboardInterrupt from None
+
+    return wrapper
 
 
 @contextlib.contextmanager
@@ -193,6 +213,7 @@ def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
             prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=api))
 
 
+@_terminate_as_interrupt
 def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> None:
     """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings."""
     from . import binding
@@ -255,6 +276,10 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames: list, *, write_binding_too: b
         write_binding(layer, rig)
     root = _over(layer, str(rig.skel_root.GetPath()))
     root.typeName = "Xform"  # nothing skins twice: the points below are final
+    # ... and the skeleton is deactivated too: Blender's importer ignores the retype and
+    # binds any mesh with UsdSkelBindingAPI to an armature built from the Skeleton, which
+    # skinned the baked points a second time (tools/check_blender.py measured it).
+    _over(layer, str(rig.skeleton.GetPath())).active = False
 
     for s, skin in enumerate(rig.skins):
         prim = _over(layer, skin.path)
@@ -312,6 +337,7 @@ def bake_rig_frames(rig: Rig, times: list[float], *, volume_mode: str | None = N
     return frames
 
 
+@_terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
               progress: bool = True, clip_range: bool = False) -> BakeReport:
     """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""

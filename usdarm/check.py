@@ -111,7 +111,7 @@ def check_stage(stage: Usd.Stage, *, file: str | None = None) -> list[Finding]:
     joints_of = {}
     for skeleton in skeletons:
         joints_of[str(skeleton.GetPath())] = _check_skeleton(stage, skeleton, found)
-    _check_muscles(stage, joints_of, found)
+    _check_muscles(stage, joints_of, found, baked_roots)
     _check_meshes(stage, found)
     _check_finite(stage, found)
     _check_rigs(stage, skeletons, baked_roots, found, file=file)
@@ -240,7 +240,14 @@ def _check_animation(anim: UsdSkel.Animation, found: _Findings) -> None:
                 break
 
 
-def _check_muscles(stage: Usd.Stage, joints_of: dict[str, list[str]], found: _Findings) -> None:
+def _deactivated_by_bake(stage: Usd.Stage, path: str, baked_roots: list[Sdf.Path]) -> bool:
+    """A bake deactivates its skeleton (see bake.write_bake): its muscles are then informative only."""
+    prim = stage.GetPrimAtPath(path)
+    return bool(prim) and not prim.IsActive() and _under(prim.GetPath(), baked_roots)
+
+
+def _check_muscles(stage: Usd.Stage, joints_of: dict[str, list[str]], found: _Findings,
+                   baked_roots: list[Sdf.Path] = ()) -> None:
     for prim in authoring.find_muscles(stage):
         try:
             spec = authoring.read_muscle(prim)
@@ -248,7 +255,7 @@ def _check_muscles(stage: Usd.Stage, joints_of: dict[str, list[str]], found: _Fi
             found.error(exc.prim, exc.attribute, exc.message)
             continue
         joints = joints_of.get(spec.skeleton)
-        if spec.skeleton and joints is None:
+        if spec.skeleton and joints is None and not _deactivated_by_bake(stage, spec.skeleton, baked_roots):
             found.error(prim, tokens.SKELETON, f"targets {spec.skeleton}, which is not a Skeleton on the stage")
         for finding in authoring.muscle_findings(spec, joints):
             found.add(finding)
@@ -372,6 +379,8 @@ def _check_rigs(stage: Usd.Stage, skeletons: list[Usd.Prim], baked_roots: list[S
                 *, file: str | None) -> None:
     """Build and bind the Rig of every unbaked skeleton: what the bake would refuse, and unbound muscles."""
     wanted = [str(p.GetPath()) for p in skeletons if not _under(p.GetPath(), baked_roots)]
+    if not skeletons and baked_roots:
+        return  # a bake: its skeleton is deactivated, its points are final
     if not skeletons:
         wanted = [None]  # Rig names what is missing (no Skeleton, a skin whose skeleton is gone)
     from . import binding  # numba and scipy: imported only when a rig is to be bound
