@@ -554,6 +554,10 @@ def _atomic_write(path: Path, write) -> Path:
     os.close(handle)
     try:
         write(Path(temporary))
+        # mkstemp makes the file private (0600); a picture is as readable as any file the user writes
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
