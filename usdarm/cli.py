@@ -122,6 +122,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, default=Path("usdarm_demo"), help="folder to write into")
     p.add_argument("--frames", type=int, default=None, help="bake only the first N frames (quick look)")
 
+    p = _sub(
+        sub, "rig", "fit the sample's muscles to any UsdSkel body, as a layer over the input",
+        "usdarm rig body.usda -o body_rigged.usda            # roles guessed from the joint names\n"
+        "usdarm rig body.usdc --joint-map map.json --side R -o body_rigged.usda\n"
+        "usdarm bake body_rigged.usda -o body_baked.usdc\n"
+        'map.json: {"thorax": "Hips/Spine/Chest", "SC": ".../LeftShoulder", "AC": ".../LeftShoulder",\n'
+        '           "ST": ".../LeftShoulder", "GH": ".../LeftArm", "UH": ".../LeftForeArm",\n'
+        '           "UR": ".../LeftForeArm", "RA": ".../LeftHand"}',
+        "Transfer the built-in sample's seven muscles (biceps, triceps: ellipsoids; brachialis, "
+        "brachioradialis: linked segments; deltoid, pectoralis major, trapezius: sheets) to INPUT's "
+        "skeleton and skin: attachments at landmarks along its bones, sizes from its skin's cross-sections, "
+        "every muscle inside the skin at rest. Writes a new layer that sublayers INPUT with the muscles, "
+        "the ArmSkeletonAPI roles and the skin's bindings; INPUT's UsdSkel weights stay (--rebind: the "
+        "paper's binding) and only the chosen arm's side binds to muscles. Without --joint-map the roles are "
+        "guessed from MakeHuman, Mixamo/HumanIK, Rigify or Unreal names; the guess is printed, and an unsure "
+        "guess stops with exit code 2.",
+    )
+    p.add_argument("input", type=Path, help="UsdSkel stage: SkelRoot, Skeleton, skinned Mesh (any units, Y- or Z-up)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
+    p.add_argument("--joint-map", type=Path, default=None, metavar="MAP.json",
+                   help="JSON object from the roles thorax, SC, AC, ST, GH, UH, UR, RA to joint paths")
+    p.add_argument("--side", choices=["L", "R", "l", "r"], default=None,
+                   help="which arm of the character (default: from the map's joint names, else L)")
+    p.add_argument("--rebind", action="store_true", help="replace existing UsdSkel weights with the paper's binding")
+
+    p = _sub(
+        sub, "import-scan", "make a skin from a 3-D scan (point cloud or mesh), optionally fitted and rigged",
+        "usdarm import-scan arm_points.ply -o skin.usda\n"
+        "usdarm import-scan scan.obj -o arm.usda --landmarks landmarks.json --meters-per-unit 0.01\n"
+        'landmarks.json: {"shoulder": [18, 141, 0], "elbow": [25, 112, 0], "wrist": [31, 88, 0], "side": "L"}',
+        "Point clouds (.ply without faces, .xyz, .pts, .txt) are reconstructed into a closed surface "
+        "(normals by local planes, oriented by propagation, a signed distance on a grid, marching cubes); "
+        "meshes (.obj, .ply, .stl, .glb, .gltf, .off) are read with trimesh (process=False) and cleaned to "
+        "a closed manifold where possible. The skin is written with subdivisionScheme = none. With "
+        "--landmarks (shoulder, elbow, wrist positions) a skeleton of the paper's joints is fitted to the "
+        "skin (bone lengths and axes from the skin's cross-sections), the sample motion is attached, and "
+        "the result is rigged as by `usdarm rig`.",
+    )
+    p.add_argument("scan", type=Path, help="point cloud or mesh file")
+    p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
+    p.add_argument("--landmarks", type=Path, default=None, metavar="JSON",
+                   help='{"shoulder": [x,y,z], "elbow": [x,y,z], "wrist": [x,y,z], "side": "L"|"R"} in scan units')
+    p.add_argument("--up-axis", choices=["Y", "Z"], default="Y", help="the scan's up axis (default Y)")
+    p.add_argument("--meters-per-unit", type=float, default=None,
+                   help="scan units (default: guessed from its size: m, cm or mm)")
+    p.add_argument("--resolution", type=int, default=None, metavar="N",
+                   help="point clouds: grid cells along the longest side (default: from the point spacing)")
+
     p = _sub(sub, "schema-path", "print the folder to add to PXR_PLUGINPATH_NAME",
              'export PXR_PLUGINPATH_NAME="$(usdarm schema-path)${PXR_PLUGINPATH_NAME:+:$PXR_PLUGINPATH_NAME}"\nusdview arm_baked.usdc')
     return parser
@@ -205,6 +253,35 @@ def _cmd_demo(args) -> int:
     return EXIT_OK
 
 
+def _cmd_rig(args) -> int:
+    from . import rigging
+
+    def show_guess(roles, side, notes):
+        print(f"guessed joint roles (side {side}):")
+        for role in rigging.ROLES:
+            print(f"  {role:6s} {roles[role]}")
+        for note in notes:
+            print(f"  note: {note}")
+
+    report = rigging.rig_file(args.input, args.output, joint_map=args.joint_map, side=args.side,
+                              rebind=args.rebind, print_guess=show_guess)
+    for line in report.muscle_lines():
+        log.info(line)
+    print(args.output)
+    return EXIT_OK
+
+
+def _cmd_import_scan(args) -> int:
+    from . import scan
+
+    report = scan.import_scan(args.scan, args.output, landmarks=args.landmarks, up_axis=args.up_axis,
+                              meters_per_unit=args.meters_per_unit, resolution=args.resolution)
+    for line in report.lines():
+        log.info(line)
+    print(args.output)
+    return EXIT_OK
+
+
 def _cmd_schema_path(args) -> int:
     from . import schema_path
 
@@ -221,6 +298,8 @@ COMMANDS = {
     "render": _cmd_render,
     "demo": _cmd_demo,
     "schema-path": _cmd_schema_path,
+    "rig": _cmd_rig,
+    "import-scan": _cmd_import_scan,
 }
 
 

@@ -1,0 +1,208 @@
+"""usdarm rig: role guessing, joint maps, the template fit on a body unlike the sample.
+
+The body is tests/assets/humanoid.py (home-made, not by usdarm): metres, Z-up, full body, A-pose,
+twist joints between the roles, its own joint names and smooth weights; the RIGHT arm is rigged.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom
+
+from usdarm import binding, cli, rigging, tokens
+from usdarm.evaluate import Evaluator
+from usdarm.kernels import meshes as kmeshes
+from usdarm.kernels import volume as kvolume
+from usdarm.rig import Rig
+
+sys.path.insert(0, str(Path(__file__).parent / "assets"))
+import humanoid  # noqa: E402
+
+
+MAKEHUMAN = ["root", "root/spine05", "root/spine05/spine04", "root/spine05/spine04/spine03",
+             "root/spine05/spine04/spine03/spine02", "root/spine05/spine04/spine03/spine02/spine01"]
+_mh = "root/spine05/spine04/spine03/spine02/spine01"
+for _s in ("L", "R"):
+    _c = f"{_mh}/clavicle_{_s}"
+    MAKEHUMAN += [_c, f"{_c}/shoulder01_{_s}", f"{_c}/shoulder01_{_s}/upperarm01_{_s}",
+                  f"{_c}/shoulder01_{_s}/upperarm01_{_s}/upperarm02_{_s}",
+                  f"{_c}/shoulder01_{_s}/upperarm01_{_s}/upperarm02_{_s}/lowerarm01_{_s}",
+                  f"{_c}/shoulder01_{_s}/upperarm01_{_s}/upperarm02_{_s}/lowerarm01_{_s}/lowerarm02_{_s}",
+                  f"{_c}/shoulder01_{_s}/upperarm01_{_s}/upperarm02_{_s}/lowerarm01_{_s}/lowerarm02_{_s}/wrist_{_s}"]
+
+
+def _chain(prefix, names):
+    out, path = [], prefix
+    for n in names:
+        path = f"{path}/{n}" if path else n
+        out.append(path)
+    return out
+
+
+MIXAMO = _chain("", ["mixamorig_Hips", "mixamorig_Spine", "mixamorig_Spine1", "mixamorig_Spine2"])
+MIXAMO += _chain(MIXAMO[-1], ["mixamorig_LeftShoulder", "mixamorig_LeftArm", "mixamorig_LeftForeArm",
+                              "mixamorig_LeftHand", "mixamorig_LeftHandIndex1"])
+MIXAMO += _chain(MIXAMO[3], ["mixamorig_RightShoulder", "mixamorig_RightArm", "mixamorig_RightForeArm",
+                             "mixamorig_RightHand"])
+RIGIFY = _chain("", ["DEF_spine", "DEF_spine_001", "DEF_spine_002", "DEF_spine_003"])
+RIGIFY += _chain(RIGIFY[-1], ["DEF_shoulder_L", "DEF_upper_arm_L", "DEF_upper_arm_L_001", "DEF_forearm_L",
+                              "DEF_forearm_L_001", "DEF_hand_L"])
+HUMANIK = _chain("", ["Hips", "Spine", "Spine1", "Spine2", "RightShoulder", "RightArm", "RightArmRoll",
+                      "RightForeArm", "RightForeArmRoll", "RightHand"])
+UNREAL = _chain("", ["root", "pelvis", "spine_01", "spine_02", "spine_03", "clavicle_l", "upperarm_l",
+                     "upperarm_twist_01_l", "lowerarm_l", "lowerarm_twist_01_l", "hand_l"])
+
+
+def _leaves(roles):
+    return {r: j.rsplit("/", 1)[-1] for r, j in roles.items()}
+
+
+@pytest.mark.parametrize("joints, side, expected", [
+    (MAKEHUMAN, "R", dict(thorax="spine01", SC="clavicle_R", AC="shoulder01_R", ST="shoulder01_R",
+                          GH="upperarm01_R", UH="lowerarm01_R", RA="wrist_R")),
+    (MIXAMO, None, dict(thorax="mixamorig_Spine2", SC="mixamorig_LeftShoulder", GH="mixamorig_LeftArm",
+                        UH="mixamorig_LeftForeArm", RA="mixamorig_LeftHand")),
+    (RIGIFY, "L", dict(thorax="DEF_spine_003", SC="DEF_shoulder_L", GH="DEF_upper_arm_L", UH="DEF_forearm_L",
+                       RA="DEF_hand_L")),
+    (HUMANIK, "R", dict(thorax="Spine2", SC="RightShoulder", GH="RightArm", UH="RightForeArm", RA="RightHand")),
+    (UNREAL, None, dict(thorax="spine_03", SC="clavicle_l", GH="upperarm_l", UH="lowerarm_l", RA="hand_l")),
+])
+def test_guess_roles_conventions(joints, side, expected):
+    guess = rigging.guess_roles(joints, side)
+    assert guess.sure, guess.problems
+    leaves = _leaves(rigging.complete_roles(guess.roles))
+    for role, name in expected.items():
+        assert leaves[role] == name, (role, leaves)
+    assert leaves["UR"] == leaves["UH"]
+
+
+def test_guess_roles_unsure():
+    guess = rigging.guess_roles(["Root", "Root/Bone1", "Root/Bone1/Bone2"])
+    assert not guess.sure and "upper-arm" in guess.problems[0]
+    with pytest.raises(rigging.UsdArmError, match="--joint-map"):
+        rigging.resolve_roles(["Root", "Root/Bone1"], None, None)
+
+
+def test_split_side():
+    assert rigging.split_side("upper_arm.L.001") == ("L", "upper_arm")
+    assert rigging.split_side("mixamorig:RightForeArm") == ("R", "forearm")
+    assert rigging.split_side("L_Elbow") == ("L", "elbow")
+    assert rigging.split_side("lowerarm_twist_01_l")[0] == "L"
+    assert rigging.split_side("Spine2") == (None, "spine2")
+
+
+@pytest.fixture(scope="module")
+def body(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("body")
+    path = folder / "humanoid.usda"
+    humanoid.build(path, cell=0.03, side="R", frames=3)
+    return path
+
+
+@pytest.fixture(scope="module")
+def rigged(body):
+    out = body.parent / "rigged.usda"
+    assert cli.main(["rig", str(body), "--side", "R", "-o", str(out), "-q"]) == 0
+    return out
+
+
+def test_rig_writes_seven_muscles_inside_the_skin(body, rigged):
+    stage = Usd.Stage.Open(str(rigged))
+    assert UsdGeom.GetStageUpAxis(stage) == "Z" and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    rig = Rig(stage)
+    assert len(rig.muscles) == 7
+    assert {m.spec.kind for m in rig.muscles} == {"point", "segment", "triangle"}
+    roles = rig.skeleton_settings.roles
+    assert roles["GH"].endswith("R_UpperArm") and roles["UH"].endswith("R_Elbow")
+    # twist helpers carry attachments: the brachioradialis' insertion rides on the forearm twist joint
+    by_name = {m.spec.name: m.spec for m in rig.muscles}
+    assert by_name["Brachioradialis"].insertion_joint.endswith("R_ForearmTwist")
+    assert by_name["TricepsBrachii"].insertion_joint.endswith("R_Elbow")
+    # inside the skin at rest
+    skin = rig.skins[0]
+    triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+    surface = rigging.SkinSurface(skin.bind_points, triangles)
+    binding.prepare_muscles(rig)
+    for m in rig.muscles:
+        verts, _ = kvolume.polygonize(m.rest.shape, 24)
+        assert surface.signed_distance(verts)[0].max() < 0, m.spec.name
+    # on the right arm's side: muscles have x < 0 (the character's right, this body faces -Y)
+    for m in rig.muscles:
+        assert m.preview_rest_points[:, 0].mean() < 0, m.spec.name
+    # the input is untouched: its layer has no muscles
+    source = Usd.Stage.Open(str(body))
+    assert not any(p.GetTypeName() in tokens.MUSCLE_TYPES for p in source.Traverse())
+
+
+def test_rig_bind_pose_far_skin_and_finite(rigged):
+    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(rigged))))
+    skin = rig.skins[0]
+    bound = skin.binding.local_weight > 0
+    assert bound.sum() > 20
+    # only the right arm's side binds to muscles
+    assert np.all(skin.bind_points[bound, 0] < 0.05)
+    full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
+    rest = full.evaluate(0.0).skin_points[0]
+    assert np.abs(rest - skin.points).max() < 1e-4  # metres
+    flexed, plain = full.evaluate(2.0).skin_points[0], lbs.evaluate(2.0).skin_points[0]
+    assert np.all(np.isfinite(flexed))
+    far = skin.bind_points[:, 0] > 0.1  # the left half of the body
+    assert np.array_equal(flexed[far], plain[far])
+
+
+def test_rig_with_joint_map_and_errors(body, tmp_path):
+    stage = Usd.Stage.Open(str(body))
+    joints = list(stage.GetPrimAtPath("/Character/Rig").GetAttribute("joints").Get())
+    leaf = {j.rsplit("/", 1)[-1]: j for j in joints}
+    mapping = {"thorax": "Chest", "SC": leaf["L_Clavicle"], "AC": "L_Clavicle", "ST": "L_Clavicle",
+               "GH": "L_UpperArm", "UH": "L_Elbow", "UR": "L_Elbow", "RA": "L_Wrist"}
+    path = tmp_path / "map.json"
+    path.write_text(json.dumps(mapping))
+    out = tmp_path / "left.usda"
+    report = rigging.rig_file(body, out, joint_map=path)
+    assert report.side == "L" and not report.guessed
+    assert report.roles["GH"].endswith("L_UpperArm")
+    # bad maps: exit 2, nothing written
+    bad = tmp_path / "bad.json"
+    for content in ('{"GH": "NoSuchJoint"}', "[1, 2]", "{not json", json.dumps({**mapping, "XY": "Chest"}),
+                    json.dumps({k: v for k, v in mapping.items() if k != "RA"})):
+        bad.write_text(content)
+        target = tmp_path / "never.usda"
+        assert cli.main(["rig", str(body), "--joint-map", str(bad), "-o", str(target), "-q"]) == 2
+        assert not target.exists()
+
+
+def test_rig_refuses_unsure_guess(tmp_path, capsys):
+    from small_rigs import make_tube_rig
+
+    path = tmp_path / "tube.usda"
+    make_tube_rig(path, muscles=False, weights=True)
+    out = tmp_path / "out.usda"
+    assert cli.main(["rig", str(path), "-o", str(out), "-q"]) == 2
+    assert "--joint-map" in capsys.readouterr().err and not out.exists()
+
+
+def test_template_onto_the_sample_is_nearly_identity():
+    """Oracle: fitted to the sample's own skeleton and skin, the template gives back the sample's muscles."""
+    from usdarm import sample, sample_data
+
+    stage = sample.build_sample(Usd.Stage.CreateInMemory())
+    rig = Rig(stage)
+    roles = {role: path for path, role in sample_data.JOINTS}
+    target = rigging.build_target(rig, roles, "L")
+    fitted = rigging.transfer_muscles(target, rigging.TemplateMap(rigging.sample_frames(), target.frames))
+    rigging.fit_inside(target, fitted)
+    for fm, m in zip(fitted, sample_data.MUSCLES):
+        assert fm.origin_joint == m["origin_joint"] and fm.insertion_joint == m["insertion_joint"], fm.name
+        tol = 0.3 if fm.kind != "triangle" else 1.2  # cm; sheets are re-laid under the polygonized skin
+        assert np.linalg.norm(fm.origin_point - m["origin_point"]) < tol, fm.name
+        assert np.linalg.norm(fm.insertion_point - m["insertion_point"]) < tol, fm.name
+        if fm.kind == "point":
+            np.testing.assert_allclose(fm.axes, m["axes"], rtol=0.02)
+        else:
+            np.testing.assert_allclose(fm.radii, m["radii"], rtol=0.05)
+            assert np.abs(fm.points - m["points"]).max() < (0.3 if fm.kind == "segment" else 2.0), fm.name
+        assert fm.clearance > 0, fm.name
