@@ -54,8 +54,9 @@ def _check_output(output: Path, inputs: list[Path]) -> Path:
     return resolved
 
 
-class _Terminated(Exception):
-    pass
+class _Terminated(BaseException):
+    """SIGTERM arrived. A BaseException, as KeyboardInterrupt is, so that no ``except Exception``
+    on the way (ours or a library's) mistakes it for an error and carries on or reports it."""
 
 
 @contextlib.contextmanager
@@ -79,12 +80,25 @@ def _terminate_as_exception():
         signal.signal(signal.SIGTERM, previous)
 
 
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C or SIGTERM, possibly wrapped by compiled code.
+
+    A signal's exception raised while a numba kernel calls back into Python
+    comes out as ``SystemError: CPUDispatcher(...) returned a result with an
+    exception set``, caused (``__cause__``) by the KeyboardInterrupt.
+    """
+    while isinstance(exc, SystemError) and exc.__cause__ is not None:
+        exc = exc.__cause__
+    return isinstance(exc, (KeyboardInterrupt, _Terminated))
+
+
 def _terminate_as_interrupt(function):
     """Decorator: SIGTERM during ``function`` raises KeyboardInterrupt, as Ctrl-C does.
 
     A farm stops a job with SIGTERM at any time, mostly while frames are being
     computed (before atomic_output's own handler is installed): the command then
-    exits 130 like an interrupted one instead of dying by the signal.
+    exits 130 like an interrupted one instead of dying by the signal, and a
+    signal that a numba kernel wrapped in a SystemError is still an interrupt.
     """
 
     @functools.wraps(function)
@@ -92,8 +106,12 @@ def _terminate_as_interrupt(function):
         try:
             with _terminate_as_exception():
                 return function(*args, **kwargs)
-        except _Terminated:
-            raise KeyboardInterrupt from None
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:
+            if _interrupted(exc):
+                raise KeyboardInterrupt from None
+            raise
 
     return wrapper
 
@@ -198,6 +216,9 @@ def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
             weights.default = Vt.FloatArray.FromNumpy(np.ascontiguousarray(binding.joint_weights.reshape(-1), dtype=np.float32))
             if "SkelBindingAPI" not in api:
                 api.append("SkelBindingAPI")
+            # the weights index the skin's joint order, which a recomputed binding sets to the skeleton's
+            joints = _attribute(prim, "skel:joints", Sdf.ValueTypeNames.TokenArray, uniform=True)
+            joints.default = Vt.TokenArray(list(skin.joint_order))
         if skin.settings is not None and not binding.muscles_authored:
             values = (
                 (tokens.PV_MUSCLE_INDEX, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_index)),
@@ -219,9 +240,11 @@ def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> N
     from . import binding
 
     stage = open_stage(input_path)
+    inputs = layer_stack_paths(stage)
+    _check_output(output_path, inputs)  # fail before the work, not after
     rig = Rig(stage, file=str(input_path))
     binding.bind_rig(rig, rebind=rebind)
-    with atomic_output(output_path, inputs=layer_stack_paths(stage)) as tmp:
+    with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
         with Sdf.ChangeBlock():
             if rebind:

@@ -124,8 +124,16 @@ def smooth_step(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def muscle_binding_for(rig: Rig, skin: Skin) -> dict[str, np.ndarray]:
-    """Per-vertex muscle binding of a skin at rest (arrays in their authored dtypes)."""
+def muscle_binding_for(rig: Rig, skin: Skin, eligible: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per-vertex muscle binding of a skin at rest (arrays in their authored dtypes).
+
+    eligible: optional (M, n) weights in [0, 1] per arm:muscles target and vertex
+    (primvars:arm:muscleEligibility, e.g. only the rigged arm's side of a full body,
+    written by `usdarm rig`); the strongest *weighed* field picks the muscle, the
+    rest field is the muscle's own field, so the skin is exact at rest.
+    """
+    if eligible is None:
+        eligible = skin.eligibility
     n = len(skin.points)
     settings = skin.settings
     out = dict(
@@ -138,7 +146,8 @@ def muscle_binding_for(rig: Rig, skin: Skin) -> dict[str, np.ndarray]:
     if not skin.muscle_ids:
         return out
     x = skin.bind_points
-    fields = np.stack([rig.muscles[m].rest.shape.field(x) for m in skin.muscle_ids])  # (M, n)
+    raw = np.stack([rig.muscles[m].rest.shape.field(x) for m in skin.muscle_ids])  # (M, n)
+    fields = raw if eligible is None else raw * eligible
     order = np.argsort(-fields, axis=0, kind="stable")
     best = order[0]
     f_best = np.take_along_axis(fields, order[:1], axis=0)[0]
@@ -158,7 +167,8 @@ def muscle_binding_for(rig: Rig, skin: Skin) -> dict[str, np.ndarray]:
         out["muscle_index"][rows] = slot
         out["muscle_element"][rows] = element
         out["muscle_coords"][rows] = coords
-    out["rest_field"][bound] = f_best[bound]
+    raw_best = np.take_along_axis(raw, best[None], axis=0)[0]
+    out["rest_field"][bound] = raw_best[bound]
     out["local_weight"][bound] = weight[bound]
     return out
 

@@ -80,6 +80,7 @@ class Skin:
     has_normals: bool = False
     normals_interpolation: str = ""
     skel_to_local: np.ndarray = field(default_factory=lambda: np.eye(4))  # skeleton space -> mesh space
+    eligibility: np.ndarray | None = None  # (M, n) primvars:arm:muscleEligibility, None: every vertex
 
 
 @dataclass
@@ -360,7 +361,19 @@ class Rig:
             skel_to_local=skel_l2w @ np.linalg.inv(mesh_l2w),
         )
         skin.binding = self._read_binding(prim, skin)
+        skin.eligibility = self._read_eligibility(prim, skin)
         return skin
+
+    def _read_eligibility(self, prim: Usd.Prim, skin: Skin) -> np.ndarray | None:
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.PV_MUSCLE_ELIGIBILITY)
+        if skin.settings is None or not pv or not pv.HasAuthoredValue():
+            return None
+        values = np.array(pv.Get(), dtype=np.float64)
+        count = len(skin.muscle_ids)
+        if values.size != count * len(skin.points) or not np.all(np.isfinite(values)):
+            raise self._error(prim, f"primvars:{tokens.PV_MUSCLE_ELIGIBILITY}",
+                              f"needs {count} finite values per point ({count * len(skin.points)}), has {values.size}")
+        return values.reshape(len(skin.points), count).T.copy()
 
     def _read_binding(self, prim: Usd.Prim, skin: Skin) -> SkinBinding | None:
         """Bindings authored on the stage; missing parts are computed later by usdarm.binding."""

@@ -60,7 +60,7 @@ ARM_ROLES = ("GH", "UH", "UR", "RA")
 #: of the shoulder girdle (their skin: the whole body but the other limbs and the head).
 ARM_MUSCLES = ("bicepsBrachii", "tricepsBrachii", "brachialis", "brachioradialis")
 MUSCLE_SCOPE = "Muscles"
-ELIGIBILITY = "arm:muscleEligibility"
+ELIGIBILITY = tokens.PV_MUSCLE_ELIGIBILITY
 
 # Sample (template) geometry, cm.
 _S_GH = sample_data.bind_positions()[4]
@@ -878,47 +878,10 @@ def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray
 
 
 def muscle_binding(rig, skin, eligible: np.ndarray) -> dict[str, np.ndarray]:
-    """As usdarm.binding.muscle_binding_for, with each muscle's field weighed by ``eligible`` (M, n).
+    """usdarm.binding.muscle_binding_for with each muscle's field weighed by ``eligible`` (M, n)."""
+    from .binding import muscle_binding_for
 
-    The strongest weighed field picks the muscle; the local weight is the smooth step of the
-    weighed best-minus-second over [alpha - band, alpha]; the rest field is the muscle's own
-    field (so the skin is exactly the input at rest).
-    """
-    from .binding import smooth_step
-    from .kernels.parameterize import parameterize
-
-    n = len(skin.points)
-    settings = skin.settings
-    out = dict(
-        muscle_index=np.full(n, -1, dtype=np.int32),
-        muscle_element=np.zeros(n, dtype=np.int32),
-        muscle_coords=np.zeros((n, 3), dtype=np.float32),
-        rest_field=np.zeros(n, dtype=np.float32),
-        local_weight=np.zeros(n, dtype=np.float32),
-    )
-    x = skin.bind_points
-    raw = np.stack([rig.muscles[m].rest.shape.field(x) for m in skin.muscle_ids])
-    fields = raw * eligible
-    order = np.argsort(-fields, axis=0, kind="stable")
-    best = order[0]
-    f_best = np.take_along_axis(fields, order[:1], axis=0)[0]
-    f_second = np.take_along_axis(fields, order[1:2], axis=0)[0] if len(skin.muscle_ids) > 1 else np.zeros(n)
-    low = settings.alpha - settings.blend_band
-    score = f_best - f_second
-    weight = smooth_step((score - low) / settings.blend_band) if settings.blend_band > 0 else (score > settings.alpha) * 1.0
-    bound = (f_best > max(low, 0.0)) & (weight > 0.0)
-    for slot, m in enumerate(skin.muscle_ids):
-        rows = np.flatnonzero(bound & (best == slot))
-        if rows.size == 0:
-            continue
-        element, coords = parameterize(rig.muscles[m].rest.shape, x[rows])
-        out["muscle_index"][rows] = slot
-        out["muscle_element"][rows] = element
-        out["muscle_coords"][rows] = coords
-    raw_best = np.take_along_axis(raw, best[None], axis=0)[0]
-    out["rest_field"][bound] = raw_best[bound]
-    out["local_weight"][bound] = weight[bound]
-    return out
+    return muscle_binding_for(rig, skin, eligible)
 
 
 # --------------------------------------------------------------------------- the command

@@ -71,6 +71,8 @@ PV_MUSCLE_ELEMENT = "arm:muscleElement"
 PV_MUSCLE_COORDS = "arm:muscleCoords"
 PV_REST_FIELD = "arm:restField"
 PV_LOCAL_WEIGHT = "arm:localWeight"
+# (M per vertex) which arm:muscles targets a vertex may bind to; written by `usdarm rig`
+PV_MUSCLE_ELIGIBILITY = "arm:muscleEligibility"
 SKIN_PRIMVARS = (PV_MUSCLE_INDEX, PV_MUSCLE_ELEMENT, PV_MUSCLE_COORDS, PV_REST_FIELD, PV_LOCAL_WEIGHT)
 
 # ArmMusclePreviewAPI
