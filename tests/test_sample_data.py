@@ -374,15 +374,16 @@ EXPECTED_ATTACHMENTS = {
     "pectoralisMajor": ("triangle", "thorax", "GH"),
     "trapezius": ("triangle", "thorax", "AC"),
 }
-# paper-formula volumes (cm^3): adult, Holzbaur et al. 2007 where given
+# true volumes inside the iso-surface (cm^3): adult, Holzbaur et al. 2007 where given (deltoid
+# about 15% of the seven); the paper's formula undercounts summed sheet fields by 1.5-2x
 EXPECTED_VOLUMES = {
     "bicepsBrachii": (130, 150),
     "tricepsBrachii": (350, 390),
     "brachialis": (80, 120),
     "brachioradialis": (50, 75),
     "deltoid": (200, 250),
-    "pectoralisMajor": (260, 340),
-    "trapezius": (150, 220),
+    "pectoralisMajor": (240, 320),
+    "trapezius": (220, 320),
 }
 
 
@@ -436,17 +437,26 @@ def test_sheet_normals_face_the_skin(skin_trimesh):
 
 
 def test_muscle_volumes_are_adult():
+    from usdarm.kernels import muscles as km
+    from usdarm.kernels import volume as kv
+
+    true = {}
     for m in sd.MUSCLES:
-        lo, hi = EXPECTED_VOLUMES[m["name"]]
         if m["kind"] == "point":
             v = 4.0 / 3.0 * np.pi * np.prod(m["axes"])
+            shape = km.EllipsoidShape(center=m["origin_point"], frame=np.eye(3), axes=m["axes"])
         elif m["kind"] == "segment":
             v = np.pi * np.sum(m["radii"] ** 2 * np.linalg.norm(np.diff(m["points"], axis=0), axis=1))
+            shape = km.ChainShape(points=m["points"], radii=m["radii"])
         else:
             c = m["points"][m["triangles"]]
             v = np.sum(np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1) * m["radii"])
-        assert v == pytest.approx(m["approx_volume"])
-        assert lo <= v <= hi, (m["name"], v)
+            shape = km.TriangleMeshShape(points=m["points"], triangles=m["triangles"], radii=m["radii"])
+        assert v == pytest.approx(m["approx_volume"])  # the paper's formula, as documented
+        true[m["name"]] = kv.true_volume(shape, 64)
+        lo, hi = EXPECTED_VOLUMES[m["name"]]
+        assert lo <= true[m["name"]] <= hi, (m["name"], true[m["name"]])
+    assert 0.13 <= true["deltoid"] / sum(true.values()) <= 0.17
 
 
 def _nominal_surface_samples(m):
