@@ -382,7 +382,7 @@ EXPECTED_VOLUMES = {
     "brachialis": (80, 120),
     "brachioradialis": (50, 75),
     "deltoid": (200, 250),
-    "pectoralisMajor": (240, 320),
+    "pectoralisMajor": (400, 560),
     "trapezius": (220, 320),
 }
 

@@ -83,6 +83,8 @@ TORSO_HEIGHTS = (0.1, 0.25, 0.4)
 #: Muscles stay this far inside the skin (fraction of the humerus length: 0.9 mm on a 30 cm one; the
 #: sample has 1-3 mm of fat over its arm muscles).
 CLEARANCE = 0.003
+#: Finest grid fit_inside polygonizes a muscle on (cells along its longest side).
+FIT_MAX_RESOLUTION = 96
 
 
 # --------------------------------------------------------------------------- roles
@@ -754,17 +756,24 @@ def _relay_sheet(target: Target, source_points, mapped, radii, template_map: Tem
 
 
 def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float | None = None,
-               resolution: int = 24, max_rounds: int = 16) -> None:
+               resolution: int | None = None, max_rounds: int = 16) -> None:
     """Shrink (ellipsoids, chains) or deepen (sheets) each muscle until its iso-surface is inside
-    the target skin by ``clearance`` (default CLEARANCE x humerus length)."""
+    the target skin by ``clearance`` (default CLEARANCE x humerus length).
+
+    resolution: polygonization grid; by default one that resolves the muscle's thinnest part
+    (as the previews do, at most FIT_MAX_RESOLUTION): a coarse grid over a thin sheet overshoots
+    its surface and made the fit shrink sheets that were inside.
+    """
+    from .binding import preview_resolution_for
     from .kernels import volume as kvolume
 
     if clearance is None:
         clearance = CLEARANCE * target.frames.humerus
     for fm in muscles:
         moved = 0.0
+        grid = resolution or min(preview_resolution_for(fm.shape()), FIT_MAX_RESOLUTION)
         for round_ in range(max_rounds + 1):
-            verts, _ = kvolume.polygonize(fm.shape(), resolution, snap=False)
+            verts, _ = kvolume.polygonize(fm.shape(), grid, snap=False)
             sd, closest, normal = target.surface.signed_distance(verts)
             fm.clearance = float(-sd.max())
             over = sd + clearance

@@ -1085,7 +1085,7 @@ def _sheet_muscle(name, origin_role, origin_point, insertion_role, insertion_poi
 
 
 _DELTOID_RADIUS = 0.52
-_PECTORALIS_RADIUS = 0.48
+_PECTORALIS_RADIUS = 0.75
 _TRAPEZIUS_RADIUS = 0.6
 
 
