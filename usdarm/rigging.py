@@ -225,8 +225,8 @@ def guess_roles(joints: list[str], side: str | None = None) -> RoleGuess:
     return RoleGuess(roles, side, problems, notes)
 
 
-def read_joint_map(path: Path, joints: list[str]) -> dict[str, str]:
-    """Read MAP.json (role -> joint path) and check it names roles and joints of the skeleton."""
+def read_json_object(path: Path, *, holds: str) -> dict:
+    """A JSON file's top-level object; one-line UsdArmError naming the file otherwise."""
     try:
         data = json.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -234,7 +234,13 @@ def read_joint_map(path: Path, joints: list[str]) -> dict[str, str]:
     except (OSError, ValueError) as exc:
         raise UsdArmError("", "", f"is not valid JSON ({' '.join(str(exc).split())[:120]})", file=str(path)) from None
     if not isinstance(data, dict):
-        raise UsdArmError("", "", "must hold a JSON object from roles to joint paths", file=str(path))
+        raise UsdArmError("", "", f"must hold a JSON object {holds}", file=str(path))
+    return data
+
+
+def read_joint_map(path: Path, joints: list[str]) -> dict[str, str]:
+    """Read MAP.json (role -> joint path) and check it names roles and joints of the skeleton."""
+    data = read_json_object(path, holds="from roles to joint paths")
     roles = {}
     for role, joint in data.items():
         if role not in ROLES:

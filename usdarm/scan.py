@@ -461,14 +461,9 @@ def _guess_units(verts: np.ndarray) -> float:
 
 
 def read_landmarks(path: Path) -> dict:
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise UsdArmError("", "", "does not exist", file=str(path)) from None
-    except (OSError, ValueError) as exc:
-        raise UsdArmError("", "", f"is not valid JSON ({' '.join(str(exc).split())[:120]})", file=str(path)) from None
-    if not isinstance(data, dict):
-        raise UsdArmError("", "", "must hold a JSON object with shoulder, elbow and wrist", file=str(path))
+    from .rigging import read_json_object
+
+    data = read_json_object(path, holds="with shoulder, elbow and wrist")
     for key in ("shoulder", "elbow", "wrist"):
         value = data.get(key)
         ok = isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) for v in value)
