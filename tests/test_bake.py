@@ -134,3 +134,60 @@ def test_failed_bake_leaves_no_output_and_keeps_a_previous_one(tube, tmp_path, m
         bake.bake_file(tube, out, progress=False)
     assert out.read_text() == "previous"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["baked.usda"], "no temporary files left behind"
+
+
+@pytest.fixture(scope="module")
+def sample_file(tmp_path_factory):
+    from usdarm import sample
+
+    path = tmp_path_factory.mktemp("sample") / "arm.usda"
+    sample.write_sample(path)
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_sample_bakes_are_byte_identical(sample_file, tmp_path, suffix):
+    """Three frames at full elbow flexion, where the volume hold iterates most."""
+    first, second = tmp_path / f"a{suffix}", tmp_path / f"b{suffix}"
+    bake.bake_file(sample_file, first, start=22, end=24, progress=False)
+    bake.bake_file(sample_file, second, start=22, end=24, progress=False)
+    assert first.read_bytes() == second.read_bytes()
+
+
+def test_chunked_bakes_are_byte_identical(tube, tmp_path):
+    """Two chunked bakes, stitched, in sibling folders: every file they write has the same bytes."""
+    from dask.distributed import LocalCluster
+
+    from usdarm import farm
+
+    with farm._quiet_dask():
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    try:
+        for name in ("a", "b"):
+            (tmp_path / name).mkdir()
+            farm.bake_chunked(tube, tmp_path / name / "shot.usda", chunk_frames=2, scheduler=cluster.scheduler_address,
+                              workers=0, progress=False)
+    finally:
+        with farm._quiet_dask():
+            cluster.close()
+    files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    assert [str(p) for p in files] == ["shot.chunks/shot.0000.usdc", "shot.chunks/shot.0001.usdc",
+                                       "shot.manifest.usda", "shot.topology.usda", "shot.usda"]
+    assert sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file()) == files
+    for path in files:
+        assert (tmp_path / "a" / path).read_bytes() == (tmp_path / "b" / path).read_bytes(), path
+
+
+def test_bakes_in_two_processes_with_different_hash_seeds_are_byte_identical(tube, tmp_path):
+    """No output depends on the order of a set or dict of strings (PYTHONHASHSEED differs per process)."""
+    import os
+
+    outputs = []
+    for seed in ("1", "2"):
+        out = tmp_path / f"seed{seed}.usda"
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        subprocess.run([sys.executable, "-m", "usdarm", "bake", str(tube), "-o", str(out), "-q"], env=env,
+                       check=True, capture_output=True, timeout=300)
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]

@@ -16,6 +16,7 @@ vertex subsets) and a rig that is already bound (usdarm.binding.bind_rig).
 
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,14 +150,70 @@ class Evaluator:
                 raise ValueError("the rig is not bound: call usdarm.binding.bind_rig(rig) first")
         self.skins = [_SkinEvaluator(rig, skin, muscles=muscles) for skin in rig.skins]
         self.skel_to_root = rig.skel_to_root
+        # muscle states in their origin joint's frame, by quantized relative transform (see
+        # muscle_state); a few per muscle, least recently used dropped
+        self._relative_states: dict[int, collections.OrderedDict] = {id(m): collections.OrderedDict() for m in rig.muscles}
+        self._sizes = {id(m): max(1.0, float(np.abs(m.rest.preview.rest_points).max(initial=0.0))) for m in rig.muscles}
+
+    #: Muscle states kept per muscle (the same relative pose recurs while a joint holds still).
+    RELATIVE_STATES_KEPT = 8
+    #: Relative transforms are rounded to this (translations: times the muscle's size) before a
+    #: state is computed from them: 2^-40, about 1e-12.
+    RELATIVE_QUANTUM = 2.0**-40
 
     def muscle_state(self, muscle: Muscle, skinning: np.ndarray):
-        """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle."""
+        """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle.
+
+        With rigidBlend attachments and a rigid origin transform M_o, a muscle's deformation is
+        a function of its insertion's transform relative to its origin, D = M_i M_o^-1, alone,
+        carried by M_o: every control point is ((1 - t) p + t p D) M_o, and the paper's rule,
+        the volume hold and the preview depend on lengths, areas and field values that M_o
+        keeps. So the state is computed in the origin's frame (origin transform identity,
+        insertion D rounded to RELATIVE_QUANTUM) and moved by M_o; it is a function of the
+        rounded D only, whatever frame asks first, and is reused while D recurs (the shoulder's
+        muscles while only the elbow moves, the elbow's while it holds its angle). Other
+        muscles are evaluated in place.
+        """
+        rest = muscle.rest
+        spec = muscle.spec
+        m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
+        rotation = m_origin[:3, :3]
+        rigid_origin = (
+            spec.interpolation == "rigidBlend"
+            and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and m_origin[3, 3] == 1.0
+            and np.abs(rotation @ rotation.T - np.eye(3)).max() <= 1e-12
+            and np.linalg.det(rotation) > 0.0
+        )
+        if not rigid_origin:
+            return self._muscle_state_at(muscle, m_origin, m_insertion)
+        inverse = np.eye(4)
+        inverse[:3, :3] = rotation.T
+        inverse[3, :3] = -m_origin[3, :3] @ rotation.T
+        relative = m_insertion @ inverse
+        size = self._sizes[id(muscle)]
+        quantum = np.array([[1.0] * 4] * 3 + [[size, size, size, 1.0]]) * self.RELATIVE_QUANTUM
+        key = np.round(relative / quantum).astype(np.int64)
+        states = self._relative_states[id(muscle)]
+        state = states.get(key.tobytes())
+        if state is None:
+            state = self._muscle_state_at(muscle, np.eye(4), key * quantum)
+            states[key.tobytes()] = state
+            while len(states) > self.RELATIVE_STATES_KEPT:
+                states.popitem(last=False)
+        else:
+            states.move_to_end(key.tobytes())
+        shape, points, volume, paper_volume, scale = state
+        return (
+            kvolume.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
+            volume, paper_volume, scale,
+        )
+
+    def _muscle_state_at(self, muscle: Muscle, m_origin: np.ndarray, m_insertion: np.ndarray):
+        """muscle_state for given origin and insertion skinning transforms."""
         rest = muscle.rest
         spec = muscle.spec
         paper = kmuscles.deform_muscle(
-            rest.shape, spec.origin_point, spec.insertion_point,
-            skinning[muscle.origin_joint], skinning[muscle.insertion_joint],
+            rest.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
             mode=spec.interpolation, fractions=rest.fractions,
         )
         mode = self.volume_mode or spec.volume_mode
@@ -170,7 +227,7 @@ class Evaluator:
         rig = self.rig
         skinning = rig.skinning_transforms(time)
         shapes, muscle_points, volumes, paper_volumes, scales = [], [], [], [], []
-        for muscle in rig.muscles:
+        for muscle in rig.muscles if self.use_muscles else ():  # muscles=False: global only
             shape_now, points, volume, paper_volume, scale = self.muscle_state(muscle, skinning)
             shapes.append((muscle.rest.shape, shape_now))
             muscle_points.append(_transform(points, self.skel_to_root))

@@ -44,8 +44,10 @@ Identity: reconstruct(rest, rest, *parameterize(rest, x)) == x up to rounding (1
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from .fields import field_function
 from .muscles import (
     ChainShape,
     EllipsoidShape,
@@ -53,7 +55,17 @@ from .muscles import (
     TriangleMeshShape,
     segment_directions,
 )
-from .primitives import flat_triangles, nearest_segment, nearest_triangle, triangle_nearest_paired
+from .primitives import (
+    _Triangles,
+    _triangle_closest,
+    flat_triangles,
+    nearest_segment,
+    nearest_triangle,
+    pack_ellipsoid,
+    pack_segments,
+    pack_triangles,
+    specialized,
+)
 from .rotations import nearest_rotation, normalized, rotate_minimal
 from .tolerances import (
     DEGENERATE_REL,
@@ -251,22 +263,48 @@ def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords
     a_n, e0_n, e1_n, n_n, flat_n = _triangle_frames(now)
     # a triangle squeezed flat has no normal of its own: it keeps the rest one
     n_n = np.where(flat_n[:, None], n_n, n_r)
-    beta, gamma, h = coords.T
-    x_rest = a_r[k] + beta[:, None] * e0_r[k] + gamma[:, None] * e1_r[k] + h[:, None] * n_r[k]
     # the nearest point (the projection clamped into the triangle) follows the triangle's
     # affine map; the offset from it turns with the triangle's rotation (polar part of that
     # map) and scales with its radius, so points beyond an edge do not stretch with the triangle
-    bary, nearest_rest = triangle_nearest_paired(
-        x_rest, a_r[k], a_r[k] + e0_r[k], a_r[k] + e1_r[k]
-    )
-    nearest_now = a_n[k] + bary[:, 1:2] * e0_n[k] + bary[:, 2:3] * e1_n[k]
     # F (k, 3, 3) with rest_rows @ F = now_rows (rows e0, e1, n); identity for the degenerate
     # rest triangles, which parameterize never chooses
     rest_rows = np.where(flat_r[:, None, None], np.stack([e0_r, e1_r, n_r], axis=1), np.eye(3))
     now_rows = np.where(flat_r[:, None, None], np.stack([e0_n, e1_n, n_n], axis=1), np.eye(3))
-    rotation = nearest_rotation(np.linalg.solve(rest_rows, now_rows))
-    offset = np.einsum("ni,nij->nj", x_rest - nearest_rest, rotation[k])
-    return nearest_now + (now.radii / rest.radii)[k][:, None] * offset
+    rotation = np.ascontiguousarray(nearest_rotation(np.linalg.solve(rest_rows, now_rows)))
+    # the rest triangles as triangle_nearest_paired sees them (edges from the corners)
+    near = _Triangles(a_r, a_r + e0_r, a_r + e1_r)
+    out = np.empty((len(k), 3))
+    _mesh_reconstruct_kernel(
+        k, np.ascontiguousarray(coords), np.ascontiguousarray(a_r), np.ascontiguousarray(e0_r),
+        np.ascontiguousarray(e1_r), np.ascontiguousarray(n_r), near.a, near.e0, near.e1, near.flat,
+        np.ascontiguousarray(a_n), np.ascontiguousarray(e0_n), np.ascontiguousarray(e1_n), rotation,
+        np.ascontiguousarray(now.radii / rest.radii), out,
+    )
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _mesh_reconstruct_kernel(
+    k, coords, a_r, e0_r, e1_r, n_r, near_a, near_e0, near_e1, near_flat, a_n, e0_n, e1_n, rotation,
+    grow, out,
+):
+    """_mesh_reconstruct per point: x_rest from (beta, gamma, h), its nearest point on the rest
+    triangle (barycentric v, w), that point on the current triangle plus the offset turned and
+    scaled."""
+    for i in range(k.shape[0]):
+        t = k[i]
+        beta, gamma, h = coords[i, 0], coords[i, 1], coords[i, 2]
+        x = a_r[t, 0] + beta * e0_r[t, 0] + gamma * e1_r[t, 0] + h * n_r[t, 0]
+        y = a_r[t, 1] + beta * e0_r[t, 1] + gamma * e1_r[t, 1] + h * n_r[t, 1]
+        z = a_r[t, 2] + beta * e0_r[t, 2] + gamma * e1_r[t, 2] + h * n_r[t, 2]
+        v, w, _ = _triangle_closest(x, y, z, near_a, near_e0, near_e1, near_flat, t)
+        dx = x - (near_a[t, 0] + v * near_e0[t, 0] + w * near_e1[t, 0])
+        dy = y - (near_a[t, 1] + v * near_e0[t, 1] + w * near_e1[t, 1])
+        dz = z - (near_a[t, 2] + v * near_e0[t, 2] + w * near_e1[t, 2])
+        g = grow[t]
+        for j in range(3):
+            offset = dx * rotation[t, 0, j] + dy * rotation[t, 1, j] + dz * rotation[t, 2, j]
+            out[i, j] = a_n[t, j] + v * e0_n[t, j] + w * e1_n[t, j] + g * offset
 
 
 # --------------------------------------------------------------------------------------------
@@ -288,7 +326,9 @@ def project_to_level(
     PROJECT_HALVINGS times) until |target - f| decreases; a point whose step never decreases it
     stays where it is for that iteration. Points whose gradient is ~zero (outside the support,
     or at a critical point) or already within PROJECT_RESIDUAL of the target stay put. Never
-    produces NaN for finite input.
+    produces NaN for finite input. Each point's iterations are independent of the others', so
+    the loop is compiled one point at a time (numba, specialized per primitive kind: about 3x
+    faster than the array version it replaced on the sample's sheets, same results to rounding).
 
     Parameters
     ----------
@@ -302,30 +342,66 @@ def project_to_level(
     (n, 3) projected points (a new array).
     """
     x = np.array(x, dtype=np.float64).reshape(-1, 3)
-    target = np.broadcast_to(np.asarray(target, dtype=np.float64), (len(x),))
+    target = np.ascontiguousarray(
+        np.broadcast_to(np.asarray(target, dtype=np.float64), (len(x),))
+    )
     scale = float(np.min(shape_now.support))
     if max_step is None:
         max_step = PROJECT_MAX_STEP * scale
-    f, g = shape_now.field_and_gradient(x)
-    for _ in range(iterations):
-        residual = target - f
-        g2 = np.einsum("ij,ij->i", g, g)
-        moving = np.flatnonzero(
-            (np.abs(residual) > PROJECT_RESIDUAL) & (np.sqrt(g2) * scale > GRADIENT_EPS)
-        )
-        if len(moving) == 0:
-            break
-        step = (residual[moving] / g2[moving])[:, None] * g[moving]
-        length = np.linalg.norm(step, axis=1)
-        step *= np.minimum(1.0, max_step / np.maximum(length, np.finfo(float).tiny))[:, None]
-        pending = moving
-        for _ in range(PROJECT_HALVINGS + 1):
-            trial = x[pending] + step
-            f_trial, g_trial = shape_now.field_and_gradient(trial)
-            better = np.abs(target[pending] - f_trial) < np.abs(residual[pending])
-            done = pending[better]
-            x[done], f[done], g[done] = trial[better], f_trial[better], g_trial[better]
-            pending, step = pending[~better], 0.5 * step[~better]
-            if len(pending) == 0:
-                break
+    if len(x) == 0:
+        return x
+    kind, geometry, support, centers, reach2 = packed_field(shape_now)
+    specialized(_project_impl, kind)(
+        x, target, int(iterations), float(max_step), scale, PROJECT_RESIDUAL, GRADIENT_EPS,
+        PROJECT_HALVINGS, geometry, support, centers, reach2,
+        field_function(shape_now.field_function).code,
+    )
     return x
+
+
+def packed_field(shape: MuscleShape):
+    """The shape's primitives packed for the compiled field_at (primitives.pack_*)."""
+    if isinstance(shape, ChainShape):
+        return pack_segments(shape.points[:-1], shape.points[1:], shape.support)
+    if isinstance(shape, TriangleMeshShape):
+        a, b, c = shape.corners
+        return pack_triangles(a, b, c, shape.support)
+    if isinstance(shape, EllipsoidShape):
+        return pack_ellipsoid(shape.center, shape.frame, shape.axes, shape.level)
+    raise TypeError(f"not a muscle shape: {type(shape).__name__}")
+
+
+def _project_impl(
+    x, target, iterations, max_step, scale, residual_tol, gradient_eps, halvings,
+    geometry, support, centers, reach2, code,
+):
+    """project_to_level, one point at a time (each point's iterations are independent)."""
+    tiny = np.finfo(np.float64).tiny
+    for i in range(x.shape[0]):
+        px, py, pz = x[i, 0], x[i, 1], x[i, 2]
+        goal = target[i]
+        f, gx, gy, gz = field_at(px, py, pz, geometry, support, centers, reach2, code, True)  # noqa: F821
+        for _ in range(iterations):
+            residual = goal - f
+            g2 = gx * gx + gy * gy + gz * gz
+            if not (abs(residual) > residual_tol and np.sqrt(g2) * scale > gradient_eps):
+                break
+            c = residual / g2
+            sx, sy, sz = c * gx, c * gy, c * gz
+            length = np.sqrt(sx * sx + sy * sy + sz * sz)
+            shrink = min(1.0, max_step / max(length, tiny))
+            sx, sy, sz = sx * shrink, sy * shrink, sz * shrink
+            moved = False
+            for _ in range(halvings + 1):
+                tx, ty, tz = px + sx, py + sy, pz + sz
+                ft, tgx, tgy, tgz = field_at(  # noqa: F821  (bound by specialized)
+                    tx, ty, tz, geometry, support, centers, reach2, code, True
+                )
+                if abs(goal - ft) < abs(residual):
+                    px, py, pz, f, gx, gy, gz = tx, ty, tz, ft, tgx, tgy, tgz
+                    moved = True
+                    break
+                sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
+            if not moved:
+                break  # the same step would fail again: the point stays
+        x[i, 0], x[i, 1], x[i, 2] = px, py, pz

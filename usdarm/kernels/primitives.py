@@ -18,6 +18,8 @@ resolution 40: 11 ms against 109 ms.
 
 from __future__ import annotations
 
+import types
+
 import numba
 import numpy as np
 
@@ -125,26 +127,34 @@ def _bounding_spheres(corners: np.ndarray, support: np.ndarray):
 
 
 @numba.njit(cache=True, nogil=True)
+def _segments_field_at(xi, yi, zi, p0, d, support, centers, reach2, code, want_gradient):
+    """(f, df/dx, df/dy, df/dz) of the summed segment field at one point (culled by spheres)."""
+    fi = gx = gy = gz = 0.0
+    for j in range(p0.shape[0]):
+        if (
+            (xi - centers[j, 0]) ** 2 + (yi - centers[j, 1]) ** 2 + (zi - centers[j, 2]) ** 2
+            >= reach2[j]
+        ):
+            continue
+        t, d2 = _segment_closest(xi, yi, zi, p0, d, j)
+        inv_r2 = 1.0 / (support[j] * support[j])
+        g, dg = field_of_squared(code, d2 * inv_r2)
+        fi += g
+        if want_gradient and dg != 0.0:
+            # grad C(|x - p|^2 / R^2) = G' * 2 (x - p) / R^2, p the nearest point
+            c = 2.0 * dg * inv_r2
+            gx += c * (xi - p0[j, 0] - t * d[j, 0])
+            gy += c * (yi - p0[j, 1] - t * d[j, 1])
+            gz += c * (zi - p0[j, 2] - t * d[j, 2])
+    return fi, gx, gy, gz
+
+
+@numba.njit(cache=True, nogil=True)
 def _segments_field_kernel(x, p0, d, support, centers, reach2, code, f, grad, want_gradient):
     for i in range(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        fi = gx = gy = gz = 0.0
-        for j in range(p0.shape[0]):
-            if (
-                (xi - centers[j, 0]) ** 2 + (yi - centers[j, 1]) ** 2 + (zi - centers[j, 2]) ** 2
-                >= reach2[j]
-            ):
-                continue
-            t, d2 = _segment_closest(xi, yi, zi, p0, d, j)
-            inv_r2 = 1.0 / (support[j] * support[j])
-            g, dg = field_of_squared(code, d2 * inv_r2)
-            fi += g
-            if want_gradient and dg != 0.0:
-                # grad C(|x - p|^2 / R^2) = G' * 2 (x - p) / R^2, p the nearest point
-                c = 2.0 * dg * inv_r2
-                gx += c * (xi - p0[j, 0] - t * d[j, 0])
-                gy += c * (yi - p0[j, 1] - t * d[j, 1])
-                gz += c * (zi - p0[j, 2] - t * d[j, 2])
+        fi, gx, gy, gz = _segments_field_at(
+            x[i, 0], x[i, 1], x[i, 2], p0, d, support, centers, reach2, code, want_gradient
+        )
         f[i] = fi
         if want_gradient:
             grad[i, 0], grad[i, 1], grad[i, 2] = gx, gy, gz
@@ -311,27 +321,36 @@ def _triangle_best(x, a, e0, e1, flat, index, v_out, w_out, d2_out):
 
 
 @numba.njit(cache=True, nogil=True)
+def _triangles_field_at(xi, yi, zi, a, e0, e1, flat, support, centers, reach2, code, want_gradient):
+    """(f, df/dx, df/dy, df/dz) of the summed triangle field at one point (culled by spheres)."""
+    fi = gx = gy = gz = 0.0
+    for k in range(a.shape[0]):
+        if (
+            (xi - centers[k, 0]) ** 2 + (yi - centers[k, 1]) ** 2 + (zi - centers[k, 2]) ** 2
+            >= reach2[k]
+        ):
+            continue
+        v, w, d2 = _triangle_closest(xi, yi, zi, a, e0, e1, flat, k)
+        inv_r2 = 1.0 / (support[k] * support[k])
+        g, dg = field_of_squared(code, d2 * inv_r2)
+        fi += g
+        if want_gradient and dg != 0.0:
+            c = 2.0 * dg * inv_r2
+            gx += c * (xi - a[k, 0] - v * e0[k, 0] - w * e1[k, 0])
+            gy += c * (yi - a[k, 1] - v * e0[k, 1] - w * e1[k, 1])
+            gz += c * (zi - a[k, 2] - v * e0[k, 2] - w * e1[k, 2])
+    return fi, gx, gy, gz
+
+
+@numba.njit(cache=True, nogil=True)
 def _triangles_field_kernel(
     x, a, e0, e1, flat, support, centers, reach2, code, f, grad, want_gradient
 ):
     for i in range(x.shape[0]):
-        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        fi = gx = gy = gz = 0.0
-        for k in range(a.shape[0]):
-            if (
-                (xi - centers[k, 0]) ** 2 + (yi - centers[k, 1]) ** 2 + (zi - centers[k, 2]) ** 2
-                >= reach2[k]
-            ):
-                continue
-            v, w, d2 = _triangle_closest(xi, yi, zi, a, e0, e1, flat, k)
-            inv_r2 = 1.0 / (support[k] * support[k])
-            g, dg = field_of_squared(code, d2 * inv_r2)
-            fi += g
-            if want_gradient and dg != 0.0:
-                c = 2.0 * dg * inv_r2
-                gx += c * (xi - a[k, 0] - v * e0[k, 0] - w * e1[k, 0])
-                gy += c * (yi - a[k, 1] - v * e0[k, 1] - w * e1[k, 1])
-                gz += c * (zi - a[k, 2] - v * e0[k, 2] - w * e1[k, 2])
+        fi, gx, gy, gz = _triangles_field_at(
+            x[i, 0], x[i, 1], x[i, 2], a, e0, e1, flat, support, centers, reach2, code,
+            want_gradient,
+        )
         f[i] = fi
         if want_gradient:
             grad[i, 0], grad[i, 1], grad[i, 2] = gx, gy, gz
@@ -414,3 +433,255 @@ def triangles_field(
         gradient,
     )
     return (f, grad) if gradient else f
+
+
+# --------------------------------------------------------------------------------------------
+# packed primitive sets: one compiled entry for the field of any kind (projection, lattices)
+#
+# A packed set is (kind, geometry (m, K) float64, support (m,), centres (m, 3), reach^2 (m,)):
+# per primitive the constants its distance needs, computed once per shape instead of once per
+# (point, primitive) pair. Triangles carry their unit normal and the dual basis of their edges,
+# so a point whose projection falls inside costs two dot products, and a point farther from the
+# plane than the support is rejected before any edge is looked at (the distance to a triangle is
+# at least the distance to its plane).
+
+#: Kinds of a packed primitive set (``pack_*``), as the compiled ``field_at`` switches on them.
+PACKED_ELLIPSOID, PACKED_SEGMENTS, PACKED_TRIANGLES = 0, 1, 2
+
+# geometry columns: segments p0 (0:3), d (3:6), 1 / |d|^2 (6; 0 for a zero-length segment)
+_SEGMENT_COLUMNS = 7
+# triangles a (0:3), e0 = b - a (3:6), e1 = c - a (6:9), unit normal (9:12), dual q0 (12:15)
+# and q1 (15:18) with v = (x - a).q0, w = (x - a).q1, 1 / |edge|^2 of a->b, a->c, b->c
+# (18:21), real (21: 1 for a non-degenerate triangle, 0 for one handled by its edges)
+_TRIANGLE_COLUMNS = 22
+# ellipsoid: centre (0:3), frame rows (3:12), semi-axes (12:15), s_T^2 (15)
+_ELLIPSOID_COLUMNS = 16
+
+
+@numba.njit(cache=True, nogil=True)
+def _packed_segment(xi, yi, zi, g, j):
+    """(d^2, x - nearest) from a point to packed segment j."""
+    wx, wy, wz = xi - g[j, 0], yi - g[j, 1], zi - g[j, 2]
+    t = min(1.0, max(0.0, (wx * g[j, 3] + wy * g[j, 4] + wz * g[j, 5]) * g[j, 6]))
+    rx, ry, rz = wx - t * g[j, 3], wy - t * g[j, 4], wz - t * g[j, 5]
+    return rx * rx + ry * ry + rz * rz, rx, ry, rz
+
+
+@numba.njit(cache=True, nogil=True)
+def _packed_segment_to(xi, yi, zi, g, j, limit2):
+    """_packed_segment with the signature of _packed_triangle (limit2 unused)."""
+    return _packed_segment(xi, yi, zi, g, j)
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_offset(wx, wy, wz, ex, ey, ez, inv):
+    t = min(1.0, max(0.0, (wx * ex + wy * ey + wz * ez) * inv))
+    rx, ry, rz = wx - t * ex, wy - t * ey, wz - t * ez
+    return rx * rx + ry * ry + rz * rz, rx, ry, rz
+
+
+@numba.njit(cache=True, nogil=True)
+def _packed_triangle(xi, yi, zi, g, k, limit2):
+    """(d^2, x - nearest) from a point to packed triangle k; d^2 = inf where the point is
+    farther than sqrt(limit2) from the triangle's plane (its term is 0 there)."""
+    wx, wy, wz = xi - g[k, 0], yi - g[k, 1], zi - g[k, 2]
+    if g[k, 21] != 0.0:
+        dn = wx * g[k, 9] + wy * g[k, 10] + wz * g[k, 11]
+        if dn * dn >= limit2:
+            return np.inf, 0.0, 0.0, 0.0
+        v = wx * g[k, 12] + wy * g[k, 13] + wz * g[k, 14]
+        w = wx * g[k, 15] + wy * g[k, 16] + wz * g[k, 17]
+        if v >= 0.0 and w >= 0.0 and v + w <= 1.0:
+            return dn * dn, dn * g[k, 9], dn * g[k, 10], dn * g[k, 11]
+        # outside: the nearest point lies on an edge whose outer side holds the projection
+        check_ab, check_ac, check_bc = w < 0.0, v < 0.0, v + w > 1.0
+    else:
+        check_ab = check_ac = check_bc = True
+    best, bx, by, bz = np.inf, 0.0, 0.0, 0.0
+    if check_ab:
+        d2, rx, ry, rz = _edge_offset(wx, wy, wz, g[k, 3], g[k, 4], g[k, 5], g[k, 18])
+        if d2 < best:
+            best, bx, by, bz = d2, rx, ry, rz
+    if check_ac:
+        d2, rx, ry, rz = _edge_offset(wx, wy, wz, g[k, 6], g[k, 7], g[k, 8], g[k, 19])
+        if d2 < best:
+            best, bx, by, bz = d2, rx, ry, rz
+    if check_bc:
+        d2, rx, ry, rz = _edge_offset(
+            wx - g[k, 3], wy - g[k, 4], wz - g[k, 5],
+            g[k, 6] - g[k, 3], g[k, 7] - g[k, 4], g[k, 8] - g[k, 5], g[k, 20],
+        )
+        if d2 < best:
+            best, bx, by, bz = d2, rx, ry, rz
+    return best, bx, by, bz
+
+
+@numba.njit(cache=True, nogil=True)
+def ellipsoid_at(xi, yi, zi, g, support, centers, reach2, code, want_gradient):
+    """(f, grad) of a packed point primitive at one point: the arithmetic of ellipsoid_field
+    (support, centers, reach2 unused: the signature of segments_at and triangles_at)."""
+    wx, wy, wz = xi - g[0, 0], yi - g[0, 1], zi - g[0, 2]
+    q0 = wx * g[0, 3] + wy * g[0, 4] + wz * g[0, 5]
+    q1 = wx * g[0, 6] + wy * g[0, 7] + wz * g[0, 8]
+    q2 = wx * g[0, 9] + wy * g[0, 10] + wz * g[0, 11]
+    s0, s1, s2 = q0 / g[0, 12], q1 / g[0, 13], q2 / g[0, 14]
+    k = g[0, 15]
+    value, slope = field_of_squared(code, k * (s0 * s0 + s1 * s1 + s2 * s2))
+    if not want_gradient:
+        return value, 0.0, 0.0, 0.0
+    c = 2.0 * k * slope
+    r0, r1, r2 = q0 / (g[0, 12] * g[0, 12]), q1 / (g[0, 13] * g[0, 13]), q2 / (g[0, 14] * g[0, 14])
+    return (
+        value,
+        c * (r0 * g[0, 3] + r1 * g[0, 6] + r2 * g[0, 9]),
+        c * (r0 * g[0, 4] + r1 * g[0, 7] + r2 * g[0, 10]),
+        c * (r0 * g[0, 5] + r1 * g[0, 8] + r2 * g[0, 11]),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def segments_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
+    """(f, df/dx, df/dy, df/dz) of packed segments at one point (culled by spheres)."""
+    fi = gx = gy = gz = 0.0
+    for j in range(geometry.shape[0]):
+        if (
+            (xi - centers[j, 0]) ** 2 + (yi - centers[j, 1]) ** 2 + (zi - centers[j, 2]) ** 2
+            >= reach2[j]
+        ):
+            continue
+        r2 = support[j] * support[j]
+        d2, rx, ry, rz = _packed_segment(xi, yi, zi, geometry, j)
+        if d2 >= r2:
+            continue
+        inv_r2 = 1.0 / r2
+        value, slope = field_of_squared(code, d2 * inv_r2)
+        fi += value
+        if want_gradient and slope != 0.0:
+            # grad C(|x - p|^2 / R^2) = G' * 2 (x - p) / R^2, p the nearest point
+            c = 2.0 * slope * inv_r2
+            gx += c * rx
+            gy += c * ry
+            gz += c * rz
+    return fi, gx, gy, gz
+
+
+@numba.njit(cache=True, nogil=True)
+def triangles_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
+    """(f, df/dx, df/dy, df/dz) of packed triangles at one point (culled by spheres)."""
+    fi = gx = gy = gz = 0.0
+    for k in range(geometry.shape[0]):
+        if (
+            (xi - centers[k, 0]) ** 2 + (yi - centers[k, 1]) ** 2 + (zi - centers[k, 2]) ** 2
+            >= reach2[k]
+        ):
+            continue
+        r2 = support[k] * support[k]
+        d2, rx, ry, rz = _packed_triangle(xi, yi, zi, geometry, k, r2)
+        if d2 >= r2:
+            continue
+        inv_r2 = 1.0 / r2
+        value, slope = field_of_squared(code, d2 * inv_r2)
+        fi += value
+        if want_gradient and slope != 0.0:
+            c = 2.0 * slope * inv_r2
+            gx += c * rx
+            gy += c * ry
+            gz += c * rz
+    return fi, gx, gy, gz
+
+
+#: Per-point field of each packed kind: f(x, y, z, geometry, support, centers, reach2, code,
+#: want_gradient) -> (f, df/dx, df/dy, df/dz).
+FIELD_AT = {PACKED_SEGMENTS: segments_at, PACKED_TRIANGLES: triangles_at, PACKED_ELLIPSOID: ellipsoid_at}
+_KIND_NAMES = {PACKED_SEGMENTS: "segments", PACKED_TRIANGLES: "triangles", PACKED_ELLIPSOID: "ellipsoid"}
+_SPECIALIZED: dict = {}
+
+
+def specialized(impl, kind: int, **bound):
+    """``impl`` compiled (numba, cached on disk) with its global name ``field_at`` bound to the
+    per-point field of ``kind`` (FIELD_AT), and any other global names to ``bound``'s compiled
+    functions.
+
+    A kernel written once over "the field at a point" then runs at the speed of one written for
+    that kind: a switch on the kind inside the point loop, or the field function passed as an
+    argument, measured 3x slower (a switch) or uncacheable (an argument). The copy keeps
+    impl's code and file, under its own name, so numba's cache keeps one entry per kind.
+    """
+    key = (impl, kind, tuple(sorted((k, id(v)) for k, v in bound.items())))
+    kernel = _SPECIALIZED.get(key)
+    if kernel is None:
+        name = f"{impl.__name__}_{_KIND_NAMES[kind]}"
+        names = {**impl.__globals__, "field_at": FIELD_AT[kind], **bound}
+        function = types.FunctionType(impl.__code__, names, name, impl.__defaults__)
+        function.__qualname__ = name
+        function.__module__ = impl.__module__
+        function.__doc__ = impl.__doc__
+        kernel = _SPECIALIZED[key] = numba.njit(cache=True, nogil=True)(function)
+    return kernel
+
+
+def _packed_field_impl(x, geometry, support, centers, reach2, code, f, grad, want_gradient):
+    for i in range(x.shape[0]):
+        fi, gx, gy, gz = field_at(  # noqa: F821  (bound by specialized)
+            x[i, 0], x[i, 1], x[i, 2], geometry, support, centers, reach2, code, want_gradient
+        )
+        f[i] = fi
+        if want_gradient:
+            grad[i, 0], grad[i, 1], grad[i, 2] = gx, gy, gz
+
+
+def packed_field(packed, x: np.ndarray, function: FieldFunction, *, gradient: bool = True):
+    """Summed field (n,) and its gradient (n, 3) of a packed primitive set at points x (n, 3)."""
+    x = _points(x)
+    f = np.empty(len(x))
+    grad = np.empty((len(x), 3) if gradient else (0, 3))
+    kernel = specialized(_packed_field_impl, packed[0])
+    kernel(x, *packed[1:], function.code, f, grad, gradient)
+    return (f, grad) if gradient else f
+
+
+def pack_segments(p0, p1, support):
+    """Packed segments [p0_j, p1_j] (m, 3 each) with supports (m,) for field_at."""
+    p0, d = _segments(p0, p1)
+    dd = np.einsum("ij,ij->i", d, d)
+    geometry = np.empty((len(p0), _SEGMENT_COLUMNS))
+    geometry[:, 0:3], geometry[:, 3:6] = p0, d
+    geometry[:, 6] = np.divide(1.0, dd, out=np.zeros_like(dd), where=dd > 0.0)
+    support = np.ascontiguousarray(support, dtype=np.float64)
+    centers, reach2 = _bounding_spheres(np.stack([p0, p0 + d], axis=1), support)
+    return (PACKED_SEGMENTS, geometry, support, centers, reach2)
+
+
+def pack_triangles(a, b, c, support):
+    """Packed triangles (a_k, b_k, c_k) (k, 3 each) with supports (k,) for field_at."""
+    tri = _Triangles(a, b, c)
+    e0, e1, real = tri.e0, tri.e1, tri.flat
+    d00 = np.einsum("ij,ij->i", e0, e0)
+    d01 = np.einsum("ij,ij->i", e0, e1)
+    d11 = np.einsum("ij,ij->i", e1, e1)
+    denom = np.where(real, d00 * d11 - d01 * d01, 1.0)
+    normal = np.cross(e0, e1)
+    length = np.linalg.norm(normal, axis=1)
+    geometry = np.zeros((len(tri), _TRIANGLE_COLUMNS))
+    geometry[:, 0:3], geometry[:, 3:6], geometry[:, 6:9] = tri.a, e0, e1
+    geometry[real, 9:12] = normal[real] / length[real, None]
+    geometry[real, 12:15] = ((d11[:, None] * e0 - d01[:, None] * e1) / denom[:, None])[real]
+    geometry[real, 15:18] = ((d00[:, None] * e1 - d01[:, None] * e0) / denom[:, None])[real]
+    for column, edge in ((18, e0), (19, e1), (20, e1 - e0)):
+        dd = np.einsum("ij,ij->i", edge, edge)
+        geometry[:, column] = np.divide(1.0, dd, out=np.zeros_like(dd), where=dd > 0.0)
+    geometry[:, 21] = real
+    support = np.ascontiguousarray(support, dtype=np.float64)
+    corners = np.stack([tri.a, tri.a + e0, tri.a + e1], axis=1)
+    centers, reach2 = _bounding_spheres(corners, support)
+    return (PACKED_TRIANGLES, geometry, support, centers, reach2)
+
+
+def pack_ellipsoid(center, frame, axes, level):
+    """Packed point primitive (centre, frame rows, semi-axes, s_T) for field_at."""
+    geometry = np.empty((1, _ELLIPSOID_COLUMNS))
+    geometry[0, 0:3] = np.asarray(center, dtype=np.float64).reshape(3)
+    geometry[0, 3:12] = np.asarray(frame, dtype=np.float64).reshape(9)
+    geometry[0, 12:15] = np.asarray(axes, dtype=np.float64).reshape(3)
+    geometry[0, 15] = float(level) ** 2
+    return (PACKED_ELLIPSOID, geometry, np.zeros(1), np.zeros((1, 3)), np.zeros(1))

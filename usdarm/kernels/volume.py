@@ -8,11 +8,16 @@ meshes the true volume drifts (blends between primitives change with shape). Her
                  vertices snapped onto the exact surface by Newton steps).
 ``mesh_volume``  signed divergence-theorem volume of a closed mesh.
 ``true_volume``  polygonize + mesh_volume on a fine grid, for measurement.
+``LatticeVolume`` V(s) of a shape with its radii scaled by s, by marching tetrahedra on the
+                 world lattice without building a mesh: distances found once, each V(s) a re-sum
+                 (hold_volume's default measure, 20x cheaper per evaluation than polygonize).
 ``make_preview`` / ``move_preview``  a constant-topology preview mesh: rest vertices are
                  parameterized once on the rest shape, then reconstructed on each deformed shape
                  and projected onto f = T.
 ``hold_volume``  per muscle and frame, the scale s of the radii (ellipsoid: b and c) that keeps
                  the rest volume; s = 1 is the paper's rule.
+``moved_shape``  a shape carried by a rigid transform (the evaluator computes a muscle in its
+                 origin joint's frame and moves the result).
 
 Accuracy of polygonize + mesh_volume on the analytic ellipsoid (a, b, c) = (2, 1, 0.7), rotated,
 Wyvill, T = 0.5 (tests/test_kernels_volume.py): -0.63 % at resolution 32, -0.28 % at 48,
@@ -25,14 +30,25 @@ under the paper's rule measures within 0.07 % of exact at 120.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+import numba
 from skimage.measure import marching_cubes
 
+from .fields import field_function, field_of_squared
 from .meshes import closed_mesh_volume
 from .muscles import ChainShape, EllipsoidShape, MuscleShape, TriangleMeshShape
 from .parameterize import parameterize, project_to_level, reconstruct
+from .primitives import (
+    PACKED_SEGMENTS,
+    PACKED_TRIANGLES,
+    _packed_segment_to,
+    _packed_triangle,
+    pack_segments,
+    pack_triangles,
+    specialized,
+)
 from .tolerances import MERGE_REL, VOLUME_MAX_EVALUATIONS, VOLUME_RTOL
 
 __all__ = [
@@ -46,6 +62,7 @@ __all__ = [
     "make_preview",
     "mesh_volume",
     "move_preview",
+    "moved_shape",
     "grid_spacing",
     "polygonize",
     "preview_volume",
@@ -149,6 +166,366 @@ def true_volume(shape: MuscleShape, resolution: int = TRUE_VOLUME_RESOLUTION) ->
 
 
 # --------------------------------------------------------------------------------------------
+# lattice volume: marching tetrahedra on the world lattice, vertices on the surface
+#
+# The cube of every lattice cell is cut into the six tetrahedra of its Kuhn (Freudenthal)
+# decomposition along the diagonal corner 0 -> corner 7; where f - T changes sign along one of
+# their edges, the surface crosses it at the root of the cubic Hermite interpolant of f and
+# df/dt at the edge's ends (a linear guess and _CROSSING_ITERATIONS bracketed Newton steps).
+# Inside each tetrahedron the part with f > T is then a corner tetrahedron, its complement, or
+# a prism, whose volume is a product of the edge fractions (the 2-above formula is the prism
+# cut into three tetrahedra). The result is the volume of a closed polyhedron whose vertices
+# lie on the surface (to the cubic's accuracy), continuous in the field values.
+#
+# The field at the lattice points comes from pairs (lattice point, primitive) within reach of
+# the primitive's support, found once per shape with their squared normalized distance u and
+# its gradient: for any scale s of the radii, G(u / s^2) is the primitive's term, so V(s) is a
+# re-sum of G over the pairs and a cut of the cells (no distance is computed again).
+
+#: Cube corners 0..7 as (x, y, z) bits; the 19 edges of its Kuhn decomposition (12 cube
+#: edges, 6 face diagonals, the body diagonal) as corner pairs; its six tetrahedra as corners.
+_CUBE_OFFSETS = np.array([[(c >> 0) & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], np.float64)
+_KUHN_TETS = np.array(
+    [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]], np.int64
+)
+_KUHN_EDGES = np.array(
+    sorted({(min(a, b), max(a, b)) for t in _KUHN_TETS for a in t for b in t if a != b}), np.int64
+)
+_EDGE_OF = np.full((8, 8), -1, np.int64)
+for _e, (_a, _b) in enumerate(_KUHN_EDGES):
+    _EDGE_OF[_a, _b] = _EDGE_OF[_b, _a] = _e
+#: (d^2, x - nearest) of a lattice point to primitive j of each packed kind (the fill's ``nearest``)
+_NEAREST = {PACKED_SEGMENTS: _packed_segment_to, PACKED_TRIANGLES: _packed_triangle}
+#: Bracketed Newton steps of an edge crossing after the linear guess. Two measured best on the
+#: sample's muscles at the lattice spacing (volume ratios within 0.3 % of a 10-cells-per-radius
+#: reference where one step leaves 1.7 % on the deltoid; more steps change little).
+_CROSSING_ITERATIONS = 2
+
+
+@numba.njit(cache=True, nogil=True)
+def _crossing(fa, da, fb, db, threshold, iterations):
+    """Fraction t in [0, 1] along an edge from a (f > T) to b (f <= T) where the cubic Hermite
+    interpolant of (f, df/dt) at both ends equals T: linear guess, then bracketed Newton."""
+    t = (fa - threshold) / (fa - fb)
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        t2 = t * t
+        t3 = t2 * t
+        value = (
+            (2.0 * t3 - 3.0 * t2 + 1.0) * fa + (t3 - 2.0 * t2 + t) * da
+            + (3.0 * t2 - 2.0 * t3) * fb + (t3 - t2) * db - threshold
+        )
+        if value > 0.0:
+            lo = t
+        else:
+            hi = t
+        slope = (6.0 * t2 - 6.0 * t) * (fa - fb) + (3.0 * t2 - 4.0 * t + 1.0) * da + (3.0 * t2 - 2.0 * t) * db
+        step = t - value / slope if slope < 0.0 else -1.0
+        t = step if lo < step < hi else 0.5 * (lo + hi)
+    return t
+
+
+@numba.njit(cache=True, nogil=True)
+def _tet_inside(above, te, tet, edge_of):
+    """Fraction of a tetrahedron (corners tet (4,)) on the side f > T, from the corners' above
+    flags (8,) and the crossing fraction te (19,) of each cut edge, measured from its corner
+    above."""
+    # stable partition: corners above first
+    a0 = a1 = a2 = b0 = b1 = b2 = 0
+    n_up = 0
+    n_down = 0
+    for i in range(4):
+        c = tet[i]
+        if above[c]:
+            if n_up == 0:
+                a0 = c
+            elif n_up == 1:
+                a1 = c
+            else:
+                a2 = c
+            n_up += 1
+        else:
+            if n_down == 0:
+                b0 = c
+            elif n_down == 1:
+                b1 = c
+            else:
+                b2 = c
+            n_down += 1
+    if n_up == 0:
+        return 0.0
+    if n_up == 4:
+        return 1.0
+    if n_up == 1:  # a corner tetrahedron at a0
+        return te[edge_of[a0, b0]] * te[edge_of[a0, b1]] * te[edge_of[a0, b2]]
+    if n_up == 3:  # all but a corner tetrahedron at b0
+        return 1.0 - (
+            (1.0 - te[edge_of[a0, b0]]) * (1.0 - te[edge_of[a1, b0]]) * (1.0 - te[edge_of[a2, b0]])
+        )
+    # two above (a0, a1), two below (b0, b1): a prism, as three tetrahedra
+    p1 = te[edge_of[a0, b0]]
+    p2 = te[edge_of[a0, b1]]
+    q1 = te[edge_of[a1, b0]]
+    q2 = te[edge_of[a1, b1]]
+    return p1 * p2 * (1.0 - q2) + p1 * q2 * (1.0 - q1) + q1 * q2
+
+
+@numba.njit(cache=True, nogil=True)
+def _slab(nx, ny, nz, c, r, lo, hi):
+    """Index range [first, last] of k in [lo, hi] with |c + nz * k| < r, for a plane term
+    c + nz * k (first > last: none)."""
+    if nz > 1e-12 or nz < -1e-12:
+        k0 = (-r - c) / nz
+        k1 = (r - c) / nz
+        if k0 > k1:
+            k0, k1 = k1, k0
+        return max(lo, int(np.floor(k0))), min(hi, int(np.ceil(k1)))
+    if c < r and c > -r:
+        return lo, hi
+    return 1, 0
+
+
+def _lattice_fill_impl(geometry, support, reach, lo, hi, first, counts, h, idx, u, w, planes):
+    """Pairs (lattice point, primitive) closer than reach * support: flat grid index, u = d^2 /
+    R^2 and w = 2 h (x - nearest) / R^2, the gradient of u per cell. With ``planes``
+    (triangles) only the lattice points of a box within reach of the primitive's plane are
+    visited. Returns the number of pairs. Compiled per kind by primitives.specialized, where
+    ``nearest`` is that kind's distance (d^2, x - nearest) = nearest(x, y, z, geometry, j, r2)."""
+    n = 0
+    ny, nz = counts[1], counts[2]
+    for j in range(geometry.shape[0]):
+        r = reach * support[j]
+        r2 = r * r
+        inv = 1.0 / (support[j] * support[j])
+        c = 2.0 * inv * h
+        plane = planes and geometry[j, 21] != 0.0
+        for i0 in range(lo[j, 0], hi[j, 0] + 1):
+            x = (first[0] + i0) * h
+            for i1 in range(lo[j, 1], hi[j, 1] + 1):
+                y = (first[1] + i1) * h
+                k_lo, k_hi = lo[j, 2], hi[j, 2]
+                if plane:
+                    # n.(p - a) at p = (x, y, (first_z + k) h): c0 + n_z h k
+                    c0 = (
+                        (x - geometry[j, 0]) * geometry[j, 9] + (y - geometry[j, 1]) * geometry[j, 10]
+                        + (first[2] * h - geometry[j, 2]) * geometry[j, 11]
+                    )
+                    k_lo, k_hi = _slab(0.0, 0.0, geometry[j, 11] * h, c0, r, k_lo, k_hi)
+                for i2 in range(k_lo, k_hi + 1):
+                    z = (first[2] + i2) * h
+                    d2, rx, ry, rz = nearest(x, y, z, geometry, j, r2)  # noqa: F821
+                    if d2 < r2:
+                        idx[n] = (i0 * ny + i1) * nz + i2
+                        u[n] = d2 * inv
+                        w[n, 0] = c * rx
+                        w[n, 1] = c * ry
+                        w[n, 2] = c * rz
+                        n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _lattice_compact(idx, u, w, n, counts):
+    """Number the lattice points the pairs touch (in first-touch order), regroup the pairs by
+    point (stable: each point keeps its primitives' order) and list the cells with any touched
+    corner. Returns (start (count + 1,), u, w of the regrouped pairs, cells (c, 8) compact
+    corner numbers with -1 for an untouched corner (f = 0 there))."""
+    nx, ny, nz = counts[0], counts[1], counts[2]
+    slot = np.full(nx * ny * nz, -1, np.int32)
+    points = np.empty(n, np.int64)
+    per_point = np.zeros(n + 1, np.int64)
+    count = 0
+    for p in range(n):
+        gi = idx[p]
+        if slot[gi] < 0:
+            slot[gi] = count
+            points[count] = gi
+            count += 1
+        per_point[slot[gi] + 1] += 1
+    start = np.cumsum(per_point[: count + 1])
+    fill = start[:count].copy()
+    u_out = np.empty(n)
+    w_out = np.empty((n, 3))
+    for p in range(n):
+        q = slot[idx[p]]
+        at = fill[q]
+        fill[q] += 1
+        u_out[at] = u[p]
+        w_out[at, 0] = w[p, 0]
+        w_out[at, 1] = w[p, 1]
+        w_out[at, 2] = w[p, 2]
+    # cells, numbered by their corner 0, found through the points they hold
+    mark = np.zeros(nx * ny * nz, np.uint8)
+    cells = np.empty(8 * count, np.int64)
+    n_cells = 0
+    syz = ny * nz
+    for c in range(count):
+        gi = points[c]
+        i0 = gi // syz
+        i1 = (gi // nz) % ny
+        i2 = gi % nz
+        for corner in range(8):
+            j0 = i0 - (corner & 1)
+            j1 = i1 - ((corner >> 1) & 1)
+            j2 = i2 - ((corner >> 2) & 1)
+            if j0 < 0 or j1 < 0 or j2 < 0 or j0 >= nx - 1 or j1 >= ny - 1 or j2 >= nz - 1:
+                continue
+            cell = (j0 * ny + j1) * nz + j2
+            if mark[cell] == 0:
+                mark[cell] = 1
+                cells[n_cells] = cell
+                n_cells += 1
+    corners = np.empty((n_cells, 8), np.int32)
+    for q in range(n_cells):
+        cell = cells[q]
+        for corner in range(8):
+            gi = cell + (corner & 1) * syz + ((corner >> 1) & 1) * nz + ((corner >> 2) & 1)
+            corners[q, corner] = slot[gi]
+    return start, u_out, w_out, corners
+
+
+@numba.njit(cache=True, nogil=True)
+def _lattice_volume(
+    start, u, w, corners, inv_s2, code, threshold, iterations, f, g, need, cut, offsets, tets,
+    edges, edge_of,
+):
+    """Volume in cells of the polyhedron {f > T} of the scaled shape (inv_s2 = 1 / s^2)."""
+    count = start.shape[0] - 1
+    for q in range(count):  # the field at every touched point
+        value = 0.0
+        for p in range(start[q], start[q + 1]):
+            value += field_of_squared(code, u[p] * inv_s2)[0]
+        f[q] = value
+    total = 0.0
+    n_cut = 0
+    need[:count] = 0
+    for c in range(corners.shape[0]):  # full and empty cells; the cut ones, listed
+        n_above = 0
+        for corner in range(8):
+            q = corners[c, corner]
+            if q >= 0 and f[q] > threshold:
+                n_above += 1
+        if n_above == 0:
+            continue
+        if n_above == 8:
+            total += 1.0
+            continue
+        cut[n_cut] = c
+        n_cut += 1
+        for corner in range(8):
+            q = corners[c, corner]
+            if q >= 0:
+                need[q] = 1
+    for q in range(count):  # gradients where a crossing is interpolated
+        if need[q]:
+            gx = gy = gz = 0.0
+            for p in range(start[q], start[q + 1]):
+                slope = field_of_squared(code, u[p] * inv_s2)[1] * inv_s2
+                gx += slope * w[p, 0]
+                gy += slope * w[p, 1]
+                gz += slope * w[p, 2]
+            g[q, 0], g[q, 1], g[q, 2] = gx, gy, gz
+    cf = np.empty(8)
+    cg = np.zeros((8, 3))
+    above = np.empty(8, np.bool_)
+    te = np.empty(edges.shape[0])
+    for i in range(n_cut):
+        c = cut[i]
+        for corner in range(8):
+            q = corners[c, corner]
+            if q >= 0:
+                cf[corner] = f[q]
+                cg[corner, 0], cg[corner, 1], cg[corner, 2] = g[q, 0], g[q, 1], g[q, 2]
+            else:
+                cf[corner] = 0.0
+                cg[corner, 0] = cg[corner, 1] = cg[corner, 2] = 0.0
+            above[corner] = cf[corner] > threshold
+        for e in range(edges.shape[0]):
+            a, b = edges[e, 0], edges[e, 1]
+            if above[a] == above[b]:
+                continue
+            if not above[a]:
+                a, b = b, a
+            ex = offsets[b, 0] - offsets[a, 0]
+            ey = offsets[b, 1] - offsets[a, 1]
+            ez = offsets[b, 2] - offsets[a, 2]
+            da = cg[a, 0] * ex + cg[a, 1] * ey + cg[a, 2] * ez
+            db = cg[b, 0] * ex + cg[b, 1] * ey + cg[b, 2] * ez
+            te[e] = _crossing(cf[a], da, cf[b], db, threshold, iterations)
+        part = 0.0
+        for t in range(tets.shape[0]):
+            part += _tet_inside(above, te, tets[t], edge_of)
+        total += part / 6.0
+    return total
+
+
+class LatticeVolume:
+    """V(s), the volume inside f = T of ``shape.scaled(s)`` for any s <= ``reach``, measured on
+    the world lattice of ``spacing`` (marching tetrahedra with the vertices on the surface; see
+    the section's comment).
+
+    Built once per shape: the lattice points within reach * support of each primitive, with
+    the squared normalized distance and its gradient per (point, primitive) pair. V(s) then
+    only re-sums the field function and cuts the cells that straddle the surface.
+
+    shape : ChainShape or TriangleMeshShape.   spacing : cell size, stage units.
+    reach : the largest scale s that ``volume`` accepts (the grid covers shape.scaled(reach)).
+    """
+
+    def __init__(self, shape: MuscleShape, spacing: float, reach: float = 1.0, *,
+                 iterations: int = _CROSSING_ITERATIONS):
+        if isinstance(shape, EllipsoidShape):
+            raise TypeError("LatticeVolume measures chains and meshes; an ellipsoid is analytic")
+        self.shape = shape
+        self.spacing = h = float(spacing)
+        self.reach = float(reach)
+        self.iterations = int(iterations)
+        self.threshold = float(shape.threshold)
+        self.code = field_function(shape.field_function).code
+        box = shape.scaled(self.reach).bounds(self.threshold)
+        first = (np.floor(box[0] / h) - _PAD_CELLS).astype(np.int64)
+        counts = (np.ceil(box[1] / h) + _PAD_CELLS - first).astype(np.int64) + 1
+        if isinstance(shape, ChainShape):
+            kind, geometry, support, _, _ = pack_segments(shape.points[:-1], shape.points[1:], shape.support)
+            ends = [geometry[:, 0:3], geometry[:, 0:3] + geometry[:, 3:6]]
+        else:
+            a, b, c = shape.corners
+            kind, geometry, support, _, _ = pack_triangles(a, b, c, shape.support)
+            ends = [a, b, c]
+        radius = (self.reach * support)[:, None]
+        low = np.minimum.reduce(ends) - radius
+        high = np.maximum.reduce(ends) + radius
+        lo = np.maximum(np.ceil(low / h).astype(np.int64) - first, 0)
+        hi = np.minimum(np.floor(high / h).astype(np.int64) - first, counts - 1)
+        capacity = int(np.prod(np.maximum(hi - lo + 1, 0), axis=1).sum())
+        idx = np.empty(capacity, np.int64)
+        u = np.empty(capacity)
+        w = np.empty((capacity, 3))
+        fill = specialized(_lattice_fill_impl, kind, nearest=_NEAREST[kind])
+        n = fill(geometry, support, self.reach, lo, hi, first, counts, h, idx, u, w, kind == PACKED_TRIANGLES)
+        self._start, self._u, self._w, self._corners = _lattice_compact(idx, u, w, n, counts)
+        count = len(self._start) - 1
+        self.points = count
+        self.cells = len(self._corners)
+        self._f = np.empty(count)
+        self._g = np.empty((count, 3))
+        self._need = np.empty(count, np.uint8)
+        self._cut = np.empty(len(self._corners), np.int64)
+
+    def volume(self, s: float = 1.0) -> float:
+        """Volume (stage units cubed) inside f = T of shape.scaled(s), 0 < s <= reach."""
+        s = float(s)
+        if not 0.0 < s <= self.reach * (1.0 + 1e-12):
+            raise ValueError(f"scale {s} outside (0, {self.reach}] of this lattice")
+        cells = _lattice_volume(
+            self._start, self._u, self._w, self._corners, 1.0 / (s * s), self.code,
+            self.threshold, self.iterations, self._f, self._g, self._need, self._cut,
+            _CUBE_OFFSETS, _KUHN_TETS, _KUHN_EDGES, _EDGE_OF,
+        )
+        return cells * self.spacing**3
+
+
+# --------------------------------------------------------------------------------------------
 # preview meshes
 
 
@@ -161,6 +538,9 @@ class PreviewMesh:
     spacing : the grid cell size it was polygonized with (stage units).
     rest_volume : mesh_volume(rest_points, faces), which is also the polygonized rest volume
         at that spacing.
+    lattice_spacing, lattice_volume : the "lattice" measure's cell size (lattice_spacing())
+        and its rest volume (chains and meshes; nan for an ellipsoid).
+    volume_exponent : d log V / d log s of that measure at rest (the radii scaled by s).
     """
 
     faces: np.ndarray
@@ -169,14 +549,54 @@ class PreviewMesh:
     coords: np.ndarray
     spacing: float
     rest_volume: float
+    lattice_spacing: float = float("nan")
+    lattice_volume: float = float("nan")
+    volume_exponent: float = float("nan")
+
+
+def lattice_spacing(shape: MuscleShape) -> float:
+    """Cell size of hold_volume's "lattice" measure for a (rest) shape: LATTICE_CELLS_ACROSS
+    cells across its thinnest radius, between LATTICE_MIN_RESOLUTION and
+    LATTICE_MAX_RESOLUTION cells along the solid's longest side."""
+    box = shape.bounds(shape.threshold)
+    longest = float(np.max(box[1] - box[0]))
+    sizes = shape.axes[1:] if isinstance(shape, EllipsoidShape) else shape.radii
+    wanted = float(np.min(sizes)) / LATTICE_CELLS_ACROSS
+    return float(np.clip(wanted, longest / LATTICE_MAX_RESOLUTION, longest / LATTICE_MIN_RESOLUTION))
 
 
 def make_preview(rest_shape: MuscleShape, resolution: int = PREVIEW_RESOLUTION) -> PreviewMesh:
-    """Polygonize the rest shape at ``resolution`` and parameterize its vertices on it."""
+    """Polygonize the rest shape at ``resolution`` and parameterize its vertices on it; measure
+    its rest volume for the "lattice" hold (chains and meshes)."""
     spacing = grid_spacing(rest_shape, resolution)
     points, faces = polygonize(rest_shape, spacing=spacing)
     element, coords = parameterize(rest_shape, points)
-    return PreviewMesh(faces, points, element, coords, spacing, mesh_volume(points, faces))
+    h = lattice_spacing(rest_shape)
+    rest_lattice, exponent = float("nan"), float("nan")
+    if not isinstance(rest_shape, EllipsoidShape):
+        lattice = LatticeVolume(rest_shape, h, LATTICE_REACH)
+        rest_lattice = lattice.volume(1.0)
+        # d log V / d log s at rest: hold_volume's first step
+        exponent = np.log(lattice.volume(1.05) / lattice.volume(1.0 / 1.05)) / (2.0 * np.log(1.05))
+    return PreviewMesh(
+        faces, points, element, coords, spacing, mesh_volume(points, faces), h, rest_lattice,
+        float(exponent),
+    )
+
+
+def moved_shape(shape: MuscleShape, matrix: np.ndarray) -> MuscleShape:
+    """A copy of ``shape`` carried by the rigid (4, 4) transform ``matrix`` (row vectors):
+    points, centre, frames and theta references move, sizes stay."""
+    rotation, offset = matrix[:3, :3], matrix[3, :3]
+    if isinstance(shape, EllipsoidShape):
+        return replace(shape, center=shape.center @ rotation + offset, frame=shape.frame @ rotation)
+    if isinstance(shape, ChainShape):
+        references = shape.theta_references
+        return replace(
+            shape, points=shape.points @ rotation + offset,
+            theta_references=None if references is None else references @ rotation,
+        )
+    return replace(shape, points=shape.points @ rotation + offset)
 
 
 def move_preview(
@@ -220,7 +640,18 @@ class VolumeHold:
 _VOLUME_EXPONENT = {ChainShape: 2.0, TriangleMeshShape: 1.0}
 
 #: Volume measures of hold_volume.
-HOLD_METHODS = ("polygonize", "preview")
+HOLD_METHODS = ("lattice", "polygonize", "preview")
+
+#: The "lattice" measure is built for scales up to this (then rebuilt for a larger one):
+#: the paper's rule leaves the sample's muscles within a few per cent of their volume.
+LATTICE_REACH = 1.15
+#: Cells across the thinnest radius of a muscle in the lattice measure, and the coarsest and
+#: finest lattices (cells along the solid's longest side; the finest binds for a 0.4 cm
+#: tendon end on a 34 cm chain). At these spacings the sample's volume ratios agree with a
+#: 10-cells-per-radius reference within 0.41 % (brachioradialis; the sheets 0.02 to 0.31 %).
+LATTICE_CELLS_ACROSS = 1.7
+LATTICE_MIN_RESOLUTION = 27
+LATTICE_MAX_RESOLUTION = 110
 
 
 def hold_volume(
@@ -228,28 +659,43 @@ def hold_volume(
     rest_shape: MuscleShape,
     shape_now: MuscleShape,
     *,
-    method: str = "polygonize",
+    method: str = "lattice",
     rtol: float = VOLUME_RTOL,
     max_evaluations: int = VOLUME_MAX_EVALUATIONS,
 ) -> VolumeHold:
     """Scale the sizes of shape_now (the paper's rule) so the muscle keeps its rest volume.
 
-    Solves V(s) = preview.rest_volume for the scale s of the radii (ellipsoid: b and c), V the
-    volume of shape_now.scaled(s) measured by ``method``:
+    Solves V(s) = V_rest for the scale s of the radii (ellipsoid: b and c), V the volume of
+    shape_now.scaled(s) measured by ``method``, V_rest the same measure of the rest shape:
 
-    ``"polygonize"`` (default)
+    ``"lattice"`` (default)
+        LatticeVolume at preview.lattice_spacing (lattice_spacing(): 1.7 cells across the
+        thinnest radius): the polyhedron through the surface's crossings of the world
+        lattice's edges (marching tetrahedra). Built once per call, so each V(s) costs a re-sum
+        of the field over cached distances and a cut of the cells at the surface: 1 to 3 ms on
+        the sample's muscles, where one polygonize costs 10 to 20 ms. Its volume RATIOS agree
+        with a 10-cells-per-radius reference within 0.41 % on the sample's chains and sheets
+        (poses over the animation, radii scaled 0.93 to 1.07); held by it, every muscle's true
+        volume (polygonized at 6 cells per radius) stays within 0.3 % of rest over the
+        sample animation.
+    ``"polygonize"``
         mesh_volume(polygonize(shape, spacing=preview.spacing)): the true volume at the
         preview's grid spacing, on the world lattice so V(s) is continuous. Robust to any pose:
         bending the design's chain 30 to 130 degrees, it holds the true volume (measured at
         120) within 0.05 %, where "preview" is off by up to 2.8 %.
     ``"preview"``
-        mesh_volume of the preview moved onto the shape (move_preview). About 2x cheaper, and
-        good for stretch (true volume within 0.25 % from 0.7x to 1.3x), but its constant
-        topology folds on the inside of a bend and spans the outside with long chords.
+        mesh_volume of the preview moved onto the shape (move_preview). About 2x cheaper than
+        polygonize, and good for stretch (true volume within 0.25 % from 0.7x to 1.3x), but its
+        constant topology folds on the inside of a bend and spans the outside with long chords.
+
+    Reported volumes (``volume``, ``paper_volume``) are preview.rest_volume times the measured
+    ratio V / V_rest, so every method reports on one scale (the rest preview's volume) and the
+    bind pose reports exactly the rest volume.
 
     An ellipsoid's iso-surface is exactly the ellipsoid, so its scale is analytic,
-    s = sqrt((a b c)_rest / (a b c)_now) (1 after the paper's rule), and measured once only
-    for the report; measuring it would only add the measure's own error.
+    s = sqrt((a b c)_rest / (a b c)_now) (1 after the paper's rule); "lattice" reports its
+    analytic volume ratio, the other methods measure it once for the report (measuring it would
+    only add the measure's own error).
 
     For chains and meshes the root is found by the secant method on x = log s,
     g(x) = log V - log V_rest, starting at s = 1 (the paper's rule) with a first step from
@@ -267,43 +713,61 @@ def hold_volume(
         raise ValueError(f"unknown volume method {method!r}; expected one of {HOLD_METHODS}")
     if max_evaluations < 1:
         raise ValueError(f"max_evaluations must be >= 1, got {max_evaluations}")
-    log_target = np.log(preview.rest_volume)
     tolerance = np.log1p(rtol)
-
-    def evaluate(x):
-        shape = shape_now.scaled(float(np.exp(x)))
-        if method == "preview":
-            points, volume = preview_volume(preview, rest_shape, shape)
-        else:
-            points, volume = None, mesh_volume(*polygonize(shape, spacing=preview.spacing))
-        g = np.log(volume) - log_target if volume > 0.0 else -np.inf  # empty: s far too small
-        return shape, points, volume, g
 
     if isinstance(shape_now, EllipsoidShape):
         x = 0.5 * np.log(np.prod(rest_shape.axes) / np.prod(shape_now.axes))
         if abs(x) <= tolerance:
             x = 0.0  # the paper's rule already holds it (up to rounding)
-        shape, points, volume, g = evaluate(x)
-        if points is None:
-            points = move_preview(preview, rest_shape, shape)
-        paper_volume = volume if x == 0.0 else evaluate(0.0)[2]
+        shape = shape_now.scaled(float(np.exp(x)))
+        points = move_preview(preview, rest_shape, shape)
+        if method == "lattice":
+            rest_abc = float(np.prod(rest_shape.axes))
+            volume = preview.rest_volume * float(np.prod(shape.axes)) / rest_abc
+            paper_volume = preview.rest_volume * float(np.prod(shape_now.axes)) / rest_abc
+            return VolumeHold(
+                shape, points, volume, float(np.exp(x)), paper_volume, 0, True, method
+            )
+        volume = preview.rest_volume * _measure(method, preview, rest_shape, shape)[1]
+        paper_volume = volume
+        if x != 0.0:
+            paper_volume = preview.rest_volume * _measure(method, preview, rest_shape, shape_now)[1]
         evaluations = 1 if x == 0.0 else 2
         return VolumeHold(
             shape, points, volume, float(np.exp(x)), paper_volume, evaluations, True, method
         )
 
-    exponent = _VOLUME_EXPONENT[type(shape_now)]
+    lattice = None
+
+    def evaluate(x):
+        nonlocal lattice
+        s = float(np.exp(x))
+        if method == "lattice":
+            if lattice is None or s > lattice.reach:
+                lattice = LatticeVolume(
+                    shape_now, preview.lattice_spacing, max(LATTICE_REACH, LATTICE_REACH * s)
+                )
+            ratio = lattice.volume(s) / preview.lattice_volume
+            return None, None, ratio
+        shape = shape_now.scaled(s)
+        points, ratio = _measure(method, preview, rest_shape, shape)
+        return shape, points, ratio
+
+    exponent = preview.volume_exponent if method == "lattice" else np.nan
+    if not np.isfinite(exponent) or exponent <= 0.0:
+        exponent = _VOLUME_EXPONENT[type(shape_now)]
 
     low, high = -np.inf, np.inf  # g < 0 at low, g > 0 at high
     x_prev = g_prev = None
     x = 0.0
     best = None
     for evaluations in range(1, max_evaluations + 1):
-        shape, points, volume, g = evaluate(x)
+        shape, points, ratio = evaluate(x)
+        g = np.log(ratio) if ratio > 0.0 else -np.inf  # empty: s far too small
         if evaluations == 1:
-            paper_volume = volume
+            paper_ratio = ratio
         if best is None or abs(g) < abs(best[4]):
-            best = (shape, points, volume, x, g)
+            best = (shape, points, ratio, x, g)
         if abs(g) <= tolerance:
             break
         if g < 0.0:
@@ -319,10 +783,21 @@ def hold_volume(
         x_prev, g_prev, x = x, g, x + step
         if not low < x < high and np.isfinite(low) and np.isfinite(high):
             x = 0.5 * (low + high)
-    shape, points, volume, x, g = best
+    shape, points, ratio, x, g = best
+    if shape is None:
+        shape = shape_now.scaled(float(np.exp(x))) if x != 0.0 else shape_now
     if points is None:
         points = move_preview(preview, rest_shape, shape)
     return VolumeHold(
-        shape, points, volume, float(np.exp(x)), paper_volume, evaluations,
-        bool(abs(g) <= tolerance), method,
+        shape, points, preview.rest_volume * ratio, float(np.exp(x)),
+        preview.rest_volume * paper_ratio, evaluations, bool(abs(g) <= tolerance), method,
     )
+
+
+def _measure(method, preview, rest_shape, shape):
+    """(moved preview points or None, volume / rest volume) of ``shape`` by a mesh method;
+    preview.rest_volume is also the polygonized rest volume at the preview's spacing."""
+    if method == "preview":
+        points, volume = preview_volume(preview, rest_shape, shape)
+        return points, volume / preview.rest_volume
+    return None, mesh_volume(*polygonize(shape, spacing=preview.spacing)) / preview.rest_volume

@@ -1,0 +1,500 @@
+"""Bake speed against UsdSkel's BakeSkinning, at 1x, 4x and 16x the skin's vertices (run by hand; not a test).
+
+    /work/venv/bin/python benchmarks/bench_bake.py --json bench.json                 # the built-in sample
+    /work/venv/bin/python benchmarks/bench_bake.py --asset body.usdc --joint-map map.json --side L --json out.json
+    /work/venv/bin/python benchmarks/bench_bake.py --subdivide 1 --frames 12 --repeat 3 --json quick.json
+
+In one process, for each size (the skin Loop-subdivided 0, 1, ... K times; joint weights carried
+over by the subdivision's own stencil, then cut back to the four largest and renormalized):
+
+  usdskel  UsdSkel.BakeSkinning of the same stage and frames, into the session layer
+  global   usdarm's bake without muscles (Evaluator(muscles=False): linear blend skinning with the
+           same weights), into an anonymous layer
+  full     usdarm's full bake (muscles, true-volume hold, previews, skin on the muscles), into an
+           anonymous layer
+
+each repeated (--repeat, at least 5 by default; the median is reported) after one warm-up run.
+The skin is bound once by usdarm.binding.bind_rig and its weights are authored on the in-memory
+stage, so all three bakes deform with identical joint weights. What is timed is the bake itself:
+BakeSkinning's whole call (it reads the stage, skins, writes), and for usdarm the Evaluator, every
+frame and write_bake into the layer; reading the rig and binding it (bind-time work, done once per
+rig) are timed apart (rig_s, bind_s). Peak memory is the process's high-water mark (VmHWM), reset
+before each bake where Linux allows, so each bake's peak is its own.
+
+JSON keys: ratio_full_vs_usdskel, ratio_global_vs_usdskel (at 1x), by_size (per size: vertices,
+times, ratios, peaks), scaling (time at the largest size over 1x, per bake), peak_rss_mb (the
+process's), memory (input and output data, the target's limit), targets (each target and whether
+it is met), accuracy (--accuracy: every muscle's true-volume and preview-mesh volume drift over the
+animation at 1x), machine, command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import platform
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+import usdarm  # noqa: F401  (registers the schema first)
+from usdarm import bake, binding, tokens
+from usdarm.kernels import meshes as kmeshes
+from usdarm.rig import Rig
+
+INFLUENCES = 4
+
+
+# --------------------------------------------------------------------------- memory
+
+
+def _status_mb(key: str) -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def _reset_peak() -> bool:
+    """Reset VmHWM to the current RSS (Linux >= 4.0); False where that is not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_mb() -> float:
+    value = _status_mb("VmHWM")
+    if np.isfinite(value):
+        return value
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+# --------------------------------------------------------------------------- stages
+
+
+def sample_stage() -> Usd.Stage:
+    from usdarm import sample
+
+    stage = Usd.Stage.CreateInMemory()
+    sample.build_sample(stage)
+    return stage
+
+
+def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Stage:
+    """The asset with usdarm's muscles fitted (usdarm.rigging), as an anonymous layer over it."""
+    try:
+        from usdarm import rigging
+    except ImportError:
+        sys.exit("bench_bake.py: --asset needs usdarm.rigging (`usdarm rig`), which this checkout does not have "
+                 "yet; rig the asset with `usdarm rig` once it lands, or bench the built-in sample (no --asset)")
+    stage = Usd.Stage.Open(str(path))
+    rig0 = Rig(stage, file=str(path))
+    roles, side, _, _ = rigging.resolve_roles(rig0.joints, joint_map, side, file=str(path))
+    layer = Sdf.Layer.CreateAnonymous("rigged.usda")
+    layer.subLayerPaths.append(stage.GetRootLayer().identifier)
+    rigging.rig_stage(stage, layer, roles=roles, side=side, file=str(path))
+    return Usd.Stage.Open(layer)
+
+
+def bind_in_memory(stage: Usd.Stage) -> None:
+    """usdarm.binding.bind_rig, its joint weights and muscle binding authored on the stage."""
+    rig = binding.bind_rig(Rig(stage))
+    with Sdf.ChangeBlock():
+        bake.write_binding(stage.GetRootLayer(), rig)
+
+
+# --------------------------------------------------------------------------- Loop subdivision
+
+
+def loop_stencil(n_points: int, triangles: np.ndarray) -> tuple[scipy.sparse.csr_matrix, np.ndarray]:
+    """One Loop subdivision step: (S (n + e, n) sparse, new triangles (4t, 3)); new points = S @ points.
+
+    Even (old) vertices: (1 - k beta) v + beta * sum of neighbours (Warren's beta: 3/16 for k = 3,
+    3 / (8 k) otherwise); odd (edge) vertices: 3/8 (a + b) + 1/8 (c + d). Boundary edges and
+    vertices use the curve rules 1/2 (a + b) and 3/4 v + 1/8 (b0 + b1). Rows sum to 1, so skinning
+    weights carried by S keep summing to 1.
+    """
+    t = len(triangles)
+    half = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    opposite = np.concatenate([triangles[:, 2], triangles[:, 0], triangles[:, 1]])
+    key = np.sort(half, axis=1)
+    edges, inverse, per_edge = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    e = len(edges)
+    boundary_edge = per_edge == 1
+    rows, cols, vals = [], [], []
+    # odd vertices
+    odd = n_points + np.arange(e)
+    w_end = np.where(boundary_edge, 0.5, 3.0 / 8.0)
+    rows += [odd, odd]
+    cols += [edges[:, 0], edges[:, 1]]
+    vals += [w_end, w_end]
+    interior_half = ~boundary_edge[inverse]
+    rows.append(n_points + inverse[interior_half])
+    cols.append(opposite[interior_half])
+    vals.append(np.full(int(interior_half.sum()), 1.0 / 8.0))
+    # even vertices
+    neighbours = np.concatenate([edges, edges[:, ::-1]])
+    valence = np.bincount(neighbours[:, 0], minlength=n_points).astype(np.float64)
+    boundary_vertex = np.zeros(n_points, dtype=bool)
+    boundary_vertex[edges[boundary_edge].reshape(-1)] = True
+    k = np.maximum(valence, 1.0)
+    beta = np.where(k == 3, 3.0 / 16.0, 3.0 / (8.0 * k))
+    inner = ~boundary_vertex[neighbours[:, 0]]
+    rows.append(neighbours[inner, 0])
+    cols.append(neighbours[inner, 1])
+    vals.append(beta[neighbours[inner, 0]])
+    on_boundary = np.concatenate([boundary_edge, boundary_edge])
+    rows.append(neighbours[on_boundary, 0])
+    cols.append(neighbours[on_boundary, 1])
+    vals.append(np.full(int(on_boundary.sum()), 1.0 / 8.0))
+    used = valence > 0
+    centre = np.where(boundary_vertex, 0.75, 1.0 - k * beta)
+    centre = np.where(used, centre, 1.0)
+    rows.append(np.arange(n_points))
+    cols.append(np.arange(n_points))
+    vals.append(centre)
+    stencil = scipy.sparse.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_points + e, n_points)
+    )
+    mid = (n_points + inverse).reshape(3, t).T  # midpoints of edges (0,1), (1,2), (2,0)
+    a, b, c = triangles.T
+    ab, bc, ca = mid.T
+    new = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1), np.stack([c, ca, bc], 1),
+                          np.stack([ab, bc, ca], 1)])
+    return stencil, new
+
+
+def top_influences(dense: np.ndarray, k: int = INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
+    """(indices (n, k) int32, weights (n, k) float32): the k largest of dense (n, J) rows, renormalized."""
+    order = np.argsort(-dense, axis=1, kind="stable")[:, :k]
+    weights = np.take_along_axis(dense, order, axis=1)
+    total = weights.sum(axis=1, keepdims=True)
+    weights = np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
+    order = np.where(weights > 0, order, 0)
+    return order.astype(np.int32), weights.astype(np.float32)
+
+
+def subdivided_stage(base: Usd.Stage, levels: int) -> Usd.Stage:
+    """A copy of ``base`` (bound in memory) with every skin Loop-subdivided ``levels`` times.
+
+    Points and float vertex primvars (joint weights, the rig's muscle eligibility) are carried by
+    the stencil; the muscle binding (arm:*) is removed so that bind_rig recomputes it on the new
+    vertices; other primvars and normals are blocked (they would not match the new vertices).
+    """
+    layer = Sdf.Layer.CreateAnonymous("subdivided.usda")
+    layer.TransferContent(base.GetRootLayer())
+    stage = Usd.Stage.Open(layer)
+    rig = Rig(base)
+    for skin in rig.skins:
+        triangles, _ = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)
+        n = len(skin.points)
+        stencil = scipy.sparse.identity(n, format="csr")
+        for _ in range(levels):
+            step, triangles = loop_stencil(stencil.shape[0], triangles)
+            stencil = (step @ stencil).tocsr()
+        points = stencil @ skin.points
+        b = skin.binding
+        dense = np.zeros((n, len(skin.joint_order)))
+        np.add.at(dense, (np.repeat(np.arange(n), b.joint_indices.shape[1]), b.joint_indices.reshape(-1)),
+                  b.joint_weights.reshape(-1).astype(np.float64))
+        indices, weights = top_influences(stencil @ dense)
+        prim = base.GetPrimAtPath(skin.path)
+        spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(skin.path))
+        binding_names = {f"primvars:{name}" for name in tokens.SKIN_PRIMVARS}
+        with Sdf.ChangeBlock():
+            for name in binding_names & set(spec.properties.keys()):
+                spec.RemoveProperty(spec.properties[name])
+
+        def author(name, type_name, value, *, interpolation=None, element_size=None):
+            attr = spec.attributes.get(name) or Sdf.AttributeSpec(spec, name, type_name)
+            attr.default = value
+            if interpolation:
+                attr.SetInfo("interpolation", interpolation)
+            if element_size:
+                attr.SetInfo("elementSize", element_size)
+
+        author("points", Sdf.ValueTypeNames.Point3fArray, Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+        author("faceVertexCounts", Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(np.full(len(triangles), 3, np.int32)))
+        author("faceVertexIndices", Sdf.ValueTypeNames.IntArray,
+               Vt.IntArray.FromNumpy(np.ascontiguousarray(triangles.reshape(-1), dtype=np.int32)))
+        author("primvars:skel:jointIndices", Sdf.ValueTypeNames.IntArray,
+               Vt.IntArray.FromNumpy(np.ascontiguousarray(indices.reshape(-1))), interpolation="vertex",
+               element_size=INFLUENCES)
+        author("primvars:skel:jointWeights", Sdf.ValueTypeNames.FloatArray,
+               Vt.FloatArray.FromNumpy(np.ascontiguousarray(weights.reshape(-1))), interpolation="vertex",
+               element_size=INFLUENCES)
+        for attr in prim.GetAttributes():
+            name = attr.GetName()
+            if name.startswith("primvars:skel:") or name in binding_names:
+                continue  # weights: above; the muscle binding: recomputed by bind_rig
+            if not (name.startswith("primvars:") or name == "normals"):
+                continue
+            pv = UsdGeom.Primvar(attr)
+            value = attr.Get()
+            if name.startswith("primvars:") and pv.GetInterpolation() == UsdGeom.Tokens.vertex and value is not None:
+                array = np.asarray(value)
+                if array.dtype.kind == "f" and array.size % n == 0:
+                    carried = stencil @ array.reshape(n, -1).astype(np.float64)
+                    author(name, attr.GetTypeName(), type(value).FromNumpy(np.ascontiguousarray(
+                        carried.reshape((-1,) + array.shape[1:]).astype(array.dtype))))
+                    continue
+            spec_attr = spec.attributes.get(name) or Sdf.AttributeSpec(spec, name, attr.GetTypeName())
+            spec_attr.default = Sdf.ValueBlock()
+    return stage
+
+
+# --------------------------------------------------------------------------- bakes
+
+
+class UsdSkelBake:
+    """UsdSkel.BakeSkinning of a stage's SkelRoot over the frames, into its session layer."""
+
+    def __init__(self, stage: Usd.Stage, times: list[float]):
+        self.stage = stage
+        self.root = UsdSkel.Root(next(p for p in stage.Traverse() if p.IsA(UsdSkel.Root)))
+        self.interval = Gf.Interval(times[0], times[-1])
+        self.session = stage.GetSessionLayer()
+
+    def __call__(self) -> None:
+        self.stage.SetEditTarget(Usd.EditTarget(self.session))
+        if not UsdSkel.BakeSkinning(self.root, self.interval):
+            raise RuntimeError("UsdSkel.BakeSkinning failed")
+
+    def clear(self) -> None:
+        self.session.Clear()
+        self.stage.SetEditTarget(Usd.EditTarget(self.stage.GetRootLayer()))
+
+
+class UsdArmBake:
+    """usdarm's bake of a bound rig (global only or full) into a new anonymous layer."""
+
+    def __init__(self, stage: Usd.Stage, times: list[float], *, muscles: bool, threads: int | None):
+        t0 = time.perf_counter()
+        self.rig = Rig(stage)
+        self.rig_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        binding.bind_rig(self.rig)
+        self.bind_s = time.perf_counter() - t0
+        self.times, self.muscles, self.threads = times, muscles, threads
+        self.layer = None
+
+    def __call__(self) -> None:
+        self.layer = Sdf.Layer.CreateAnonymous("bake.usda")
+        bake.write_bake(self.layer, self.rig, bake.bake_frames(self.rig, self.times, muscles=self.muscles,
+                                                               threads=self.threads))
+
+    def clear(self) -> None:
+        self.layer = None
+
+
+def time_bakes(bakes: dict, repeat: int) -> tuple[dict, dict]:
+    """Seconds of each run and the peak memory of each bake: one warm-up each, then ``repeat``
+    rounds in which every bake runs once (interleaved, so a change of the machine's load shows in
+    all of them alike)."""
+    seconds = {name: [] for name in bakes}
+    peaks = {name: 0.0 for name in bakes}
+    for round_ in range(repeat + 1):
+        for name, run in bakes.items():
+            gc.collect()
+            _reset_peak()
+            t0 = time.perf_counter()
+            run()
+            dt = time.perf_counter() - t0
+            peaks[name] = max(peaks[name], _peak_mb())
+            run.clear()
+            if round_:  # round 0 warms up (numba's cache, USD's caches)
+                seconds[name].append(dt)
+    return seconds, peaks
+
+
+def data_mb(stage: Usd.Stage, rig: Rig, frames: int) -> tuple[float, float]:
+    """(input, output) data in MB: skin points, topology, weights and muscle binding in; every
+    frame's skin points and extents and muscle previews out (float32, as authored)."""
+    inp = out = 0
+    for skin in rig.skins:
+        n = len(skin.points)
+        inp += n * 12 + skin.face_vertex_indices.size * 4 + skin.face_vertex_counts.size * 4
+        inp += skin.binding.joint_indices.size * 8
+        if skin.binding.muscle_index is not None:
+            inp += n * (4 + 4 + 12 + 4 + 4)
+        out += frames * (n * 12 + 24)
+    for muscle in rig.muscles:
+        out += frames * (len(muscle.preview_rest_points) * 12 + 24 + 4)
+    return inp / 2**20, out / 2**20
+
+
+# --------------------------------------------------------------------------- accuracy
+
+
+def fine_spacing(shape) -> float:
+    """A reference grid for a muscle's true volume: 120 cells along its longest side (the design
+    resolution of volume.true_volume), or 6 cells across its thinnest radius where finer (at 120
+    the brachioradialis' 0.4 cm tendon end has 1.4 cells across, and its rest volume is off by
+    -2.1 %; at 6 per radius by -0.07 %)."""
+    from usdarm.kernels import volume as kvolume
+
+    box = shape.bounds(shape.threshold)
+    sizes = shape.axes[1:] if isinstance(shape, kvolume.EllipsoidShape) else shape.radii
+    return min(float(np.max(box[1] - box[0])) / kvolume.TRUE_VOLUME_RESOLUTION, float(np.min(sizes)) / 6.0)
+
+
+def accuracy(rig: Rig, times: list[float], threads: int | None) -> dict:
+    """Per muscle over the animation, the worst drift from rest of: its true volume at the design
+    resolution (volume.true_volume, 120 cells) and on the finer reference grid (fine_spacing), the
+    volume the bake reports (the hold's lattice measure), its preview mesh's volume (against the
+    rest preview's) and the paper's rule alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from usdarm.kernels import volume as kvolume
+
+    frames = bake.bake_rig_frames(rig, times, threads=threads)
+    worst = lambda d: float(d[np.argmax(np.abs(d))])  # noqa: E731
+    out = {}
+    with ThreadPoolExecutor(max(1, bake.bake_threads())) as pool:
+        for m, muscle in enumerate(rig.muscles):
+            shapes = [f.muscle_shapes[m] for f in frames]
+            h = fine_spacing(muscle.rest.shape)
+            fine = lambda shape: kvolume.mesh_volume(*kvolume.polygonize(shape, spacing=h))  # noqa: E731
+            true = np.array(list(pool.map(kvolume.true_volume, shapes))) / kvolume.true_volume(muscle.rest.shape) - 1.0
+            true_fine = np.array(list(pool.map(fine, shapes))) / fine(muscle.rest.shape) - 1.0
+            rest_mesh = kvolume.mesh_volume(muscle.preview_rest_points, muscle.preview_triangles)
+            preview = np.array([kvolume.mesh_volume(f.muscle_points[m], muscle.preview_triangles) for f in frames])
+            out[muscle.spec.name] = {
+                "true_volume_120_drift_max": worst(true),
+                "true_volume_fine_drift_max": worst(true_fine), "fine_spacing": h,
+                "reported_drift_max": worst(np.array([f.muscle_volumes[m] for f in frames]) / muscle.rest_volume - 1.0),
+                "preview_mesh_drift_max": worst(preview / rest_mesh - 1.0),
+                "paper_rule_drift_max": worst(np.array([f.paper_volumes[m] for f in frames]) / muscle.rest_volume - 1.0),
+                "within_1pct_fine": bool(np.abs(true_fine).max() <= 0.01),
+            }
+            print(f"    {muscle.spec.name:16s} true volume {worst(true_fine) * 100:+.3f}% (at 120: {worst(true) * 100:+.3f}%)"
+                  f"   preview mesh {out[muscle.spec.name]['preview_mesh_drift_max'] * 100:+.3f}%", flush=True)
+    return out
+
+
+# --------------------------------------------------------------------------- main
+
+
+def machine() -> dict:
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    import numba
+
+    from pxr import Usd as _Usd
+
+    return {
+        "cpu": model, "cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "python": platform.python_version(), "usd": ".".join(map(str, _Usd.GetVersion())), "numba": numba.__version__,
+        "numpy": np.__version__, "bake_threads": bake.bake_threads(),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--asset", type=Path, default=None, help="any UsdSkel asset (rigged by usdarm.rigging)")
+    parser.add_argument("--joint-map", type=Path, default=None, help="role -> joint JSON for --asset")
+    parser.add_argument("--side", choices=["L", "R", "l", "r"], default=None, help="which arm of --asset")
+    parser.add_argument("--subdivide", type=int, default=2, metavar="K",
+                        help="largest number of Loop subdivisions (default 2: 1x, 4x and 16x the vertices)")
+    parser.add_argument("--frames", type=int, default=None, metavar="N", help="the first N frames (default all)")
+    parser.add_argument("--repeat", type=int, default=5, help="timed runs per bake after a warm-up (median; default 5)")
+    parser.add_argument("--threads", type=int, default=None, help="usdarm's frame threads (default: the CPUs)")
+    parser.add_argument("--accuracy", action="store_true", help="also measure every muscle's volume drift at 1x")
+    parser.add_argument("--json", type=Path, required=True, metavar="OUT", help="where to write the results")
+    args = parser.parse_args(argv)
+    if args.asset is None and (args.joint_map is not None or args.side is not None):
+        parser.error("--joint-map and --side need --asset")
+
+    load_before = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    base = asset_stage(args.asset, args.joint_map, args.side) if args.asset else sample_stage()
+    bind_in_memory(base)
+    times = Rig(base).time_codes()
+    if args.frames is not None:
+        times = times[: args.frames]
+
+    by_size = []
+    input_output = None
+    for level in range(args.subdivide + 1):
+        stage = base if level == 0 else subdivided_stage(base, level)
+        if level:
+            bind_in_memory(stage)  # the muscle binding of the new vertices (weights as carried over)
+        vertices = sum(len(s.points) for s in Rig(stage).skins)
+        print(f"[{level}] {vertices} vertices, {len(times)} frames", flush=True)
+        full_bake = UsdArmBake(stage, times, muscles=True, threads=args.threads)
+        bakes = {"usdskel": UsdSkelBake(stage, times),
+                 "global": UsdArmBake(stage, times, muscles=False, threads=args.threads), "full": full_bake}
+        runs, peaks = time_bakes(bakes, args.repeat)
+        med = {name: statistics.median(v) for name, v in runs.items()}
+        rig, rig_s, bind_s = full_bake.rig, full_bake.rig_s, full_bake.bind_s
+        usdskel_peak, glob_peak, full_peak = peaks["usdskel"], peaks["global"], peaks["full"]
+        in_mb, out_mb = data_mb(stage, rig, len(times))
+        input_output = (in_mb, out_mb)
+        by_size.append({
+            "subdivisions": level, "vertices": vertices, "frames": len(times),
+            "times_s": med, "runs_s": runs,
+            "ratios": {"full_vs_usdskel": med["full"] / med["usdskel"], "global_vs_usdskel": med["global"] / med["usdskel"]},
+            "peak_rss_mb": {"usdskel": usdskel_peak, "global": glob_peak, "full": full_peak},
+            "rig_s": rig_s, "bind_s": bind_s, "input_mb": in_mb, "output_mb": out_mb,
+        })
+        print(f"    usdskel {med['usdskel'] * 1e3:8.1f} ms   global {med['global'] * 1e3:8.1f} ms "
+              f"({med['global'] / med['usdskel']:.2f}x)   full {med['full'] * 1e3:8.1f} ms "
+              f"({med['full'] / med['usdskel']:.2f}x)   peak {max(usdskel_peak, glob_peak, full_peak):.0f} MB", flush=True)
+        del bakes, full_bake
+        if level:
+            del stage, rig
+        gc.collect()
+
+    first, last = by_size[0], by_size[-1]
+    scaling = {name: last["times_s"][name] / first["times_s"][name] for name in first["times_s"]}
+    growth = last["vertices"] / first["vertices"]
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    in_mb, out_mb = input_output
+    limit = 2.0 * (in_mb + out_mb) + 300.0
+    usdarm_peak = max(max(s["peak_rss_mb"]["global"], s["peak_rss_mb"]["full"]) for s in by_size)
+    result = {
+        "ratio_full_vs_usdskel": first["ratios"]["full_vs_usdskel"],
+        "ratio_global_vs_usdskel": first["ratios"]["global_vs_usdskel"],
+        "by_size": by_size,
+        "scaling": {"vertices": growth, **scaling},
+        "peak_rss_mb": peak,
+        "memory": {"largest_input_mb": in_mb, "largest_output_mb": out_mb, "limit_mb": limit,
+                   "usdarm_bake_peak_mb": usdarm_peak},
+        "targets": {
+            "full_le_8x_usdskel": first["ratios"]["full_vs_usdskel"] <= 8.0,
+            "global_le_1x_usdskel": first["ratios"]["global_vs_usdskel"] <= 1.0,
+            f"{growth:.0f}x_vertices_full_le_{1.125 * growth:.0f}x_time": scaling["full"] <= 1.125 * growth,
+            f"{growth:.0f}x_vertices_global_le_{1.125 * growth:.0f}x_time": scaling["global"] <= 1.125 * growth,
+            "peak_memory_le_limit": usdarm_peak <= limit,
+        },
+        "machine": {**machine(), "load_average_before": load_before},
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+    }
+    if args.accuracy:
+        rig = binding.bind_rig(Rig(base))
+        result["accuracy"] = accuracy(rig, times, args.threads)
+    args.json.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: result[k] for k in ("ratio_full_vs_usdskel", "ratio_global_vs_usdskel", "scaling",
+                                             "peak_rss_mb", "targets")}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
