@@ -308,8 +308,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="usdarm: %(message)s",
                         stream=sys.stderr)
+    from .bake import _terminate_as_interrupt
+
     try:
-        return COMMANDS[args.command](args)
+        # every command, not only bake: a farm stops any job with SIGTERM -> exit 130, one line
+        return _terminate_as_interrupt(COMMANDS[args.command])(args)
     except UsdArmError as exc:
         if args.debug:
             raise
