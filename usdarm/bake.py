@@ -21,6 +21,7 @@ import os
 import signal
 import sys
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -436,32 +437,43 @@ def bake_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: A frame evaluated faster than this (a bake without muscles) is not worth a thread: the
+#: frames are then evaluated in the calling thread, which measured faster than handing them
+#: out (the GIL is passed back and forth more than it is released).
+SERIAL_FRAME_SECONDS = 0.005
+
+
 def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
                 progress=None, threads: int | None = None):
     """Evaluate every time, yielding FrameResults in time order (no writes).
 
     Frames are independent once the rig is bound, so ``threads`` of them (default bake_threads())
-    are evaluated at once; the kernels are compiled without the GIL. Each frame's result is a
-    function of its time alone, so the output is the same for any number of threads. At most
-    2 * threads frames are held at a time. ``progress`` is called once per frame.
+    are evaluated at once, unless the first frame took less than SERIAL_FRAME_SECONDS; the
+    kernels are compiled without the GIL. Each frame's result is a function of its time alone,
+    so the output is the same for any number of threads. At most 2 * threads frames are held at
+    a time. ``progress`` is called once per frame.
     """
     from .evaluate import Evaluator
 
     evaluator = Evaluator(rig, muscles=muscles, volume_mode=volume_mode)
     threads = bake_threads() if threads is None else max(1, int(threads))
-    if threads == 1 or len(times) < 2:
-        for t in times:
-            frame = evaluator.evaluate(t)
-            if progress is not None:
-                progress()
-            yield frame
+    upcoming = iter(times)
+    for t in upcoming:
+        start = time.perf_counter()
+        frame = evaluator.evaluate(t)
+        cheap = time.perf_counter() - start < SERIAL_FRAME_SECONDS
+        if progress is not None:
+            progress()
+        yield frame
+        if threads > 1 and not cheap:
+            break  # frames worth a thread each: the rest go to the pool
+    else:
         return
     import collections
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="usdarm-bake") as pool:
         pending = collections.deque()
-        upcoming = iter(times)
         try:
             for t in upcoming:
                 pending.append(pool.submit(evaluator.evaluate, t))

@@ -14,6 +14,13 @@ sphere, grown by its support, does not hold the point (its term is exactly 0 the
 gradient of a 72-triangle sheet at 5000 points: 1.8 ms, against 44 ms for a vectorized numpy
 version over all (point, triangle) pairs (2-core CPU); polygonizing the design's 2x2 sheet at
 resolution 40: 11 ms against 109 ms.
+
+Packed primitive sets (``pack_segments``, ``pack_triangles``, ``pack_ellipsoid``) carry per
+primitive the constants its distance needs (a triangle's unit normal and dual edge basis: a point
+farther from its plane than the support is rejected before any edge is looked at), and
+``FIELD_AT`` holds one compiled per-point field per kind; ``specialized`` compiles a kernel
+written over "the field at a point" once per kind (the projection of parameterize.py, the lattice
+volume of volume.py): 1.3x (triangles) faster per point than the kernels above.
 """
 
 from __future__ import annotations
@@ -27,12 +34,18 @@ from .fields import FieldFunction, field_of_squared
 from .tolerances import DEGENERATE_REL
 
 __all__ = [
+    "FIELD_AT",
     "ellipsoid_field",
+    "field_of_packed",
     "flat_triangles",
     "nearest_segment",
     "nearest_triangle",
+    "pack_ellipsoid",
+    "pack_segments",
+    "pack_triangles",
     "segment_nearest",
     "segments_field",
+    "specialized",
     "triangle_nearest",
     "triangle_nearest_paired",
     "triangles_field",
@@ -630,7 +643,7 @@ def _packed_field_impl(x, geometry, support, centers, reach2, code, f, grad, wan
             grad[i, 0], grad[i, 1], grad[i, 2] = gx, gy, gz
 
 
-def packed_field(packed, x: np.ndarray, function: FieldFunction, *, gradient: bool = True):
+def field_of_packed(packed, x: np.ndarray, function: FieldFunction, *, gradient: bool = True):
     """Summed field (n,) and its gradient (n, 3) of a packed primitive set at points x (n, 3)."""
     x = _points(x)
     f = np.empty(len(x))

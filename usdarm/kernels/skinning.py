@@ -230,6 +230,34 @@ if numba is not None:
             out[i, 2] = oz
 
 
+    @numba.njit(cache=True, nogil=True, parallel=True)
+    def _blend_numba_parallel(bind_points, joint_indices, joint_weights, affine, out):
+        # _blend_numba_kernel over the points in parallel: each point's sum is the same
+        n, k = joint_indices.shape
+        for i in numba.prange(n):
+            x = bind_points[i, 0]
+            y = bind_points[i, 1]
+            z = bind_points[i, 2]
+            ox = 0.0
+            oy = 0.0
+            oz = 0.0
+            for c in range(k):
+                w = joint_weights[i, c]
+                if w != 0.0:
+                    j = joint_indices[i, c]
+                    ox += w * (x * affine[j, 0, 0] + y * affine[j, 1, 0] + z * affine[j, 2, 0] + affine[j, 3, 0])
+                    oy += w * (x * affine[j, 0, 1] + y * affine[j, 1, 1] + z * affine[j, 2, 1] + affine[j, 3, 1])
+                    oz += w * (x * affine[j, 0, 2] + y * affine[j, 1, 2] + z * affine[j, 2, 2] + affine[j, 3, 2])
+            out[i, 0] = ox
+            out[i, 1] = oy
+            out[i, 2] = oz
+
+
+#: From this many points on, the numba backend skins them on all cores (1.6x on the sample's
+#: 29,670 points with 2; below, starting the threads costs more than it saves).
+PARALLEL_POINTS = 16384
+
+
 def _blend(prepared: PreparedLbs, affine: np.ndarray, backend: str) -> np.ndarray:
     if backend not in ("auto", "numpy", "numba"):
         raise ValueError(f"backend must be 'auto', 'numpy' or 'numba', got {backend!r}")
@@ -238,9 +266,8 @@ def _blend(prepared: PreparedLbs, affine: np.ndarray, backend: str) -> np.ndarra
     if backend == "numpy" or numba is None:
         return _blend_numpy(prepared, affine)
     out = np.empty_like(prepared.bind_points)
-    _blend_numba_kernel(
-        prepared.bind_points, prepared.joint_indices, prepared.joint_weights, affine, out
-    )
+    kernel = _blend_numba_parallel if len(out) >= PARALLEL_POINTS else _blend_numba_kernel
+    kernel(prepared.bind_points, prepared.joint_indices, prepared.joint_weights, affine, out)
     return out
 
 
