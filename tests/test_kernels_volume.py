@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 
+from usdarm.kernels.parameterize import project_to_level, reconstruct
+
 from usdarm.kernels.fields import FIELD_FUNCTIONS
 from usdarm.kernels.meshes import is_closed_manifold
 from usdarm.kernels.muscles import (
@@ -22,6 +24,7 @@ from usdarm.kernels.volume import (
     make_preview,
     mesh_volume,
     move_preview,
+    moved_shape,
     polygonize,
     preview_volume,
     true_volume,
@@ -247,6 +250,41 @@ def test_hold_volume_on_a_flexed_chain():
     rest_true = true_volume(rest, MEASURE_RESOLUTION)
     assert held.converged
     assert abs(true_volume(held.shape, MEASURE_RESOLUTION) / rest_true - 1.0) < 0.01
+
+
+
+def test_fold_relax_untangles_a_chain_flexed_130_degrees():
+    """Rebuilt from rest parameters, a chain's preview folds inside a 130 degree bend and loses
+    1.4 % of its volume although every vertex is on f = T; relaxed over f = T where it folded
+    (surface_relax.FoldRelax), it covers the true surface again: within 0.5 %, still on f = T."""
+    rest, now = flexed_chain(130)
+    preview = make_preview(rest, PREVIEW_RESOLUTION)
+    held = hold_volume(preview, rest, now)
+    raw = project_to_level(held.shape, reconstruct(rest, held.shape, preview.element, preview.coords),
+                           held.shape.threshold)
+    truth = true_volume(held.shape, MEASURE_RESOLUTION) / true_volume(rest, MEASURE_RESOLUTION)
+    raw_error = abs(mesh_volume(raw, preview.faces) / preview.rest_volume - truth)
+    relaxed_error = abs(mesh_volume(held.points, preview.faces) / preview.rest_volume - truth)
+    assert raw_error > 0.01  # the fold this guards against is really there
+    assert relaxed_error < 0.005
+    np.testing.assert_allclose(held.shape.field(held.points), held.shape.threshold, atol=1e-6)
+    _assert_closed_manifold(held.points, preview.faces)
+
+
+@pytest.mark.parametrize("kind", ["ellipsoid", "chain", "sheet"])
+def test_fold_relax_leaves_rest_and_rigid_motion_untouched(kind):
+    """No face is distorted at rest or under a rigid motion, so no vertex moves (bit for bit)."""
+    rest, _ = stretched(kind, 1.0)
+    preview = make_preview(rest, PREVIEW_RESOLUTION)
+    motion = np.eye(4)
+    motion[:3, :3] = rotation(7)
+    motion[3, :3] = [0.3, -2.0, 5.0]
+    moved = moved_shape(rest, motion)
+    points = preview.rest_points @ motion[:3, :3] + motion[3, :3]
+    assert not preview.relax.weights(points).any()
+    assert np.array_equal(preview.relax.apply(moved, points), points)
+    assert np.array_equal(move_preview(preview, rest, rest), project_to_level(
+        rest, reconstruct(rest, rest, preview.element, preview.coords), rest.threshold))
 
 
 if __name__ == "__main__":  # the drift tables at the design's resolution (120)

@@ -10,6 +10,7 @@ from pxr import Usd
 from usdarm import binding, metrics, sample, sample_data
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
+from usdarm.kernels.volume import mesh_volume
 from usdarm.rig import Rig
 
 
@@ -98,3 +99,14 @@ def test_elbow_flexion_better_than_lbs(rig):
     theirs = metrics.point_line_distance(lbs.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
     assert theirs < rest_distance, "plain LBS pulls the front of the upper arm in"
     assert ours > rest_distance, "usdarm's biceps pushes it out"
+
+
+def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
+    """Issue 3's bound, at every frame of the sample: the preview mesh (what a viewer shows),
+    not only the held true volume. Its worst today: brachialis -0.92 % at frame 19."""
+    evaluator = Evaluator(rig)
+    for time in range(sample_data.FIRST_FRAME, sample_data.LAST_FRAME + 1):
+        frame = evaluator.evaluate(time)
+        for muscle, points in zip(rig.muscles, frame.muscle_points):
+            ratio = mesh_volume(points, muscle.preview_triangles) / muscle.rest.preview.rest_volume
+            assert abs(ratio - 1.0) <= 0.01, (muscle.spec.path, time, ratio)

@@ -49,6 +49,7 @@ from .primitives import (
     pack_triangles,
     specialized,
 )
+from .surface_relax import FoldRelax
 from .tolerances import MERGE_REL, VOLUME_MAX_EVALUATIONS, VOLUME_RTOL
 
 __all__ = [
@@ -541,6 +542,7 @@ class PreviewMesh:
     lattice_spacing, lattice_volume : the "lattice" measure's cell size (lattice_spacing())
         and its rest volume (chains and meshes; nan for an ellipsoid).
     volume_exponent : d log V / d log s of that measure at rest (the radii scaled by s).
+    relax : the surface_relax.FoldRelax that untangles the moved mesh where it folds (None: off).
     """
 
     faces: np.ndarray
@@ -552,6 +554,7 @@ class PreviewMesh:
     lattice_spacing: float = float("nan")
     lattice_volume: float = float("nan")
     volume_exponent: float = float("nan")
+    relax: FoldRelax | None = None
 
 
 def lattice_spacing(shape: MuscleShape) -> float:
@@ -580,7 +583,7 @@ def make_preview(rest_shape: MuscleShape, resolution: int = PREVIEW_RESOLUTION) 
         exponent = np.log(lattice.volume(1.05) / lattice.volume(1.0 / 1.05)) / (2.0 * np.log(1.05))
     return PreviewMesh(
         faces, points, element, coords, spacing, mesh_volume(points, faces), h, rest_lattice,
-        float(exponent),
+        float(exponent), FoldRelax(points, faces),
     )
 
 
@@ -602,9 +605,13 @@ def moved_shape(shape: MuscleShape, matrix: np.ndarray) -> MuscleShape:
 def move_preview(
     preview: PreviewMesh, rest_shape: MuscleShape, shape_now: MuscleShape
 ) -> np.ndarray:
-    """Preview vertices (v, 3) on a deformed shape: reconstructed, then projected onto f = T."""
+    """Preview vertices (v, 3) on a deformed shape: reconstructed, projected onto f = T, and
+    relaxed over f = T where that folded the mesh (preview.relax; the rest pose is untouched)."""
     points = reconstruct(rest_shape, shape_now, preview.element, preview.coords)
-    return project_to_level(shape_now, points, shape_now.threshold)
+    points = project_to_level(shape_now, points, shape_now.threshold)
+    if preview.relax is not None:
+        points = preview.relax.apply(shape_now, points)
+    return points
 
 
 def preview_volume(
