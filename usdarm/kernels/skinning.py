@@ -35,6 +35,7 @@ __all__ = [
     "dense_joint_weights",
     "face_joint_distances",
     "prepare_lbs",
+    "rigid_influence",
     "skin_normals_lbs",
     "skin_points_lbs",
     "skin_prepared_lbs",
@@ -269,6 +270,21 @@ def _blend(prepared: PreparedLbs, affine: np.ndarray, backend: str) -> np.ndarra
     kernel = _blend_numba_parallel if len(out) >= PARALLEL_POINTS else _blend_numba_kernel
     kernel(prepared.bind_points, prepared.joint_indices, prepared.joint_weights, affine, out)
     return out
+
+
+def rigid_influence(joint_indices, joint_weights) -> np.ndarray:
+    """(n,) int64: per point the one joint that moves it rigidly under LBS (one weight exactly 1,
+    every other exactly 0: its skinned point is that joint's transform of it, bitwise), -1
+    where the point blends joints. joint_indices / weights (n, k), as PreparedLbs holds them."""
+    indices = np.asarray(joint_indices, dtype=np.int64)
+    weights = np.asarray(joint_weights, dtype=np.float64)
+    if indices.ndim != 2 or weights.shape != indices.shape:
+        raise ValueError(f"joint_indices and joint_weights must be (n, k) alike, got {indices.shape}, {weights.shape}")
+    one = (weights == 1.0).sum(axis=1) == 1
+    one &= (weights == 0.0).sum(axis=1) == weights.shape[1] - 1
+    best = np.argmax(weights, axis=1) if weights.shape[1] else np.zeros(len(weights), dtype=np.int64)
+    joint = indices[np.arange(len(indices)), best] if weights.shape[1] else np.full(len(weights), -1)
+    return np.where(one, joint, -1).astype(np.int64)
 
 
 def skin_prepared_lbs(
