@@ -185,6 +185,10 @@ def test_vertices_bound_to_no_muscle_follow_the_joints_only():
     rig = _bound(stage)
     unbound = rig.skins[0].binding.muscle_index < 0
     assert unbound.any() and not unbound.all()
+    # except within the local smoothing radius of a bound vertex, which shares its displacement
+    region = Evaluator(rig).skins[0].smoothing[0]
+    unbound[region] = False
+    assert unbound.any()
     lbs = _all_frames(rig, muscles=False)
     for frame, glob in zip(_all_frames(rig), lbs):
         assert np.array_equal(frame.skin_points[0][unbound], glob.skin_points[0][unbound]), frame.time

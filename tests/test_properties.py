@@ -275,11 +275,16 @@ def test_random_muscles_in_random_poses_are_finite_bounded_and_keep_their_volume
         evaluator, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
         _assert_rest_identity(rig, evaluator.evaluate(0.0), float_inputs=False)
         # (the tube's skin has no arm:relaxIterations: a relaxation pass would move every vertex)
+        # Unbound vertices farther than the local smoothing radius from every bound vertex are
+        # skinning's exactly (nearer ones share their bound neighbours' displacement).
         unbound = rig.skins[0].binding.local_weight == 0
+        smoothing = evaluator.skins[0].smoothing
+        if smoothing is not None:
+            unbound[smoothing[0]] = False
         for i in range(1, len(poses) + 1):
             frame, glob = evaluator.evaluate(float(i)), lbs.evaluate(float(i)).skin_points[0]
             _check_frame(rig, frame, glob)
-            assert np.array_equal(frame.skin_points[0][unbound], glob[unbound]), "unbound vertices are global only"
+            assert np.array_equal(frame.skin_points[0][unbound], glob[unbound]), "vertices away from every bound one are global only"
 
     check()
 

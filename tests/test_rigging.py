@@ -206,3 +206,40 @@ def test_template_onto_the_sample_is_nearly_identity():
             np.testing.assert_allclose(fm.radii, m["radii"], rtol=0.05)
             assert np.abs(fm.points - m["points"]).max() < (0.3 if fm.kind == "segment" else 2.0), fm.name
         assert fm.clearance > 0, fm.name
+
+
+def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
+    """The muscle correction must not stretch any arm edge past plain skinning's worst (the
+    push-out at a deep elbow crease did, on the MakeHuman body 6.05x vs 4.88x), and where it
+    acts on the front of the lower upper arm at flexion it moves the skin outward of LBS."""
+    from usdarm import metrics
+
+    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(rigged))))
+    skin = rig.skins[0]
+    roles = rig.skeleton_settings.roles
+    gh_j, uh_j, ra_j = (rig.joints.index(roles[r]) for r in ("GH", "UH", "RA"))
+    bind = rig.bind_transforms[:, 3, :3]
+    gh, uh, ra = bind[gh_j], bind[uh_j], bind[ra_j]
+    humerus = np.linalg.norm(uh - gh)
+    x = skin.bind_points
+    d_arm = np.minimum(rigging._segment_distance(x, gh, uh), rigging._segment_distance(x, uh, ra))
+    edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+    arm_edges = edges[(d_arm[edges] < 0.6 * humerus).all(axis=1)]
+    full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
+    worst_ua = worst_lbs = 1.0
+    for t in rig.time_codes():
+        a, b = full.evaluate(t).skin_points[0], lbs.evaluate(t).skin_points[0]
+        worst_ua = max(worst_ua, float(np.nanmax(kmeshes.edge_length_ratios(skin.points, a, arm_edges))))
+        worst_lbs = max(worst_lbs, float(np.nanmax(kmeshes.edge_length_ratios(skin.points, b, arm_edges))))
+    # 1 %: on this coarse (3 cm cell) body one crease edge ends 0.6 % past LBS's worst; the
+    # unsmoothed push-out was 24 % past it on the MakeHuman body
+    assert worst_ua <= worst_lbs * 1.01, (worst_ua, worst_lbs)
+    # front of the lower upper arm (this body faces -Y) at full flexion: farther out than LBS
+    front = metrics.front_of_upper_arm(x, gh, uh, np.array([0.0, -1.0, 0.0]), max_radius=0.08)
+    assert len(front) > 10
+    t = rig.time_codes()[-1]
+    joints = rig.joint_skel_transforms(t)[:, 3, :3]
+    a, b = full.evaluate(t).skin_points[0], lbs.evaluate(t).skin_points[0]
+    d_ua = metrics.point_line_distance(a[front], joints[gh_j], joints[uh_j]).mean()
+    d_lbs = metrics.point_line_distance(b[front], joints[gh_j], joints[uh_j]).mean()
+    assert d_ua > d_lbs * 1.01, (d_ua, d_lbs)

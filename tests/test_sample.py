@@ -74,7 +74,8 @@ def test_bind_pose_reproduces_the_rest_skin(rig):
 
 
 def test_elbow_flexion_better_than_lbs(rig):
-    """Frames 0..24 (elbow 0 -> 130 deg with pronation): finite, volume and stretch bounded, biceps side bulges."""
+    """Frames 0..24 (elbow 0 -> 130 deg with pronation): finite, volume, stretch and squash bounded,
+    biceps side bulges."""
     skin = rig.skins[0]
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
@@ -93,6 +94,7 @@ def test_elbow_flexion_better_than_lbs(rig):
         assert m.finite
         assert abs(m.volume_ratio - 1.0) <= 0.03, time
         assert m.max_stretch <= 2.5, time
+        assert m.max_squash <= 2.5, time  # the crease's squash is spread by skin sliding
     flex = sample_data.FULL_FLEXION_FRAME
     joints = rig.joint_skel_transforms(flex)[:, 3, :3]
     ours = metrics.point_line_distance(usdarm.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()

@@ -90,6 +90,7 @@ class SkinSettings:
     weight_smoothing: int = 12
     local_deformation: str = "bulge"
     relax_iterations: int = 0
+    slide_iterations: int = 0
 
 
 # --------------------------------------------------------------------------- validation
@@ -428,6 +429,7 @@ def apply_skin_settings(
     weight_smoothing: int = 12,
     local_deformation: str = "bulge",
     relax_iterations: int = 0,
+    slide_iterations: int = 0,
 ) -> None:
     """Apply ArmSkinAPI to a skin mesh: the muscles that deform it and how it binds to them."""
     path = str(mesh.GetPath())
@@ -445,6 +447,8 @@ def apply_skin_settings(
         )
     if int(relax_iterations) != relax_iterations or relax_iterations < 0:
         raise UsdArmError(path, tokens.RELAX_ITERATIONS, f"is {relax_iterations}; it must be a whole number >= 0")
+    if int(slide_iterations) != slide_iterations or slide_iterations < 0:
+        raise UsdArmError(path, tokens.SLIDE_ITERATIONS, f"is {slide_iterations}; it must be a whole number >= 0")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
         raise UsdArmError(path, tokens.WEIGHT_SMOOTHING, f"is {weight_smoothing}; it must be a whole number >= 0")
     stage = mesh.GetStage()
@@ -460,6 +464,7 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.WEIGHT_SMOOTHING).Set(int(weight_smoothing))
     mesh.GetAttribute(tokens.LOCAL_DEFORMATION).Set(local_deformation)
     mesh.GetAttribute(tokens.RELAX_ITERATIONS).Set(int(relax_iterations))
+    mesh.GetAttribute(tokens.SLIDE_ITERATIONS).Set(int(slide_iterations))
 
 
 def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
@@ -473,6 +478,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         weight_smoothing=int(_get(mesh, tokens.WEIGHT_SMOOTHING, 12)),
         local_deformation=str(_get(mesh, tokens.LOCAL_DEFORMATION, "bulge")),
         relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
+        slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
     )
 
 

@@ -9,6 +9,7 @@ Per frame, in one direction:
        local = each bound vertex rebuilt from its rest parameters on the
        deformed muscle and projected to its target field value;
        skin = global + local_weight * (local - global)
+       -> Delta-Mush (arm:relaxIterations), then skin sliding (arm:slideIterations)
 
 The Evaluator holds the frame-independent part (prepared skinning, bound
 vertex subsets) and a rig that is already bound (usdarm.binding.bind_rig).
@@ -24,6 +25,7 @@ import numpy as np
 from .kernels import meshes as kmeshes
 from .kernels import muscles as kmuscles
 from .kernels import relax as krelax
+from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
 from .kernels.parameterize import project_to_level, reconstruct
@@ -85,10 +87,15 @@ class _SkinEvaluator:
         self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
         self.subsets: dict[int, _LocalSubset] = {}
         self.mush = None
+        self.slide = None
+        self.smoothing = None
         if not muscles or skin.settings is None or binding.muscle_index is None:
             return
         if skin.settings.relax_iterations > 0:
             self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations)
+        if skin.settings.slide_iterations > 0:
+            edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+            self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations)
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):
@@ -104,11 +111,51 @@ class _SkinEvaluator:
                 target,
                 binding.local_weight[rows].astype(np.float64),
             )
+        self.smoothing = self._local_smoothing(skin) if self.subsets else None
+
+    #: The local (muscle) displacement is averaged over this many median skin edge lengths
+    #: around each vertex, in the rest pose (see points()).
+    LOCAL_SMOOTHING_EDGES = 2.5
+
+    def _local_smoothing(self, skin: Skin):
+        """(rows (r,), bound rows (b,), weights (r, b) CSR): a normalized rest-space kernel
+        (1 - (d/h)^2)^3 of radius h = LOCAL_SMOOTHING_EDGES median edges; the rows are the
+        vertices within h of a bound vertex; columns only the bound ones (elsewhere the local
+        displacement is 0, which the normalization over every vertex within h counts)."""
+        from scipy import sparse
+        from scipy.spatial import cKDTree
+
+        x = skin.bind_points
+        edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+        length = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+        h = self.LOCAL_SMOOTHING_EDGES * float(np.median(length[length > 0])) if np.any(length > 0) else 0.0
+        bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
+        if not h > 0.0:
+            return bound, bound, sparse.identity(len(bound), format="csr")
+        tree = cKDTree(x)
+        near = tree.query_ball_point(x[bound], h, return_sorted=False)
+        region = np.unique(np.concatenate([np.asarray(v, dtype=np.int64) for v in near] + [bound]))
+        pairs = tree.sparse_distance_matrix(cKDTree(x[region]), h, output_type="coo_matrix").T.tocoo()
+        kernel = (1.0 - (pairs.data / h) ** 2) ** 3
+        rows_, cols = pairs.row, pairs.col  # (region row, vertex)
+        total = np.bincount(rows_, weights=kernel, minlength=len(region)) + 1.0  # + the vertex itself
+        column = np.full(len(x), -1, dtype=np.int64)
+        column[bound] = np.arange(len(bound))
+        keep = column[cols] >= 0
+        self_rows = np.flatnonzero(column[region] >= 0)
+        data = np.concatenate([kernel[keep], np.ones(len(self_rows))])
+        r_idx = np.concatenate([rows_[keep], self_rows])
+        c_idx = np.concatenate([column[cols[keep]], column[region[self_rows]]])
+        weights = sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)), shape=(len(region), len(bound)))
+        return region, bound, weights
 
     def points(self, skinning: np.ndarray, shapes: list) -> np.ndarray:
         """(n, 3) skeleton-space points: global skinning blended with the muscles' local motion."""
         xforms = skinning if self.identity_mapper else skinning[self.mapper]
         points = kskinning.skin_prepared_lbs(self.prepared, xforms)
+        if self.smoothing is not None:
+            global_region = points[self.smoothing[0]].copy()
+            global_bound = points[self.smoothing[1]].copy()
         for m, subset in self.subsets.items():
             rest_shape, shape_now = shapes[m]
             glob = points[subset.rows]
@@ -128,8 +175,20 @@ class _SkinEvaluator:
             else:
                 local = project_to_level(shape_now, local, subset.target)
             points[subset.rows] = glob + subset.weight * (local - glob)
+        if self.smoothing is not None:
+            # The local displacement (skin minus skinning) averaged over a small rest-space
+            # neighbourhood (unbound vertices there count with 0): where skinning folds the skin
+            # into a muscle (a deep elbow crease), neighbouring vertices are pushed out by very
+            # different amounts, and the edge between them stretches more than plain skinning
+            # stretches it. A kernel in space, not over mesh neighbours, so that the short edges
+            # of an irregular mesh get nearly equal displacements at both ends. Zero displacement
+            # stays zero: exact at rest, and the skin away from the muscles is skinning's.
+            region, bound, weights = self.smoothing
+            points[region] = global_region + weights @ (points[bound] - global_bound)
         if self.mush is not None:
             points = self.mush.apply(points)
+        if self.slide is not None:
+            points = self.slide.apply(points)
         return points
 
 

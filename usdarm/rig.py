@@ -337,6 +337,8 @@ class Rig:
                 raise self._error(prim, tokens.BLEND_BAND, f"is {settings.blend_band}; it must lie in [0, arm:alpha]")
             if settings.relax_iterations < 0:
                 raise self._error(prim, tokens.RELAX_ITERATIONS, f"is {settings.relax_iterations}; it must be >= 0")
+            if settings.slide_iterations < 0:
+                raise self._error(prim, tokens.SLIDE_ITERATIONS, f"is {settings.slide_iterations}; it must be >= 0")
             if settings.local_deformation not in tokens.LOCAL_DEFORMATIONS:
                 raise self._error(prim, tokens.LOCAL_DEFORMATION, f"is {settings.local_deformation!r}")
             if settings.projection_target not in tokens.PROJECTION_TARGETS:

@@ -30,6 +30,8 @@ ALPHA = 0.15
 BLEND_BAND = 0.1
 #: Delta-Mush passes over the deformed skin (elbow: worst edge stretch 6.8x -> 2.2x at 130 deg).
 RELAX_ITERATIONS = 20
+#: Skin-sliding iterations after it (worst edge squash over the animation 39x -> 2.1x).
+SLIDE_ITERATIONS = 60
 
 
 def muscle_prim_name(name: str) -> str:
@@ -129,7 +131,7 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     authoring.apply_skin_settings(
         mesh.GetPrim(), muscles=muscle_paths, alpha=ALPHA, blend_band=BLEND_BAND,
         projection_target="restValue", weight_smoothing=WEIGHT_SMOOTHING, local_deformation="bulge",
-        relax_iterations=RELAX_ITERATIONS,
+        relax_iterations=RELAX_ITERATIONS, slide_iterations=SLIDE_ITERATIONS,
     )
     return stage
 

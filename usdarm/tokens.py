@@ -65,6 +65,7 @@ PROJECTION_TARGET = "arm:projectionTarget"
 WEIGHT_SMOOTHING = "arm:weightSmoothing"
 LOCAL_DEFORMATION = "arm:localDeformation"
 RELAX_ITERATIONS = "arm:relaxIterations"
+SLIDE_ITERATIONS = "arm:slideIterations"
 # Skin binding primvars written by `usdarm bind` (names without the "primvars:" prefix).
 PV_MUSCLE_INDEX = "arm:muscleIndex"
 PV_MUSCLE_ELEMENT = "arm:muscleElement"

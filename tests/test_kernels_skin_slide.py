@@ -1,0 +1,116 @@
+"""Skin sliding (kernels/skin_slide.py): exact where nothing is off band, spreads a squash,
+stays in the deformed surface's tangent planes, and does not depend on the thread count."""
+
+import numba
+import numpy as np
+
+from usdarm.kernels.meshes import unique_edges, vertex_normals
+from usdarm.kernels.skin_slide import BAND, SkinSlide
+
+
+def grid(n=21, size=2.0):
+    """A flat (n x n) grid in z = 0 and its triangles."""
+    g = np.linspace(0.0, size, n)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    points = np.c_[x.ravel(), y.ravel(), np.zeros(n * n)]
+    idx = np.arange(n * n).reshape(n, n)
+    tris = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            tris += [[idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]], [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]]]
+    tris = np.array(tris)
+    return points, tris, unique_edges(np.full(len(tris), 3), tris.reshape(-1))
+
+
+def ratios(rest, points, edges):
+    return (np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
+            / np.linalg.norm(rest[edges[:, 1]] - rest[edges[:, 0]], axis=1))
+
+
+def test_rest_and_rigid_motion_are_returned_bit_for_bit():
+    rest, tris, edges = grid()
+    slide = SkinSlide(rest, edges, tris, 30)
+    assert np.array_equal(slide.apply(rest), rest)
+    q, _ = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))
+    moved = rest @ q + [1.0, -2.0, 0.5]
+    assert np.array_equal(slide.apply(moved), moved)
+
+
+def squeezed(rest):
+    """The middle column of the grid pinched to a tenth of its width in x (a crease)."""
+    x = rest[:, 0]
+    pinched = np.where(np.abs(x - 1.0) < 0.15, 1.0 + 0.1 * (x - 1.0), np.where(x > 1.0, x - 0.135, x + 0.135))
+    return np.c_[pinched, rest[:, 1], rest[:, 2]]
+
+
+def test_a_crease_squash_is_spread_within_the_surface():
+    rest, tris, edges = grid()
+    deformed = squeezed(rest)
+    before = 1.0 / ratios(rest, deformed, edges).min()
+    after_points = SkinSlide(rest, edges, tris, 60).apply(deformed)
+    after = 1.0 / ratios(rest, after_points, edges).min()
+    assert before > 9.0
+    assert after < 2.5, after
+    # the surface is flat, so sliding within its tangent planes keeps every vertex in z = 0
+    np.testing.assert_allclose(after_points[:, 2], 0.0, atol=1e-12)
+
+
+def test_moves_are_tangent_to_the_deformed_surface():
+    rest, tris, edges = grid()
+    deformed = squeezed(rest)
+    bent = deformed.copy()
+    bent[:, 2] = 0.3 * np.sin(bent[:, 1])  # curved along y, creased along x
+    normals = vertex_normals(bent, tris)
+    moved = SkinSlide(rest, edges, tris, 40).apply(bent)
+    along = np.einsum("ij,ij->i", moved - bent, normals)
+    np.testing.assert_allclose(along, 0.0, atol=1e-12)
+    assert np.abs(moved - bent).max() > 0.01
+
+
+def test_result_does_not_depend_on_the_thread_count():
+    rest, tris, edges = grid()
+    deformed = squeezed(rest)
+    slide = SkinSlide(rest, edges, tris, 25)
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = slide.apply(deformed)
+    finally:
+        numba.set_num_threads(threads)
+    assert np.array_equal(one, slide.apply(deformed))
+
+
+def test_edges_inside_the_band_exert_no_force():
+    rest, tris, edges = grid()
+    stretched = rest * [0.95 * BAND, 1.0, 1.0]  # every edge at most BAND long: nothing to do
+    assert np.array_equal(SkinSlide(rest, edges, tris, 30).apply(stretched), stretched)
+
+
+def reference_slide(rest, points, edges, triangles, iterations, step, band):
+    """Every vertex, every iteration, in numpy: what the kernel's moving-region loop must equal."""
+    normals = vertex_normals(points, triangles)
+    rest_length = np.linalg.norm(rest[edges[:, 1]] - rest[edges[:, 0]], axis=1)
+    degree = np.bincount(edges.ravel(), minlength=len(rest)).astype(float)
+    x = points.copy()
+    for _ in range(iterations):
+        d = x[edges[:, 1]] - x[edges[:, 0]]
+        length = np.linalg.norm(d, axis=1)
+        excess = np.where(length > rest_length * band, length - rest_length * band,
+                          np.where(length < rest_length / band, length - rest_length / band, 0.0))
+        f = (excess / np.maximum(length, 1e-300))[:, None] * d
+        force = np.zeros_like(x)
+        np.add.at(force, edges[:, 0], f)
+        np.add.at(force, edges[:, 1], -f)
+        p = x + step * force / np.maximum(degree, 1)[:, None] - points
+        x = points + p - np.sum(p * normals, axis=1, keepdims=True) * normals
+    return x
+
+
+def test_moving_region_iterations_equal_iterating_every_vertex():
+    from usdarm.kernels.skin_slide import STEP
+
+    rest, tris, edges = grid()
+    deformed = squeezed(rest)
+    deformed[:, 2] = 0.2 * np.cos(deformed[:, 1])
+    ours = SkinSlide(rest, edges, tris, 20).apply(deformed)
+    np.testing.assert_allclose(ours, reference_slide(rest, deformed, edges, tris, 20, STEP, BAND), atol=1e-12)

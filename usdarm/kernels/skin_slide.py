@@ -1,0 +1,207 @@
+"""Skin sliding: spreading the stretch and squash of a deformed skin over its surface (issue 4).
+
+Skinning and muscles decide WHERE the skin surface is at a frame; they also drag
+each vertex along with its joints, so where the weights change fast (a flexed
+elbow's crease, the top of an abducted shoulder) a few edges take all the
+compression -- squashed 5 to 40 times -- while their neighbours keep their
+length. Real skin slides over what lies under it. ``SkinSlide`` moves each
+vertex within the tangent plane of the deformed surface at that vertex, so
+the surface keeps its shape to first order, while every edge whose length left
+[rest / BAND, rest * BAND] pulls (stretched) or pushes (squashed) its two ends
+back toward that band: Jacobi iterations of those edge forces, averaged over
+each vertex's edges.
+
+Exactness: at rest and under rigid motion every edge is in the band, every
+force is exactly 0 and the skin is returned unchanged, bit for bit. The forces
+are continuous in the deformed points, so the result moves continuously with
+the pose; there is no state carried between frames (a frame's result does not
+depend on which frames came before), and each iteration updates all vertices
+from the previous iterate, so the result does not depend on thread count.
+
+Measured on the sample (python tools/skin_report.py, 30 iterations): worst
+squash over the elbow frames 9.9x -> 1.9x, over the abduction frames 39x -> 2.2x;
+the armpit's stretch (7.4x) only falls to 6.1x: it needs the stretch spread over
+tens of centimetres, far more than iterations that stay local can reach.
+
+Plain numpy + numba; no USD.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+#: Edges within [rest / BAND, rest * BAND] exert no force.
+BAND = 1.3
+#: Fraction of the mean edge force applied per iteration (Jacobi; stable below 1).
+STEP = 0.4
+
+
+@numba.njit(cache=True)
+def _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals):
+    """Area-weighted unit normal of the deformed surface at vertex i, into normals[i]."""
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    for c in range(corner_indptr[i], corner_indptr[i + 1]):
+        t = corner_triangles[c]
+        a, b, d = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        ux = points[b, 0] - points[a, 0]
+        uy = points[b, 1] - points[a, 1]
+        uz = points[b, 2] - points[a, 2]
+        vx = points[d, 0] - points[a, 0]
+        vy = points[d, 1] - points[a, 1]
+        vz = points[d, 2] - points[a, 2]
+        sx += uy * vz - uz * vy
+        sy += uz * vx - ux * vz
+        sz += ux * vy - uy * vx
+    length = np.sqrt(sx * sx + sy * sy + sz * sz)
+    if length > 0.0:
+        normals[i, 0] = sx / length
+        normals[i, 1] = sy / length
+        normals[i, 2] = sz / length
+
+
+@numba.njit(cache=True)
+def _edge_force_step(i, x, points, normals, indptr, neighbours, rest_length, step, band, out):
+    """Vertex i's next position (written to out[i]); True when it differs from x[i]."""
+    start, stop = indptr[i], indptr[i + 1]
+    if stop == start:
+        out[i] = x[i]
+        return False
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    for k in range(start, stop):
+        j = neighbours[k]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        rest = rest_length[k]
+        if length > rest * band:
+            excess = length - rest * band
+        elif length < rest / band:
+            excess = length - rest / band
+        else:
+            continue
+        if length > 0.0:
+            scale = excess / length
+            fx += scale * dx
+            fy += scale * dy
+            fz += scale * dz
+    scale = step / (stop - start)
+    # stay in the tangent plane of the deformed surface at this vertex
+    nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+    px = x[i, 0] + scale * fx - points[i, 0]
+    py = x[i, 1] + scale * fy - points[i, 1]
+    pz = x[i, 2] + scale * fz - points[i, 2]
+    along = px * nx + py * ny + pz * nz
+    out[i, 0] = points[i, 0] + px - along * nx
+    out[i, 1] = points[i, 1] + py - along * ny
+    out[i, 2] = points[i, 2] + pz - along * nz
+    return out[i, 0] != x[i, 0] or out[i, 1] != x[i, 1] or out[i, 2] != x[i, 2]
+
+
+@numba.njit(cache=True)
+def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
+                      iterations, step, band):
+    """Jacobi iterations, each over the vertices whose force can have changed: those that moved
+    in the previous iteration and their neighbours (a vertex whose whole one-ring stood still
+    keeps its force, which is 0 if it stood still itself), starting from the vertices on an
+    off-band edge; normals only where needed. The same result as iterating every vertex, at the
+    cost of the moving region only (2,000 to 2,500 of the sample's 29,670 vertices). Serial: over so few vertices threads cost
+    more than they save (measured 86-319 ms with 2 threads on a busy machine vs 28 ms)."""
+    n = points.shape[0]
+    count = 0
+    on_off_band = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        for k in range(indptr[i], indptr[i + 1]):
+            j = neighbours[k]
+            dx = points[j, 0] - points[i, 0]
+            dy = points[j, 1] - points[i, 1]
+            dz = points[j, 2] - points[i, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if length > rest_length[k] * band or length < rest_length[k] / band:
+                on_off_band[i] = True
+                count += 1
+                break
+    if count == 0 or iterations <= 0:
+        return points
+    active = np.flatnonzero(on_off_band)
+    x = points.copy()
+    y = points.copy()
+    normals = np.zeros((n, 3))
+    has_normal = np.zeros(n, dtype=np.bool_)
+    mark = np.zeros(n, dtype=np.int64)
+    for iteration in range(iterations):
+        if active.size == 0:
+            break
+        moved = np.zeros(active.size, dtype=np.bool_)
+        for a in range(active.size):
+            i = active[a]
+            if not has_normal[i]:
+                _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals)
+                has_normal[i] = True
+            moved[a] = _edge_force_step(active[a], x, points, normals, indptr, neighbours, rest_length,
+                                        step, band, y)
+        for a in range(active.size):
+            i = active[a]
+            x[i, 0] = y[i, 0]
+            x[i, 1] = y[i, 1]
+            x[i, 2] = y[i, 2]
+        # next: every vertex that moved and its neighbours, in increasing order (deterministic)
+        stamp = iteration + 1
+        count = 0
+        for a in range(active.size):
+            if moved[a]:
+                i = active[a]
+                if mark[i] != stamp:
+                    mark[i] = stamp
+                    count += 1
+                for k in range(indptr[i], indptr[i + 1]):
+                    j = neighbours[k]
+                    if mark[j] != stamp:
+                        mark[j] = stamp
+                        count += 1
+        nxt = np.empty(count, dtype=np.int64)
+        c = 0
+        for i in range(n):
+            if mark[i] == stamp:
+                nxt[c] = i
+                c += 1
+        active = nxt
+    return x
+
+
+class SkinSlide:
+    """Slides one skin mesh's vertices over its deformed surface (module doc).
+
+    rest_points (n, 3), edges (e, 2) unique undirected, triangles (t, 3) for the normals.
+    ``apply(points)`` returns (n, 3), a new array (``points`` itself when no edge is off band).
+    """
+
+    def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int):
+        rest = np.asarray(rest_points, dtype=np.float64)
+        self.iterations = int(iterations)
+        self.triangles = np.asarray(triangles, dtype=np.int64)
+        edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        both = np.concatenate([edges, edges[:, ::-1]])
+        order = np.lexsort((both[:, 1], both[:, 0]))
+        both = both[order]
+        self.edges = edges
+        self.neighbours = np.ascontiguousarray(both[:, 1])
+        self.indptr = np.searchsorted(both[:, 0], np.arange(len(rest) + 1)).astype(np.int64)
+        self.rest_length = np.linalg.norm(rest[both[:, 1]] - rest[both[:, 0]], axis=1)
+        # the triangles around each vertex (CSR), for normals where a vertex slides
+        corners = self.triangles.reshape(-1)
+        order = np.argsort(corners, kind="stable")
+        self.corner_triangles = (order // 3).astype(np.int64)
+        self.corner_indptr = np.searchsorted(corners[order], np.arange(len(rest) + 1)).astype(np.int64)
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        if self.iterations <= 0:
+            return points
+        return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
+                                 self.neighbours, self.rest_length, self.iterations, STEP, BAND)
