@@ -86,12 +86,13 @@ def test_edges_inside_the_band_exert_no_force():
     assert np.array_equal(SkinSlide(rest, edges, tris, 30).apply(stretched), stretched)
 
 
-def reference_slide(rest, points, edges, triangles, iterations, step, band):
+def reference_slide(rest, points, edges, triangles, iterations, step, band, momentum):
     """Every vertex, every iteration, in numpy: what the kernel's moving-region loop must equal."""
     normals = vertex_normals(points, triangles)
     rest_length = np.linalg.norm(rest[edges[:, 1]] - rest[edges[:, 0]], axis=1)
     degree = np.bincount(edges.ravel(), minlength=len(rest)).astype(float)
     x = points.copy()
+    previous = points.copy()
     for _ in range(iterations):
         d = x[edges[:, 1]] - x[edges[:, 0]]
         length = np.linalg.norm(d, axis=1)
@@ -101,16 +102,16 @@ def reference_slide(rest, points, edges, triangles, iterations, step, band):
         force = np.zeros_like(x)
         np.add.at(force, edges[:, 0], f)
         np.add.at(force, edges[:, 1], -f)
-        p = x + step * force / np.maximum(degree, 1)[:, None] - points
-        x = points + p - np.sum(p * normals, axis=1, keepdims=True) * normals
+        p = x + step * force / np.maximum(degree, 1)[:, None] + momentum * (x - previous) - points
+        previous, x = x, points + p - np.sum(p * normals, axis=1, keepdims=True) * normals
     return x
 
 
 def test_moving_region_iterations_equal_iterating_every_vertex():
-    from usdarm.kernels.skin_slide import STEP
+    from usdarm.kernels.skin_slide import MOMENTUM, STEP
 
     rest, tris, edges = grid()
     deformed = squeezed(rest)
     deformed[:, 2] = 0.2 * np.cos(deformed[:, 1])
     ours = SkinSlide(rest, edges, tris, 20).apply(deformed)
-    np.testing.assert_allclose(ours, reference_slide(rest, deformed, edges, tris, 20, STEP, BAND), atol=1e-12)
+    np.testing.assert_allclose(ours, reference_slide(rest, deformed, edges, tris, 20, STEP, BAND, MOMENTUM), atol=1e-12)

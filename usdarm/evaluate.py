@@ -91,8 +91,6 @@ class _SkinEvaluator:
         self.smoothing = None
         if not muscles or skin.settings is None or binding.muscle_index is None:
             return
-        if skin.settings.relax_iterations > 0:
-            self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations)
         if skin.settings.slide_iterations > 0:
             edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations)
@@ -112,6 +110,16 @@ class _SkinEvaluator:
                 binding.local_weight[rows].astype(np.float64),
             )
         self.smoothing = self._local_smoothing(skin) if self.subsets else None
+        if skin.settings.relax_iterations > 0:
+            # Delta-Mush leaves alone the vertices whose whole neighbourhood one joint moves
+            # rigidly (when that joint's transform is rigid this frame): every vertex that
+            # blends joints, is bound to a muscle or shares a muscle's displacement is not rigid.
+            rigid = kskinning.rigid_influence(self.prepared.joint_indices, self.prepared.joint_weights)
+            rigid[binding.local_weight > 0] = -1
+            if self.smoothing is not None:
+                rigid[self.smoothing[0]] = -1
+            self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
+                                         rigid_joint=rigid)
 
     #: The local (muscle) displacement is averaged over this many median skin edge lengths
     #: around each vertex, in the rest pose (see points()).
@@ -186,7 +194,7 @@ class _SkinEvaluator:
             region, bound, weights = self.smoothing
             points[region] = global_region + weights @ (points[bound] - global_bound)
         if self.mush is not None:
-            points = self.mush.apply(points)
+            points = self.mush.apply(points, xforms)
         if self.slide is not None:
             points = self.slide.apply(points)
         return points

@@ -9,7 +9,7 @@ vertex within the tangent plane of the deformed surface at that vertex, so
 the surface keeps its shape to first order, while every edge whose length left
 [rest / BAND, rest * BAND] pulls (stretched) or pushes (squashed) its two ends
 back toward that band: Jacobi iterations of those edge forces, averaged over
-each vertex's edges.
+each vertex's edges, with heavy-ball momentum.
 
 Exactness: at rest and under rigid motion every edge is in the band, every
 force is exactly 0 and the skin is returned unchanged, bit for bit. The forces
@@ -35,6 +35,10 @@ import numpy as np
 BAND = 1.3
 #: Fraction of the mean edge force applied per iteration (Jacobi; stable below 1).
 STEP = 0.4
+#: Heavy-ball momentum: each iteration also repeats MOMENTUM times the previous one's move, so
+#: the stretch spreads over many rings in few iterations (the sample's armpit at 60 iterations:
+#: worst stretch 5.9x without, 3.7x with 0.9).
+MOMENTUM = 0.9
 
 
 @numba.njit(cache=True)
@@ -63,7 +67,8 @@ def _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normal
 
 
 @numba.njit(cache=True)
-def _edge_force_step(i, x, points, normals, indptr, neighbours, rest_length, step, band, out):
+def _edge_force_step(i, x, previous, points, normals, indptr, neighbours, rest_length, step, band, momentum,
+                     out):
     """Vertex i's next position (written to out[i]); True when it differs from x[i]."""
     start, stop = indptr[i], indptr[i + 1]
     if stop == start:
@@ -93,9 +98,9 @@ def _edge_force_step(i, x, points, normals, indptr, neighbours, rest_length, ste
     scale = step / (stop - start)
     # stay in the tangent plane of the deformed surface at this vertex
     nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
-    px = x[i, 0] + scale * fx - points[i, 0]
-    py = x[i, 1] + scale * fy - points[i, 1]
-    pz = x[i, 2] + scale * fz - points[i, 2]
+    px = x[i, 0] + scale * fx + momentum * (x[i, 0] - previous[i, 0]) - points[i, 0]
+    py = x[i, 1] + scale * fy + momentum * (x[i, 1] - previous[i, 1]) - points[i, 1]
+    pz = x[i, 2] + scale * fz + momentum * (x[i, 2] - previous[i, 2]) - points[i, 2]
     along = px * nx + py * ny + pz * nz
     out[i, 0] = points[i, 0] + px - along * nx
     out[i, 1] = points[i, 1] + py - along * ny
@@ -105,10 +110,10 @@ def _edge_force_step(i, x, points, normals, indptr, neighbours, rest_length, ste
 
 @numba.njit(cache=True)
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band):
-    """Jacobi iterations, each over the vertices whose force can have changed: those that moved
-    in the previous iteration and their neighbours (a vertex whose whole one-ring stood still
-    keeps its force, which is 0 if it stood still itself), starting from the vertices on an
+                      iterations, step, band, momentum):
+    """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
+    that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
+    stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
     off-band edge; normals only where needed. The same result as iterating every vertex, at the
     cost of the moving region only (2,000 to 2,500 of the sample's 29,670 vertices). Serial: over so few vertices threads cost
     more than they save (measured 86-319 ms with 2 threads on a busy machine vs 28 ms)."""
@@ -131,6 +136,7 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     active = np.flatnonzero(on_off_band)
     x = points.copy()
     y = points.copy()
+    previous = points.copy()
     normals = np.zeros((n, 3))
     has_normal = np.zeros(n, dtype=np.bool_)
     mark = np.zeros(n, dtype=np.int64)
@@ -143,10 +149,13 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
             if not has_normal[i]:
                 _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals)
                 has_normal[i] = True
-            moved[a] = _edge_force_step(active[a], x, points, normals, indptr, neighbours, rest_length,
-                                        step, band, y)
+            moved[a] = _edge_force_step(active[a], x, previous, points, normals, indptr, neighbours, rest_length,
+                                        step, band, momentum, y)
         for a in range(active.size):
             i = active[a]
+            previous[i, 0] = x[i, 0]
+            previous[i, 1] = x[i, 1]
+            previous[i, 2] = x[i, 2]
             x[i, 0] = y[i, 0]
             x[i, 1] = y[i, 1]
             x[i, 2] = y[i, 2]
@@ -204,4 +213,4 @@ class SkinSlide:
         if self.iterations <= 0:
             return points
         return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
-                                 self.neighbours, self.rest_length, self.iterations, STEP, BAND)
+                                 self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM)
