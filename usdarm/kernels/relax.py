@@ -1,14 +1,6 @@
-"""Relaxing a mesh over an iso-surface, and Delta-Mush smoothing of a deformed mesh.
+"""Delta-Mush smoothing of a deformed skin mesh.
 
-Two ways of spreading a deformation evenly over a mesh without changing what
-it means:
-
-``relax_on_level``  moves vertices of a mesh that lies on a muscle's
-    iso-surface f = T tangentially toward their neighbours' mean and projects
-    them back onto f = T. A preview mesh rebuilt from rest parameters folds on
-    the inside of a bent chain and stretches across the outside; relaxing it
-    lets it cover the true surface again, so its mesh volume measures the
-    muscle's true volume (constant topology kept).
+(Relaxing muscle preview meshes over their iso-surface lives in surface_relax.py.)
 
 ``DeltaMush``  (Mancewicz et al. 2014) smooths a deformed mesh and adds back
     each vertex's rest detail in a frame of the smoothed mesh. It is exact at
@@ -25,7 +17,6 @@ import numpy as np
 import scipy.sparse
 
 from .meshes import vertex_normals
-from .parameterize import project_to_level
 
 
 def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -> scipy.sparse.csr_matrix:
@@ -39,25 +30,6 @@ def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -
     inverse = np.divide(1.0, degree, out=np.zeros_like(degree), where=degree > 0)
     keep = np.where(degree > 0, 1.0 - step, 1.0)
     return (scipy.sparse.diags(keep) + scipy.sparse.diags(step * inverse) @ adjacency).tocsr()
-
-
-def relax_on_level(shape, points: np.ndarray, operator: scipy.sparse.csr_matrix, *, iterations: int = 4,
-                   project_iterations: int = 3) -> np.ndarray:
-    """(v, 3) points of a mesh on ``shape``'s iso-surface, relaxed tangentially and re-projected.
-
-    operator: umbrella_operator of the mesh. Each iteration moves every vertex
-    toward its neighbours' mean, minus the component along the field gradient
-    (so the surface is not shrunk), then projects onto f = T.
-    """
-    x = np.array(points, dtype=np.float64)
-    for _ in range(iterations):
-        _, gradient = shape.field_and_gradient(x)
-        norm = np.linalg.norm(gradient, axis=1, keepdims=True)
-        normal = np.divide(gradient, norm, out=np.zeros_like(gradient), where=norm > 0)
-        move = operator @ x - x
-        move -= np.sum(move * normal, axis=1, keepdims=True) * normal
-        x = project_to_level(shape, x + move, shape.threshold, iterations=project_iterations)
-    return x
 
 
 #: A 4x4 skinning transform counts as rigid for DeltaMush's restriction when its 3x3 part is
