@@ -5,7 +5,7 @@ import numba
 import numpy as np
 
 from usdarm.kernels.meshes import unique_edges, vertex_normals
-from usdarm.kernels.skin_slide import BAND, SkinSlide
+from usdarm.kernels.skin_slide import ANCHOR_FACING, BAND, SkinSlide
 
 
 def grid(n=21, size=2.0):
@@ -55,16 +55,22 @@ def test_a_crease_squash_is_spread_within_the_surface():
     np.testing.assert_allclose(after_points[:, 2], 0.0, atol=1e-12)
 
 
-def test_moves_are_tangent_to_the_deformed_surface():
+def test_sliding_vertices_stay_on_the_curved_deformed_surface():
+    """The crease's vertices slide across a surface curved in the direction they slide
+    (z = 0.3 sin(4 x)): each stays on it to about the mesh's own chord error (edge^2 / 8 radius =
+    0.006 here), where its first tangent plane is 0.026 off."""
     rest, tris, edges = grid()
     deformed = squeezed(rest)
+    surface = lambda p: 0.3 * np.sin(4.0 * p[:, 0])  # noqa: E731
     bent = deformed.copy()
-    bent[:, 2] = 0.3 * np.sin(bent[:, 1])  # curved along y, creased along x
-    normals = vertex_normals(bent, tris)
+    bent[:, 2] = surface(bent)
     moved = SkinSlide(rest, edges, tris, 40).apply(bent)
-    along = np.einsum("ij,ij->i", moved - bent, normals)
-    np.testing.assert_allclose(along, 0.0, atol=1e-12)
-    assert np.abs(moved - bent).max() > 0.01
+    slide = np.linalg.norm(moved - bent, axis=1)
+    assert slide.max() > 0.05
+    assert np.abs(moved[:, 2] - surface(moved)).max() < 0.01
+    normals = vertex_normals(bent, tris)
+    first_plane = np.abs(np.einsum("ij,ij->i", moved - bent, normals))
+    assert first_plane.max() > 0.02  # it did leave its first tangent plane, following the surface
 
 
 def test_result_does_not_depend_on_the_thread_count():
@@ -87,10 +93,16 @@ def test_edges_inside_the_band_exert_no_force():
 
 
 def reference_slide(rest, points, edges, triangles, iterations, step, band, momentum):
-    """Every vertex, every iteration, in numpy: what the kernel's moving-region loop must equal."""
+    """Every vertex, every iteration, in numpy (the anchor walk in Python): what the kernel's
+    moving-region loop must equal."""
     normals = vertex_normals(points, triangles)
     rest_length = np.linalg.norm(rest[edges[:, 1]] - rest[edges[:, 0]], axis=1)
     degree = np.bincount(edges.ravel(), minlength=len(rest)).astype(float)
+    neighbours = [[] for _ in range(len(rest))]
+    for a, b in edges:
+        neighbours[a].append(b)
+        neighbours[b].append(a)
+    anchor = np.arange(len(rest))
     x = points.copy()
     previous = points.copy()
     for _ in range(iterations):
@@ -102,8 +114,18 @@ def reference_slide(rest, points, edges, triangles, iterations, step, band, mome
         force = np.zeros_like(x)
         np.add.at(force, edges[:, 0], f)
         np.add.at(force, edges[:, 1], -f)
-        p = x + step * force / np.maximum(degree, 1)[:, None] + momentum * (x - previous) - points
-        previous, x = x, points + p - np.sum(p * normals, axis=1, keepdims=True) * normals
+        q = x + step * force / np.maximum(degree, 1)[:, None] + momentum * (x - previous)
+        for i in range(len(q)):
+            a = anchor[i]
+            while True:
+                facing = [k for k in neighbours[a] if normals[k] @ normals[i] >= ANCHOR_FACING]
+                best = min([a] + facing, key=lambda k: (np.sum((points[k] - q[i]) ** 2), k != a))
+                if best == a:
+                    break
+                a = best
+            anchor[i] = a
+        n = normals[anchor]
+        previous, x = x, q - np.sum((q - points[anchor]) * n, axis=1, keepdims=True) * n
     return x
 
 

@@ -5,8 +5,9 @@ each vertex along with its joints, so where the weights change fast (a flexed
 elbow's crease, the top of an abducted shoulder) a few edges take all the
 compression -- squashed 5 to 40 times -- while their neighbours keep their
 length. Real skin slides over what lies under it. ``SkinSlide`` moves each
-vertex within the tangent plane of the deformed surface at that vertex, so
-the surface keeps its shape to first order, while every edge whose length left
+vertex over the deformed surface (onto the tangent plane at the deformed vertex
+nearest to it, which it walks to as it slides), so the surface keeps its
+shape, while every edge whose length left
 [rest / BAND, rest * BAND] pulls (stretched) or pushes (squashed) its two ends
 back toward that band: Jacobi iterations of those edge forces, averaged over
 each vertex's edges, with heavy-ball momentum.
@@ -66,10 +67,22 @@ def _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normal
         normals[i, 2] = sz / length
 
 
+#: Most steps of the walk that keeps each sliding vertex's anchor (its nearest deformed vertex).
+ANCHOR_WALK = 64
+#: An anchor's normal must agree with the vertex's own (cosine at least this).
+ANCHOR_FACING = 0.7
+
+
 @numba.njit(cache=True)
-def _edge_force_step(i, x, previous, points, normals, indptr, neighbours, rest_length, step, band, momentum,
-                     out):
-    """Vertex i's next position (written to out[i]); True when it differs from x[i]."""
+def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triangles, corner_indptr,
+                     corner_triangles, indptr, neighbours, rest_length, step, band, momentum, out):
+    """Vertex i's next position (written to out[i]); True when it differs from x[i].
+
+    The step (edge forces + momentum) is put back onto the deformed surface: onto the tangent
+    plane at the deformed vertex nearest to it (its anchor, found by walking the mesh from the
+    previous anchor), so a vertex that slides far over a curved surface (an arm) stays on it
+    to within about edge^2 / radius instead of leaving along its first tangent plane.
+    """
     start, stop = indptr[i], indptr[i + 1]
     if stop == start:
         out[i] = x[i]
@@ -96,15 +109,43 @@ def _edge_force_step(i, x, previous, points, normals, indptr, neighbours, rest_l
             fy += scale * dy
             fz += scale * dz
     scale = step / (stop - start)
-    # stay in the tangent plane of the deformed surface at this vertex
-    nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
-    px = x[i, 0] + scale * fx + momentum * (x[i, 0] - previous[i, 0]) - points[i, 0]
-    py = x[i, 1] + scale * fy + momentum * (x[i, 1] - previous[i, 1]) - points[i, 1]
-    pz = x[i, 2] + scale * fz + momentum * (x[i, 2] - previous[i, 2]) - points[i, 2]
-    along = px * nx + py * ny + pz * nz
-    out[i, 0] = points[i, 0] + px - along * nx
-    out[i, 1] = points[i, 1] + py - along * ny
-    out[i, 2] = points[i, 2] + pz - along * nz
+    qx = x[i, 0] + scale * fx + momentum * (x[i, 0] - previous[i, 0])
+    qy = x[i, 1] + scale * fy + momentum * (x[i, 1] - previous[i, 1])
+    qz = x[i, 2] + scale * fz + momentum * (x[i, 2] - previous[i, 2])
+    if not has_normal[i]:
+        _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals)
+        has_normal[i] = True
+    a = anchor[i]
+    for _ in range(ANCHOR_WALK):
+        best = a
+        dx = points[a, 0] - qx
+        dy = points[a, 1] - qy
+        dz = points[a, 2] - qz
+        best_d = dx * dx + dy * dy + dz * dz
+        for k in range(indptr[a], indptr[a + 1]):
+            j = neighbours[k]
+            dx = points[j, 0] - qx
+            dy = points[j, 1] - qy
+            dz = points[j, 2] - qz
+            d = dx * dx + dy * dy + dz * dz
+            if d < best_d:
+                if not has_normal[j]:
+                    _vertex_normal(j, points, corner_indptr, corner_triangles, triangles, normals)
+                    has_normal[j] = True
+                # never onto a part of the surface that faces away (the far side of a crease)
+                facing = normals[j, 0] * normals[i, 0] + normals[j, 1] * normals[i, 1] + normals[j, 2] * normals[i, 2]
+                if facing >= ANCHOR_FACING:
+                    best = j
+                    best_d = d
+        if best == a:
+            break
+        a = best
+    anchor[i] = a
+    nx, ny, nz = normals[a, 0], normals[a, 1], normals[a, 2]
+    along = (qx - points[a, 0]) * nx + (qy - points[a, 1]) * ny + (qz - points[a, 2]) * nz
+    out[i, 0] = qx - along * nx
+    out[i, 1] = qy - along * ny
+    out[i, 2] = qz - along * nz
     return out[i, 0] != x[i, 0] or out[i, 1] != x[i, 1] or out[i, 2] != x[i, 2]
 
 
@@ -114,9 +155,10 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
     that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
-    off-band edge; normals only where needed. The same result as iterating every vertex, at the
-    cost of the moving region only (2,000 to 2,500 of the sample's 29,670 vertices). Serial: over so few vertices threads cost
-    more than they save (measured 86-319 ms with 2 threads on a busy machine vs 28 ms)."""
+    off-band edge; normals only where an anchor needs one. The same result as iterating every
+    vertex (to rounding), at the cost of the moving region only (1,000 to 4,000 of the sample's
+    29,670 vertices). Serial: over so few vertices threads cost more than they save (measured
+    86-319 ms with 2 threads on a busy machine vs 28 ms)."""
     n = points.shape[0]
     count = 0
     on_off_band = np.zeros(n, dtype=np.bool_)
@@ -139,18 +181,16 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     previous = points.copy()
     normals = np.zeros((n, 3))
     has_normal = np.zeros(n, dtype=np.bool_)
+    anchor = np.arange(n)
     mark = np.zeros(n, dtype=np.int64)
     for iteration in range(iterations):
         if active.size == 0:
             break
         moved = np.zeros(active.size, dtype=np.bool_)
         for a in range(active.size):
-            i = active[a]
-            if not has_normal[i]:
-                _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals)
-                has_normal[i] = True
-            moved[a] = _edge_force_step(active[a], x, previous, points, normals, indptr, neighbours, rest_length,
-                                        step, band, momentum, y)
+            moved[a] = _edge_force_step(active[a], x, previous, points, normals, has_normal, anchor, triangles,
+                                        corner_indptr, corner_triangles, indptr, neighbours, rest_length, step,
+                                        band, momentum, y)
         for a in range(active.size):
             i = active[a]
             previous[i, 0] = x[i, 0]
