@@ -95,10 +95,16 @@ def test_follow_attachments_translate_formula():
     moved = follow_attachments(
         points, t, m_o, m_i, "translate", origin=ORIGIN, insertion=INSERTION
     )
+    # in the origin's frame: the insertion's displacement there, t of it per point, carried by M_o
+    d = apply(m_i @ np.linalg.inv(m_o), INSERTION) - INSERTION
+    expected = apply(m_o, points + t[:, None] * d)
+    np.testing.assert_allclose(moved, expected, atol=1e-13)
+    # while the origin only translates, the design's skeleton-space formula
+    m_o = xform(np.eye(3), [0.1, -0.4, 0.2])
+    moved = follow_attachments(points, t, m_o, m_i, "translate", origin=ORIGIN, insertion=INSERTION)
     d_o = apply(m_o, ORIGIN) - ORIGIN
     d_i = apply(m_i, INSERTION) - INSERTION
-    expected = points + (1 - t)[:, None] * d_o + t[:, None] * d_i
-    np.testing.assert_allclose(moved, expected, atol=1e-14)
+    np.testing.assert_allclose(moved, points + (1 - t)[:, None] * d_o + t[:, None] * d_i, atol=1e-13)
     with pytest.raises(ValueError, match="rigidBlend"):
         follow_attachments(points, t, m_o, m_i, "slide")
 

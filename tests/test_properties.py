@@ -11,8 +11,8 @@ inside anatomical ranges are evaluated on them and on the built-in sample. Prope
   and as measured independently on a fine grid;
 - identity: at the rest pose the skin is the rest skin (1e-5 of its bounding-box diagonal) and
   every muscle preview is its rest mesh;
-- rigid invariance: moving the whole skeleton rigidly moves skin and muscles rigidly (with
-  arm:interpolation rigidBlend; 'translate' does not, see the xfail test);
+- rigid invariance: moving the whole skeleton rigidly moves skin and muscles rigidly (both
+  arm:interpolation modes);
 - no hidden state: a time evaluates to the same numbers whatever was evaluated before.
 
 Deterministic: ``derandomize=True`` (the examples are a function of each test's source code, no
@@ -380,21 +380,20 @@ def test_a_rigid_motion_of_the_whole_skeleton_moves_skin_and_muscles_rigidly(vol
     the true volume, the measure on the world lattice gives a moved muscle a radius scale up to
     0.1 % different from the unmoved one's, and a skin vertex deep in a muscle's field (rest value
     0.77 for T = 0.48), where the gradient is small, moves up to 1.5e-3 of the diagonal (0.85 mm)
-    for it. The translate mode's error, by comparison, is 4e-2."""
+    for it. Both attachment modes (translate works in the origin joint's frame)."""
 
     @_settings(10)
     @given(muscle=any_muscle(), pose=tube_poses(), motion=rigid_motions)
     def check(muscle, pose, motion):
-        muscle = dict(muscle, interpolation="rigidBlend")
         skin, previews = _rigid_motion_errors(muscle, pose, motion, volume_mode)
         assert skin <= tolerance and previews <= tolerance, (skin, previews)
 
     check()
 
 
-@pytest.mark.xfail(strict=True, reason="arm:interpolation 'translate' adds the attachments' displacements in "
-                   "skeleton space (DESIGN.md section 3), so a muscle's width does not turn with the limb")
 def test_translate_attachments_move_a_sheet_rigidly_with_the_whole_skeleton():
+    """translate works in the origin joint's frame, so turning the whole skeleton turns the muscle
+    (the design's skeleton-space formula slid it: a sheet's width did not turn with the limb)."""
     sheet = dict(kind="triangle", origin_joint=JOINTS[0], origin_point=(0.0, -2.0, 3.0), insertion_joint=JOINTS[1],
                  insertion_point=(0.0, -20.0, 3.0),
                  points=[(-2.0, -2.0, 3.0), (2.0, -2.0, 3.0), (-2.0, -20.0, 3.0), (2.0, -20.0, 3.0)],

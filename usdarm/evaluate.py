@@ -231,9 +231,10 @@ class Evaluator:
     def muscle_state(self, muscle: Muscle, skinning: np.ndarray):
         """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle.
 
-        With rigidBlend attachments and a rigid origin transform M_o, a muscle's deformation is
-        a function of its insertion's transform relative to its origin, D = M_i M_o^-1, alone,
-        carried by M_o: every control point is ((1 - t) p + t p D) M_o, and the paper's rule,
+        With a rigid origin transform M_o, a muscle's deformation is a function of its
+        insertion's transform relative to its origin, D = M_i M_o^-1, alone, carried by M_o:
+        every control point is ((1 - t) p + t p D) M_o (rigidBlend) or (p + t (i D - i)) M_o
+        (translate), and the paper's rule,
         the volume hold and the preview depend on lengths, areas and field values that M_o
         keeps. So the state is computed in the origin's frame (origin transform identity,
         insertion D rounded to RELATIVE_QUANTUM) and moved by M_o; it is a function of the
@@ -246,7 +247,7 @@ class Evaluator:
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
         rotation = m_origin[:3, :3]
         rigid_origin = (
-            spec.interpolation == "rigidBlend"
+            spec.interpolation in ("rigidBlend", "translate")
             and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and m_origin[3, 3] == 1.0
             and np.abs(rotation @ rotation.T - np.eye(3)).max() <= 1e-12
             and np.linalg.det(rotation) > 0.0

@@ -305,7 +305,9 @@ def follow_attachments(
     t : (n,) fractions in [0, 1], 0 at the origin, 1 at the insertion.
     m_origin, m_insertion : (4, 4) skinning transforms, row-vector convention ([p, 1] @ M).
     mode : "rigidBlend" p' = (1 - t) [p,1] M_o + t [p,1] M_i, or
-           "translate"  p' = p + (1 - t) d_o + t d_i with d_o = o M_o - o, d_i = i M_i - i.
+           "translate"  p' = [p + t d, 1] M_o with d = i M_i M_o^-1 - i: the insertion's displacement
+           in the origin joint's frame (= p + (1 - t) d_o + t d_i, d_o = o M_o - o, d_i = i M_i - i,
+           while the origin only translates).
     origin, insertion : (3,) rest attachment points, used by "translate" only; by default the
         mean of the points of smallest / largest t.
 
@@ -328,9 +330,16 @@ def follow_attachments(
             insertion = points[t[:, 0] == t.max()].mean(axis=0)
         origin = np.asarray(origin, dtype=np.float64)
         insertion = np.asarray(insertion, dtype=np.float64)
-        d_o = origin @ m_origin[:3, :3] + m_origin[3, :3] - origin
-        d_i = insertion @ m_insertion[:3, :3] + m_insertion[3, :3] - insertion
-        return points + (1.0 - t) * d_o + t * d_i
+        # In the origin joint's frame, where the origin stays put: the insertion moves by
+        # d = i R - i with R = M_i M_o^-1, a point at fraction t by t d; then everything is
+        # carried by M_o. While the origin only translates (M_o = translation by d_o) this is
+        # exactly p + (1 - t) d_o + t d_i; when it turns, the muscle turns with it, so a
+        # rigid motion of the whole skeleton moves the muscle rigidly (the skeleton-space
+        # formula slid it instead).
+        relative = m_insertion @ np.linalg.inv(m_origin)
+        d_rel = insertion @ relative[:3, :3] + relative[3, :3] - insertion
+        local = points + t * d_rel
+        return local @ m_origin[:3, :3] + m_origin[3, :3]
     raise ValueError(f"unknown attachment mode {mode!r}; expected one of {ATTACHMENT_MODES}")
 
 
@@ -502,7 +511,8 @@ def deform_muscle(
         moved = follow_attachments(
             rest.points, t, m_origin, m_insertion, mode, origin=o, insertion=i
         )
-        rotations = None
+        # translate: the segments' angle references turn with the origin joint
+        rotations = np.repeat(nearest_rotation(m_origin[:3, :3])[None], len(rest.radii), axis=0)
         if mode == "rigidBlend":
             # each segment turns with the joints' rotations blended at its middle fraction
             mid = 0.5 * (t[:-1] + t[1:])[:, None, None]
