@@ -242,4 +242,30 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
     a, b = full.evaluate(t).skin_points[0], lbs.evaluate(t).skin_points[0]
     d_ua = metrics.point_line_distance(a[front], joints[gh_j], joints[uh_j]).mean()
     d_lbs = metrics.point_line_distance(b[front], joints[gh_j], joints[uh_j]).mean()
-    assert d_ua > d_lbs * 1.01, (d_ua, d_lbs)
+    # 4 %: the brachialis' belly now slides up the front of the humerus (translate) instead of
+    # folding through the elbow with the blended transforms (5.3 % here; 2.5 % with rigidBlend)
+    assert d_ua > d_lbs * 1.04, (d_ua, d_lbs)
+
+
+def test_rig_brachialis_stays_on_the_flexion_side(rigged):
+    """At full flexion the brachialis' belly (its middle control point) stays in front of the
+    humerus axis, on the flexion side, and its iso radii grow as it shortens."""
+    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(rigged))))
+    muscle = next(m for m in rig.muscles if m.spec.name == "Brachialis")
+    assert muscle.spec.interpolation == "translate"
+    roles = rig.skeleton_settings.roles
+    gh_j, uh_j = (rig.joints.index(roles[r]) for r in ("GH", "UH"))
+    full = Evaluator(rig)
+    k = rig.muscles.index(muscle)
+    for t in (rig.time_codes()[0], rig.time_codes()[-1]):
+        joints = rig.joint_skel_transforms(t)[:, 3, :3]
+        gh, uh = joints[gh_j], joints[uh_j]
+        axis = (uh - gh) / np.linalg.norm(uh - gh)
+        anterior = np.array([0.0, -1.0, 0.0])  # this body faces -Y
+        front = anterior - (anterior @ axis) * axis
+        front /= np.linalg.norm(front)
+        shape = full.evaluate(t).muscle_shapes[k]
+        rel = shape.points[1] - gh
+        assert (rel - (rel @ axis) * axis) @ front > 0.02, t  # > 2 cm in front of the axis
+    rest_radii = muscle.rest.shape.radii
+    assert np.all(shape.radii > rest_radii), (shape.radii, rest_radii)

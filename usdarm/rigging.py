@@ -26,6 +26,9 @@
    normal); a muscle reaching closer than a clearance to the skin is shrunk (ellipsoid b, c;
    chain radii) or pushed deeper (sheets) until it is inside.
 
+The brachialis is authored with arm:interpolation = "translate" (TRANSLATE_CHAINS): with blended
+joint transforms its belly, at the elbow, folded through the joint at full flexion.
+
 Then the output layer (over the input): ArmSkeletonAPI roles and binding offsets, the seven
 muscles, ArmSkinAPI on the skin that carries the chosen arm, and that skin's bindings. The
 skin's UsdSkel weights stay (``rebind`` replaces them by the paper's binding). Only the chosen
@@ -85,6 +88,15 @@ TORSO_HEIGHTS = (0.1, 0.25, 0.4)
 CLEARANCE = 0.003
 #: Finest grid fit_inside polygonizes a muscle on (cells along its longest side).
 FIT_MAX_RESOLUTION = 96
+#: Chains whose control points follow the attachments' displacements ("translate") instead of
+#: blending the two joints' transforms ("rigidBlend", the default). The brachialis spans the elbow
+#: from the front of the distal humerus to the ulna's coronoid, both anterior to the flexion axis;
+#: blended transforms turn its middle point (0.93 down the humerus, t ~ 0.7) about the elbow with
+#: the forearm, so at full flexion it folds through the joint to BEHIND the humerus axis (as
+#: linear blend skinning folds the skin), and the skin bound to it loses its support. Translated
+#: by the insertion's displacement, the belly slides up the front of the humerus as the muscle
+#: shortens and thickens (radii by the chain's volume rule), staying on the flexion side.
+TRANSLATE_CHAINS = ("brachialis",)
 
 
 # --------------------------------------------------------------------------- roles
@@ -658,6 +670,7 @@ class FittedMuscle:
     points: np.ndarray | None = None
     radii: np.ndarray | None = None
     triangles: np.ndarray | None = None
+    interpolation: str = "rigidBlend"  # how a chain's control points follow (TRANSLATE_CHAINS)
     shrink: float = 1.0  # how much fit_inside shrank it (1: not at all)
     clearance: float = 0.0  # smallest distance of its iso-surface inside the skin, target units
 
@@ -731,6 +744,8 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             n2 = np.cross(axis, n1)
             k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
             fm.radii = m["radii"] * k
+            if m["name"] in TRANSLATE_CHAINS:
+                fm.interpolation = "translate"
         else:
             pts, tris = m["points"], m["triangles"]
             mapped = template_map.map(pts)
@@ -980,7 +995,8 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
             prim = authoring.define_point_muscle(over, path, axes=fm.axes, b_direction=fm.b_direction,
                                                  center_fraction=fm.center_fraction, **common)
         elif fm.kind == "segment":
-            prim = authoring.define_segment_muscle(over, path, points=fm.points, radii=fm.radii, **common)
+            prim = authoring.define_segment_muscle(over, path, points=fm.points, radii=fm.radii,
+                                                   interpolation=fm.interpolation, **common)
         else:
             prim = authoring.define_triangle_muscle(over, path, points=fm.points, triangles=fm.triangles,
                                                     radii=fm.radii, **common)

@@ -10,8 +10,14 @@ converts them to USD: metres, Z-up (Blender's axes, as MPFB2 works), the charact
 left arm on +X; joints named as the rig names them (with '.' and ':' made USD-safe as '_', as
 USD exporters do); the skin carries its own skel:joints (only the joints that weigh on it, in
 another order than the skeleton's). It adds an animation of its own: the left (or right) elbow
-flexes 130 degrees with 70 degrees of forearm twist (frames 0-24), then straightens while the
-shoulder abducts 60 degrees (frames 24-48).
+flexes to full flexion, an included angle of FLEXED_ANGLE = 50 degrees between upper arm and
+forearm (130 degrees from straight, as the usdarm sample and tests/assets/humanoid.py flex),
+with 70 degrees of forearm twist (frames 0-24), then returns to the rest pose while the
+shoulder abducts 60 degrees (frames 24-48). MakeHuman's rest pose already bends the elbow
+(~47 degrees from straight, the forearm reaching forward), so the flexion added is 130 degrees
+minus that rest bend (~83), about the normal of the plane of the rest bend (which is close to
+the anatomical flexion plane, humerus x anterior); a straight rest arm flexes about
+forearm x anterior as before.
 """
 
 from __future__ import annotations
@@ -29,6 +35,10 @@ ARM_BONES = {
     "mixamo": ("mixamorig:{S}Shoulder", "mixamorig:{S}Arm", None, "mixamorig:{S}ForeArm", None, "mixamorig:{S}Hand"),
     "game_engine": ("clavicle_{s_}", "upperarm_{s_}", None, "lowerarm_{s_}", None, "hand_{s_}"),
 }
+
+
+#: The elbow's included angle (upper arm to forearm) at the flex frame: full flexion.
+FLEXED_ANGLE = 50.0
 
 
 def read_obj(path: Path):
@@ -162,8 +172,16 @@ def build(mpfb2: Path, output: Path, *, rig_name: str = "default", side: str = "
     fore /= np.linalg.norm(fore)
     arm = world[elbow, 3, :3] - world[upper, 3, :3]
     arm /= np.linalg.norm(arm)
-    flex_axis = np.cross(fore, anterior)
+    # flexion: about the normal of the rest bend's plane when the rest pose bends the elbow (it
+    # does, forward, in MakeHuman), so that the flexion ends at FLEXED_ANGLE exactly
+    rest_bend = float(np.degrees(np.arccos(np.clip(arm @ fore, -1.0, 1.0))))  # 0: straight
+    flex_axis = np.cross(arm, fore) if rest_bend > 5.0 else np.cross(fore, anterior)
     flex_axis /= np.linalg.norm(flex_axis)
+    if rest_bend > 5.0:
+        # flexing must bend further: turn the forearm away from the upper arm's direction
+        if (fore @ rotation_about(flex_axis, 10.0)) @ arm > fore @ arm:
+            flex_axis = -flex_axis
+    flexion = (180.0 - FLEXED_ANGLE) - rest_bend
     abd_axis = np.cross(arm, up)
     abd_axis /= np.linalg.norm(abd_axis)
     twist_sign = 1.0 if S == "L" else -1.0
@@ -171,18 +189,14 @@ def build(mpfb2: Path, output: Path, *, rig_name: str = "default", side: str = "
     def ease(u):
         return 0.5 - 0.5 * np.cos(np.pi * np.clip(u, 0.0, 1.0))
 
-    times = np.arange(frames, dtype=np.float64)
-    half = (frames - 1) / 2.0
-    rotations = []
-    for t in times:
-        bend = ease(t / half) if t <= half else 1.0 - ease((t - half) / half)
-        lift = ease((t - half) / half)
+    def pose(bend, lift, flexion):
+        """World transforms of every joint for a bend / lift in [0, 1]."""
         deltas = {}  # joint -> world-space rotation about the joint (row-vector)
-        deltas[elbow] = rotation_about(fore, twist_sign * 35.0 * bend) @ rotation_about(flex_axis, 130.0 * bend)
+        deltas[elbow] = rotation_about(fore, twist_sign * 35.0 * bend) @ rotation_about(flex_axis, flexion * bend)
         if fore_twist is not None:
             deltas[fore_twist] = rotation_about(fore, twist_sign * 35.0 * bend)
         else:
-            deltas[elbow] = rotation_about(fore, twist_sign * 70.0 * bend) @ rotation_about(flex_axis, 130.0 * bend)
+            deltas[elbow] = rotation_about(fore, twist_sign * 70.0 * bend) @ rotation_about(flex_axis, flexion * bend)
         deltas[upper] = rotation_about(abd_axis, 60.0 * lift)
         deltas[clav] = rotation_about(abd_axis, 10.0 * lift)
         # pose in world space, parents first: each joint turns about its own position by its delta
@@ -197,6 +211,26 @@ def build(mpfb2: Path, output: Path, *, rig_name: str = "default", side: str = "
                 # rotate joint i about its own position in world space
                 rot = posed[i][:3, :3] @ deltas_world_frame(deltas[i], world, posed, i, parents)
                 posed[i][:3, :3] = rot
+        return posed
+
+    def included(posed):
+        a = posed[upper, 3, :3] - posed[elbow, 3, :3]
+        b = posed[wrist, 3, :3] - posed[elbow, 3, :3]
+        return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1.0, 1.0))))
+
+    # the forearm twist turns about the elbow -> wrist line through the twist joint, which need not
+    # lie on it (MPFB2's lowerarm02 does not quite): correct the flexion until the included angle
+    # at full bend is FLEXED_ANGLE
+    for _ in range(4):
+        flexion += included(pose(1.0, 0.0, flexion)) - FLEXED_ANGLE
+
+    times = np.arange(frames, dtype=np.float64)
+    half = (frames - 1) / 2.0
+    rotations = []
+    for t in times:
+        bend = ease(t / half) if t <= half else 1.0 - ease((t - half) / half)
+        lift = ease((t - half) / half)
+        posed = pose(bend, lift, flexion)
         frame_local = posed.copy()
         for i, p in enumerate(parents):
             if p >= 0:
