@@ -107,3 +107,78 @@ def test_rigid_influence_and_transforms():
         _xform(np.diag([1.0, 1.0, 1.001]), [0.0, 0.0, 0.0]),
     ])
     assert krelax.rigid_transforms(xforms).tolist() == [True, False, False]
+
+
+# ------------------------------------------------------------------ muscle kernels (issue 7)
+
+from usdarm.kernels.muscles import ChainShape, TriangleMeshShape, deform_muscle  # noqa: E402
+from usdarm.kernels.parameterize import project_to_level, reconstruct  # noqa: E402
+from usdarm.kernels.volume import LATTICE_REACH, LatticeVolume, hold_volume, make_preview  # noqa: E402
+
+
+def _turned(degrees, pivot):
+    """Skinning transform turning about z through ``pivot`` (row vectors)."""
+    angle = np.radians(degrees)
+    turn = np.array([[np.cos(angle), np.sin(angle), 0], [-np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    m = np.eye(4)
+    m[:3, :3] = turn
+    m[3, :3] = pivot - pivot @ turn
+    return m
+
+
+def _folding_muscles():
+    """(rest, deformed by the paper's rule) pairs whose previews fold: a 3-segment chain flexed
+    130 degrees about its middle, and a 2x2-quad sheet whose insertion edge turns 100 degrees."""
+    chain = ChainShape(np.c_[np.linspace(0, 3, 4), np.zeros(4), np.zeros(4)], [0.5] * 3)
+    g = np.linspace(0.0, 2.0, 3)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    idx = np.arange(9).reshape(3, 3)
+    triangles = []
+    for i in range(2):
+        for j in range(2):
+            triangles += [[idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]],
+                          [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]]]
+    sheet = TriangleMeshShape(np.c_[x.ravel(), y.ravel(), np.zeros(9)], triangles, [0.2] * 8)
+    o, i = np.zeros(3), np.array([3.0, 0, 0])
+    return {
+        "chain": (chain, deform_muscle(chain, o, i, np.eye(4), _turned(130, np.array([1.5, 0, 0])))),
+        "sheet": (sheet, deform_muscle(sheet, np.array([0.0, 1, 0]), np.array([2.0, 1, 0]), np.eye(4),
+                                       _turned(100, np.array([1.0, 1.0, 0])))),
+    }
+
+
+@pytest.mark.parametrize("kind", ["chain", "sheet"])
+def test_fold_relax_compiled_equals_reference(kind):
+    """FoldRelax's compiled weights are the array version's bit for bit; its compiled loop
+    (gradients from the projection's last step, no sparse product) the array version's to
+    rounding: the two gradients differ in the last bits (two implementations of the field), and
+    ten iterations on this hard sheet fold grow that to ~1.5e-12 of the size at a few vertices
+    (the sample's muscles: <= 5e-16). The poses really fold, so both paths run."""
+    rest, now = _folding_muscles()[kind]
+    preview = make_preview(rest, 32)
+    held = hold_volume(preview, rest, now)
+    shape = held.shape
+    raw = project_to_level(shape, reconstruct(rest, shape, preview.element, preview.coords), shape.threshold)
+    relax = preview.relax
+    weight = relax.weights(raw)
+    assert np.count_nonzero(weight) > 20  # folded: the loop runs
+    assert np.array_equal(weight, relax.weights(raw, compiled=False))
+    fast = relax.apply(shape, raw)
+    reference = relax.apply(shape, raw, compiled=False)
+    assert not np.array_equal(fast, raw)
+    scale = np.max(np.abs(raw))
+    assert np.max(np.abs(fast - reference)) <= 1e-10 * scale
+    assert np.array_equal(fast, relax.apply(shape, raw))  # deterministic
+    assert np.array_equal(held.points, fast)  # hold_volume moves its preview with the fast path
+
+
+@pytest.mark.parametrize("kind", ["chain", "sheet"])
+def test_lattice_volume_shared_crossings_equal_reference(kind):
+    """Each lattice edge's crossing computed once and shared by its cut cells: the same volumes,
+    bit for bit, as computing it in every cell, at any sequence of scales."""
+    rest, now = _folding_muscles()[kind]
+    spacing = make_preview(rest, 32).lattice_spacing
+    fast = LatticeVolume(now, spacing, LATTICE_REACH)
+    reference = LatticeVolume(now, spacing, LATTICE_REACH, share_crossings=False)
+    for s in (1.0, 0.9, 1.1, 0.97, 1.0, LATTICE_REACH):
+        assert fast.volume(s) == reference.volume(s)

@@ -24,16 +24,26 @@ A rest-relative variant (pulling each vertex toward its rest umbrella offset
 in a local frame) drifted: in a fold the frame's tangent, taken from a
 neighbour, flips with the fold.
 
-Plain numpy; the field comes from the shape (kernels.muscles). No USD.
+The per-face measures, the ring spreading and the whole relaxation loop are compiled (numba;
+the loop specialized per primitive kind like project_to_level). The loop evaluates the field
+twice per vertex and iteration -- the projection's start and its accepted step, whose gradient
+is the next iteration's tangent plane -- where the array version evaluated it three times, and
+never forms a sparse product. ``apply(..., compiled=False)`` is that array version, the
+reference the compiled one is tested against (tests/test_perf_kernels.py: equal to rounding).
+No USD.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse
 
+from .fields import field_function
 from .meshes import vertex_normals
-from .parameterize import project_to_level
+from .parameterize import packed_field, project_to_level
+from .primitives import specialized
+from .tolerances import GRADIENT_EPS, PROJECT_HALVINGS, PROJECT_MAX_STEP, PROJECT_RESIDUAL
 
 #: Iterations (each SUBSTEPS tangential umbrella steps and one projection), the step size, rings the weight spreads over
 #: (each ring keeps RING_DECAY of the weight), and Newton steps back onto f = T per iteration.
@@ -64,13 +74,175 @@ def _smooth01(u: np.ndarray) -> np.ndarray:
     return u * u * (3.0 - 2.0 * u)
 
 
-def _face_shape(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cosine of each face's normal with the mean of its vertices' normals, face area * 2)."""
+def _face_shape_reference(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cosine of each face's normal with the mean of its vertices' normals, face area * 2):
+    the array version _face_shape is tested against."""
     a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
     cross = np.cross(b - a, c - a)
     normals = vertex_normals(points, faces)
     around = normals[faces[:, 0]] + normals[faces[:, 1]] + normals[faces[:, 2]]
     return np.einsum("ij,ij->i", _unit(cross), _unit(around)), np.linalg.norm(cross, axis=1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _face_vectors(points, faces):
+    """(unit face normals (f, 3), unit sums of their vertices' unit area-weighted normals (f, 3),
+    |cross| (f,)), with numpy's operation order (np.cross, bincount, norm), so bit for bit what
+    _face_shape_reference computes before its einsum."""
+    nf = faces.shape[0]
+    cross = np.empty((nf, 3))
+    normals = np.zeros((points.shape[0], 3))
+    for f in range(nf):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        u0 = points[b, 0] - points[a, 0]
+        u1 = points[b, 1] - points[a, 1]
+        u2 = points[b, 2] - points[a, 2]
+        v0 = points[c, 0] - points[a, 0]
+        v1 = points[c, 1] - points[a, 1]
+        v2 = points[c, 2] - points[a, 2]
+        cross[f, 0] = u1 * v2 - u2 * v1
+        cross[f, 1] = u2 * v0 - u0 * v2
+        cross[f, 2] = u0 * v1 - u1 * v0
+    for f in range(nf):  # bincount's order: corners in face order
+        for k in range(3):
+            v = faces[f, k]
+            normals[v, 0] += cross[f, 0]
+            normals[v, 1] += cross[f, 1]
+            normals[v, 2] += cross[f, 2]
+    for v in range(normals.shape[0]):
+        length = np.sqrt(normals[v, 0] * normals[v, 0] + normals[v, 1] * normals[v, 1]
+                         + normals[v, 2] * normals[v, 2])
+        if length > 0.0:
+            normals[v, 0] /= length
+            normals[v, 1] /= length
+            normals[v, 2] /= length
+        else:
+            normals[v, 0] = normals[v, 1] = normals[v, 2] = 0.0
+    unit_cross = np.zeros((nf, 3))
+    unit_around = np.zeros((nf, 3))
+    area = np.empty(nf)
+    for f in range(nf):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        length = np.sqrt(cross[f, 0] * cross[f, 0] + cross[f, 1] * cross[f, 1] + cross[f, 2] * cross[f, 2])
+        area[f] = length
+        if length > 0.0:
+            for k in range(3):
+                unit_cross[f, k] = cross[f, k] / length
+        s0 = normals[a, 0] + normals[b, 0] + normals[c, 0]
+        s1 = normals[a, 1] + normals[b, 1] + normals[c, 1]
+        s2 = normals[a, 2] + normals[b, 2] + normals[c, 2]
+        length = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        if length > 0.0:
+            unit_around[f, 0] = s0 / length
+            unit_around[f, 1] = s1 / length
+            unit_around[f, 2] = s2 / length
+    return unit_cross, unit_around, area
+
+
+def _face_shape(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cosine of each face's normal with the mean of its vertices' normals, face area * 2)."""
+    unit_cross, unit_around, area = _face_vectors(points, faces)
+    # the dot product stays numpy's einsum (its summation order is its own)
+    return np.einsum("ij,ij->i", unit_cross, unit_around), area
+
+
+@numba.njit(cache=True, nogil=True)
+def _spread(faces, distortion, edges, n_points, rings, decay):
+    """Each vertex's largest distortion of its faces, then ``rings`` times the largest of its
+    own and decay x its neighbours' (np.maximum.at's results exactly)."""
+    weight = np.zeros(n_points)
+    for f in range(faces.shape[0]):
+        d = distortion[f]
+        for k in range(3):
+            v = faces[f, k]
+            if d > weight[v]:
+                weight[v] = d
+    spread = np.empty(n_points)
+    for _ in range(rings):
+        spread[:] = weight
+        for e in range(edges.shape[0]):
+            d = decay * weight[edges[e, 1]]
+            if d > spread[edges[e, 0]]:
+                spread[edges[e, 0]] = d
+        weight[:] = spread
+    return weight
+
+
+def _relax_impl(
+    x, active, indptr, indices, data, step, iterations, substeps, project_iterations, threshold,
+    max_step, scale, residual_tol, gradient_eps, halvings, geometry, support, centers, reach2, code,
+):
+    """FoldRelax.apply's loop over the active vertices, in place on x (v, 3). Each iteration:
+    ``substeps`` Jacobi umbrella steps (mean of the neighbours by the CSR rows indptr, indices,
+    data) in the tangent planes of the gradient, then one damped Newton step of
+    project_to_level back onto f = threshold, whose last field evaluation gives the next
+    iteration's gradient (project_iterations Newton steps). Compiled per primitive kind by primitives.specialized."""
+    tiny = np.finfo(np.float64).tiny
+    n = active.shape[0]
+    normal = np.zeros((n, 3))
+    moved_to = np.empty((n, 3))
+    for a in range(n):
+        i = active[a]
+        _, gx, gy, gz = field_at(  # noqa: F821  (bound by specialized)
+            x[i, 0], x[i, 1], x[i, 2], geometry, support, centers, reach2, code, True
+        )
+        length = np.sqrt(gx * gx + gy * gy + gz * gz)
+        if length > 0.0:
+            normal[a, 0], normal[a, 1], normal[a, 2] = gx / length, gy / length, gz / length
+    for _ in range(iterations):
+        for _ in range(substeps):
+            for a in range(n):
+                i = active[a]
+                m0 = m1 = m2 = 0.0
+                for p in range(indptr[i], indptr[i + 1]):
+                    j = indices[p]
+                    m0 += data[p] * x[j, 0]
+                    m1 += data[p] * x[j, 1]
+                    m2 += data[p] * x[j, 2]
+                s = step[a]
+                d0 = s * (m0 - x[i, 0])
+                d1 = s * (m1 - x[i, 1])
+                d2 = s * (m2 - x[i, 2])
+                along = d0 * normal[a, 0] + d1 * normal[a, 1] + d2 * normal[a, 2]
+                moved_to[a, 0] = x[i, 0] + (d0 - along * normal[a, 0])
+                moved_to[a, 1] = x[i, 1] + (d1 - along * normal[a, 1])
+                moved_to[a, 2] = x[i, 2] + (d2 - along * normal[a, 2])
+            for a in range(n):
+                i = active[a]
+                x[i, 0], x[i, 1], x[i, 2] = moved_to[a, 0], moved_to[a, 1], moved_to[a, 2]
+        for a in range(n):  # project_to_level(..., project_iterations), keeping the last gradient
+            i = active[a]
+            px, py, pz = x[i, 0], x[i, 1], x[i, 2]
+            f, gx, gy, gz = field_at(px, py, pz, geometry, support, centers, reach2, code, True)  # noqa: F821
+            for _ in range(project_iterations):
+                residual = threshold - f
+                g2 = gx * gx + gy * gy + gz * gz
+                if not (abs(residual) > residual_tol and np.sqrt(g2) * scale > gradient_eps):
+                    break
+                c = residual / g2
+                sx, sy, sz = c * gx, c * gy, c * gz
+                length = np.sqrt(sx * sx + sy * sy + sz * sz)
+                shrink = min(1.0, max_step / max(length, tiny))
+                sx, sy, sz = sx * shrink, sy * shrink, sz * shrink
+                moved = False
+                for _ in range(halvings + 1):
+                    tx, ty, tz = px + sx, py + sy, pz + sz
+                    ft, tgx, tgy, tgz = field_at(  # noqa: F821
+                        tx, ty, tz, geometry, support, centers, reach2, code, True
+                    )
+                    if abs(threshold - ft) < abs(residual):
+                        px, py, pz, f, gx, gy, gz = tx, ty, tz, ft, tgx, tgy, tgz
+                        moved = True
+                        break
+                    sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
+                if not moved:
+                    break
+            x[i, 0], x[i, 1], x[i, 2] = px, py, pz
+            length = np.sqrt(gx * gx + gy * gy + gz * gz)
+            if length > 0.0:
+                normal[a, 0], normal[a, 1], normal[a, 2] = gx / length, gy / length, gz / length
+            else:
+                normal[a, 0] = normal[a, 1] = normal[a, 2] = 0.0
 
 
 class FoldRelax:
@@ -84,7 +256,7 @@ class FoldRelax:
         self.faces = np.asarray(faces, dtype=np.int64)
         rest = np.asarray(rest_points, dtype=np.float64)
         self.n_points = len(rest)
-        self.rest_cosine, self.rest_area = _face_shape(rest, self.faces)
+        self.rest_cosine, self.rest_area = _face_shape_reference(rest, self.faces)
         self.judged = self.rest_area > SLIVER_FRACTION * np.median(self.rest_area)
         edges = np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]])
         edges = np.unique(np.sort(edges, axis=1), axis=0)
@@ -96,13 +268,17 @@ class FoldRelax:
         self.mean = (scipy.sparse.diags(np.divide(1.0, degree, out=np.zeros_like(degree), where=degree > 0))
                      @ adjacency).tocsr()
 
-    def weights(self, points: np.ndarray) -> np.ndarray:
-        """(v,) weight in [0, 1] of each vertex: how distorted its faces are, spread RINGS rings."""
-        cosine, area = _face_shape(points, self.faces)
+    def weights(self, points: np.ndarray, *, compiled: bool = True) -> np.ndarray:
+        """(v,) weight in [0, 1] of each vertex: how distorted its faces are, spread RINGS rings.
+        ``compiled=False``: the array version (same numbers, bit for bit)."""
+        face_shape = _face_shape if compiled else _face_shape_reference
+        cosine, area = face_shape(np.ascontiguousarray(points, dtype=np.float64), self.faces)
         turned = _smooth01((self.rest_cosine - cosine - COSINE_ALLOWANCE) / COSINE_RAMP)
         ratio = np.abs(np.log(np.maximum(area, 1e-300) / np.maximum(self.rest_area, 1e-300)))
         resized = _smooth01((ratio - np.log(AREA_ALLOWANCE)) / np.log(2.0))
         distortion = np.where(self.judged, np.maximum(turned, resized), 0.0)
+        if compiled:
+            return _spread(self.faces, distortion, self.edges, self.n_points, RINGS, RING_DECAY)
         weight = np.zeros(self.n_points)
         for k in range(3):
             np.maximum.at(weight, self.faces[:, k], distortion)
@@ -112,12 +288,25 @@ class FoldRelax:
             weight = spread
         return weight
 
-    def apply(self, shape, points: np.ndarray, iterations: int | None = None) -> np.ndarray:
+    def apply(self, shape, points: np.ndarray, iterations: int | None = None, *,
+              compiled: bool = True) -> np.ndarray:
+        """The relaxed points (v, 3), a new array. ``compiled=False``: the array version (the
+        same up to rounding: its tangent planes come from a separate gradient evaluation)."""
         iterations = ITERATIONS if iterations is None else iterations
         x = np.array(points, dtype=np.float64)
-        weight = self.weights(x)
+        weight = self.weights(x, compiled=compiled)
         active = np.flatnonzero(weight > 0.0)
         if active.size == 0 or iterations <= 0:
+            return x
+        if compiled:
+            kind, geometry, support, centers, reach2 = packed_field(shape)
+            scale = float(np.min(shape.support))
+            specialized(_relax_impl, kind)(
+                x, active, self.mean.indptr, self.mean.indices, self.mean.data,
+                STEP * weight[active], int(iterations), SUBSTEPS, PROJECT_ITERATIONS, float(shape.threshold),
+                PROJECT_MAX_STEP * scale, scale, PROJECT_RESIDUAL, GRADIENT_EPS, PROJECT_HALVINGS,
+                geometry, support, centers, reach2, field_function(shape.field_function).code,
+            )
             return x
         mean = self.mean[active]
         step = STEP * weight[active, None]

@@ -388,10 +388,17 @@ def _lattice_compact(idx, u, w, n, counts):
 @numba.njit(cache=True, nogil=True)
 def _lattice_volume(
     start, u, w, corners, inv_s2, code, threshold, iterations, f, g, need, cut, offsets, tets,
-    edges, edge_of,
+    edges, edge_of, crossings,
 ):
-    """Volume in cells of the polyhedron {f > T} of the scaled shape (inv_s2 = 1 / s^2)."""
+    """Volume in cells of the polyhedron {f > T} of the scaled shape (inv_s2 = 1 / s^2).
+
+    A lattice edge is shared by up to four cut cells (a cube edge; a face diagonal by two): its
+    crossing is computed once, in crossings (count, 8), indexed by the edge's lower
+    end and its direction (the corner bits it adds: every Kuhn edge goes from a corner to a
+    superset of its bits), and reused -- the same inputs, so the same numbers. An empty
+    crossings (0, 8) computes every crossing where it is used (the reference)."""
     count = start.shape[0] - 1
+    cached = crossings.shape[0] > 0
     for q in range(count):  # the field at every touched point
         value = 0.0
         for p in range(start[q], start[q + 1]):
@@ -419,6 +426,9 @@ def _lattice_volume(
                 need[q] = 1
     for q in range(count):  # gradients where a crossing is interpolated
         if need[q]:
+            if cached:
+                for d in range(8):
+                    crossings[q, d] = -1.0  # not computed in this evaluation
             gx = gy = gz = 0.0
             for p in range(start[q], start[q + 1]):
                 slope = field_of_squared(code, u[p] * inv_s2)[1] * inv_s2
@@ -445,6 +455,12 @@ def _lattice_volume(
             a, b = edges[e, 0], edges[e, 1]
             if above[a] == above[b]:
                 continue
+            low = corners[c, a] if cached else -1
+            if low >= 0:
+                known = crossings[low, a ^ b]
+                if known >= 0.0:
+                    te[e] = known
+                    continue
             if not above[a]:
                 a, b = b, a
             ex = offsets[b, 0] - offsets[a, 0]
@@ -453,6 +469,8 @@ def _lattice_volume(
             da = cg[a, 0] * ex + cg[a, 1] * ey + cg[a, 2] * ez
             db = cg[b, 0] * ex + cg[b, 1] * ey + cg[b, 2] * ez
             te[e] = _crossing(cf[a], da, cf[b], db, threshold, iterations)
+            if low >= 0:
+                crossings[low, a ^ b] = te[e]
         part = 0.0
         for t in range(tets.shape[0]):
             part += _tet_inside(above, te, tets[t], edge_of)
@@ -471,10 +489,12 @@ class LatticeVolume:
 
     shape : ChainShape or TriangleMeshShape.   spacing : cell size, stage units.
     reach : the largest scale s that ``volume`` accepts (the grid covers shape.scaled(reach)).
+    share_crossings : compute each lattice edge's crossing once per volume for the cut cells
+        sharing it (False: in each of them; the same numbers, about 8 % slower on the sample).
     """
 
     def __init__(self, shape: MuscleShape, spacing: float, reach: float = 1.0, *,
-                 iterations: int = _CROSSING_ITERATIONS):
+                 iterations: int = _CROSSING_ITERATIONS, share_crossings: bool = True):
         if isinstance(shape, EllipsoidShape):
             raise TypeError("LatticeVolume measures chains and meshes; an ellipsoid is analytic")
         self.shape = shape
@@ -512,6 +532,9 @@ class LatticeVolume:
         self._g = np.empty((count, 3))
         self._need = np.empty(count, np.uint8)
         self._cut = np.empty(len(self._corners), np.int64)
+        # each lattice edge's crossing, computed once per volume for the cells sharing it
+        # (share_crossings=False: in every cell, the reference; the same numbers)
+        self._crossings = np.empty((count if share_crossings else 0, 8))
 
     def volume(self, s: float = 1.0) -> float:
         """Volume (stage units cubed) inside f = T of shape.scaled(s), 0 < s <= reach."""
@@ -521,7 +544,7 @@ class LatticeVolume:
         cells = _lattice_volume(
             self._start, self._u, self._w, self._corners, 1.0 / (s * s), self.code,
             self.threshold, self.iterations, self._f, self._g, self._need, self._cut,
-            _CUBE_OFFSETS, _KUHN_TETS, _KUHN_EDGES, _EDGE_OF,
+            _CUBE_OFFSETS, _KUHN_TETS, _KUHN_EDGES, _EDGE_OF, self._crossings,
         )
         return cells * self.spacing**3
 
