@@ -42,7 +42,7 @@ STEP = 0.4
 MOMENTUM = 0.9
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals):
     """Area-weighted unit normal of the deformed surface at vertex i, into normals[i]."""
     sx = 0.0
@@ -73,7 +73,7 @@ ANCHOR_WALK = 64
 ANCHOR_FACING = 0.7
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triangles, corner_indptr,
                      corner_triangles, indptr, neighbours, rest_length, step, band, momentum, out):
     """Vertex i's next position (written to out[i]); True when it differs from x[i].
@@ -149,7 +149,7 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
     return out[i, 0] != x[i, 0] or out[i, 1] != x[i, 1] or out[i, 2] != x[i, 2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
                       iterations, step, band, momentum):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
@@ -183,6 +183,7 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     has_normal = np.zeros(n, dtype=np.bool_)
     anchor = np.arange(n)
     mark = np.zeros(n, dtype=np.int64)
+    gather = np.empty(n, dtype=np.int64)
     for iteration in range(iterations):
         if active.size == 0:
             break
@@ -207,19 +208,15 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
                 i = active[a]
                 if mark[i] != stamp:
                     mark[i] = stamp
+                    gather[count] = i
                     count += 1
                 for k in range(indptr[i], indptr[i + 1]):
                     j = neighbours[k]
                     if mark[j] != stamp:
                         mark[j] = stamp
+                        gather[count] = j
                         count += 1
-        nxt = np.empty(count, dtype=np.int64)
-        c = 0
-        for i in range(n):
-            if mark[i] == stamp:
-                nxt[c] = i
-                c += 1
-        active = nxt
+        active = np.sort(gather[:count])
     return x
 
 
@@ -238,14 +235,13 @@ class SkinSlide:
         both = np.concatenate([edges, edges[:, ::-1]])
         order = np.lexsort((both[:, 1], both[:, 0]))
         both = both[order]
-        self.edges = edges
-        self.neighbours = np.ascontiguousarray(both[:, 1])
+        self.neighbours = np.ascontiguousarray(both[:, 1], dtype=np.int32)
         self.indptr = np.searchsorted(both[:, 0], np.arange(len(rest) + 1)).astype(np.int64)
         self.rest_length = np.linalg.norm(rest[both[:, 1]] - rest[both[:, 0]], axis=1)
         # the triangles around each vertex (CSR), for normals where a vertex slides
         corners = self.triangles.reshape(-1)
         order = np.argsort(corners, kind="stable")
-        self.corner_triangles = (order // 3).astype(np.int64)
+        self.corner_triangles = (order // 3).astype(np.int32)
         self.corner_indptr = np.searchsorted(corners[order], np.arange(len(rest) + 1)).astype(np.int64)
 
     def apply(self, points: np.ndarray) -> np.ndarray:
