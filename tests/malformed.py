@@ -327,6 +327,8 @@ CASES: list[Case] = [
     Case("origin_equals_insertion", _edited(_insertion_at_origin),
          BICEPS, tokens.INSERTION_POINT),
     Case("threshold_out_of_range", _edited(_set(SHEET, tokens.THRESHOLD, 1.5)), SHEET, tokens.THRESHOLD),
+    Case("slide_iterations_negative", _edited(_set(SKIN, tokens.SLIDE_ITERATIONS, -3)), SKIN,
+         tokens.SLIDE_ITERATIONS),
     # --- time ranges with no time in them
     Case("empty_time_range_arguments", _edited(lambda stage: None), bake_args=("--start", "10", "--end", "5"),
          file_is_valid=True),
