@@ -70,14 +70,21 @@ def control_fractions(muscle: Muscle, shape) -> np.ndarray | None:
 PREVIEW_MAX_RESOLUTION = 160
 #: Grid cells across the thinnest part of a muscle: fewer and a thin tendon end breaks up.
 PREVIEW_CELLS_ACROSS = 2.5
+#: The same for a sheet (ArmTriangleMuscle), whose thin part is its whole area: at 2.5 cells
+#: across its iso radius the sample's deltoid preview had 13,566 vertices and a rigged MakeHuman
+#: pectoralis 50,538 (4x that body's skin). At 1.6 the sample's sheets have 4,200-5,500, their
+#: rest previews are within 0.7 % of the true volume (0.3 % at 2.5), their moved previews keep
+#: within 0.3 % of rest over the animation, and the sample's full bake is 24 % faster (MakeHuman 39 %).
+PREVIEW_SHEET_CELLS_ACROSS = 1.6
 
 
 def preview_resolution_for(shape) -> int:
     """Grid resolution that resolves a muscle's thinnest part (a 0.4 cm tendon end on a 36 cm chain)."""
     sizes = shape.axes if isinstance(shape, kmuscles.EllipsoidShape) else shape.radii
+    across = PREVIEW_SHEET_CELLS_ACROSS if isinstance(shape, kmuscles.TriangleMeshShape) else PREVIEW_CELLS_ACROSS
     box = shape.bounds(shape.threshold)
     longest = float(np.max(box[1] - box[0]))
-    wanted = longest / (float(np.min(sizes)) / PREVIEW_CELLS_ACROSS)
+    wanted = longest / (float(np.min(sizes)) / across)
     return int(np.clip(np.ceil(wanted), PREVIEW_RESOLUTION, PREVIEW_MAX_RESOLUTION))
 
 
