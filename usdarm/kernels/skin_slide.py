@@ -19,10 +19,12 @@ the pose; there is no state carried between frames (a frame's result does not
 depend on which frames came before), and each iteration updates all vertices
 from the previous iterate, so the result does not depend on thread count.
 
-Measured on the sample (python tools/skin_report.py, 30 iterations): worst
-squash over the elbow frames 9.9x -> 1.9x, over the abduction frames 39x -> 2.2x;
-the armpit's stretch (7.4x) only falls to 6.1x: it needs the stretch spread over
-tens of centimetres, far more than iterations that stay local can reach.
+Measured on the sample (python tools/skin_report.py, 60 iterations, every frame): worst
+squash over the elbow frames 13x (LBS) -> 1.8x, over the abduction frames 38x -> 1.8x; worst
+stretch 2.9x -> 1.5x (elbow) and 7.9x -> 3.65x (armpit, which needs the stretch spread over tens
+of centimetres; 120 iterations reach 3.2x at three times the cost). The price: about 80 faces
+inside the elbow's crease at 130 degrees fold over (5 without sliding) -- the crease has too
+little area for its edges, and they are either squashed or folded.
 
 Plain numpy + numba; no USD.
 """

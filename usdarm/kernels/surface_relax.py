@@ -17,9 +17,10 @@ neighbours, then back onto f = T. At rest and under rigid motion no face is
 distorted, so the mesh is returned unchanged, bit for bit; the weights grow
 continuously with the pose, so the relaxed mesh moves continuously in time.
 
-Measured on the sample (every 2nd frame, worst preview-mesh volume drift from
-rest; 10 iterations, 3 rings): brachioradialis -1.60 % -> -0.56 %, deltoid
--1.39 % -> -0.25 %, pectoralis -0.26 % -> -0.14 % at their worst frames.
+Measured on the sample (all 49 frames, worst preview-mesh volume drift from
+rest, without -> with): brachioradialis -1.60 % -> -0.28 %, deltoid -1.39 % ->
+-0.24 %, pectoralis -0.72 % -> +0.12 %; the brachialis, whose pleat at frames
+18-24 the steps slide but do not remove, +0.59 % -> -0.92 % (the closest to 1 %).
 A rest-relative variant (pulling each vertex toward its rest umbrella offset
 in a local frame) drifted: in a fold the frame's tangent, taken from a
 neighbour, flips with the fold.
