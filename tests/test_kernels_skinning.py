@@ -333,3 +333,23 @@ def test_smoothing_eases_elbow_stretch_at_130_degrees():
 
     assert max_stretch(0) > 3.5
     assert max_stretch(10) < 0.6 * max_stretch(0)
+
+
+def test_displacement_smoothing_averages_in_rest_space_and_keeps_zero_and_constants():
+    from usdarm.kernels.skinning import displacement_smoothing
+
+    g = np.linspace(0.0, 1.0, 11)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    points = np.c_[x.ravel(), y.ravel(), np.zeros(121)]
+    idx = np.arange(121).reshape(11, 11)
+    edges = np.concatenate([np.c_[idx[:-1].ravel(), idx[1:].ravel()], np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()]])
+    # every vertex bound: a constant displacement comes back unchanged (rows sum to 1)
+    rows, bound, weights = displacement_smoothing(points, edges, np.arange(121), 2.5)
+    assert np.array_equal(rows, np.arange(121))
+    np.testing.assert_allclose(weights @ np.ones((121, 3)), 1.0, atol=1e-12)
+    # one corner bound: only vertices within 2.5 edges of it get a share, less than its own
+    rows, bound, weights = displacement_smoothing(points, edges, np.array([0]), 2.5)
+    share = weights @ np.array([[1.0, 0.0, 0.0]])
+    assert set(rows.tolist()) == set(np.flatnonzero(np.linalg.norm(points - points[0], axis=1) <= 0.25).tolist())
+    assert np.all(share[:, 0] > 0.0) and np.all(share[:, 0] <= 1.0)
+    np.testing.assert_array_equal(weights @ np.zeros((1, 3)), 0.0)

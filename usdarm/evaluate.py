@@ -126,36 +126,10 @@ class _SkinEvaluator:
     LOCAL_SMOOTHING_EDGES = 2.5
 
     def _local_smoothing(self, skin: Skin):
-        """(rows (r,), bound rows (b,), weights (r, b) CSR): a normalized rest-space kernel
-        (1 - (d/h)^2)^3 of radius h = LOCAL_SMOOTHING_EDGES median edges; the rows are the
-        vertices within h of a bound vertex; columns only the bound ones (elsewhere the local
-        displacement is 0, which the normalization over every vertex within h counts)."""
-        from scipy import sparse
-        from scipy.spatial import cKDTree
-
-        x = skin.bind_points
+        """(rows, bound rows, weights) of kskinning.displacement_smoothing over this skin's bound vertices."""
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
-        length = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
-        h = self.LOCAL_SMOOTHING_EDGES * float(np.median(length[length > 0])) if np.any(length > 0) else 0.0
         bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
-        if not h > 0.0:
-            return bound, bound, sparse.identity(len(bound), format="csr")
-        tree = cKDTree(x)
-        near = tree.query_ball_point(x[bound], h, return_sorted=False)
-        region = np.unique(np.concatenate([np.asarray(v, dtype=np.int64) for v in near] + [bound]))
-        pairs = tree.sparse_distance_matrix(cKDTree(x[region]), h, output_type="coo_matrix").T.tocoo()
-        kernel = (1.0 - (pairs.data / h) ** 2) ** 3
-        rows_, cols = pairs.row, pairs.col  # (region row, vertex)
-        total = np.bincount(rows_, weights=kernel, minlength=len(region)) + 1.0  # + the vertex itself
-        column = np.full(len(x), -1, dtype=np.int64)
-        column[bound] = np.arange(len(bound))
-        keep = column[cols] >= 0
-        self_rows = np.flatnonzero(column[region] >= 0)
-        data = np.concatenate([kernel[keep], np.ones(len(self_rows))])
-        r_idx = np.concatenate([rows_[keep], self_rows])
-        c_idx = np.concatenate([column[cols[keep]], column[region[self_rows]]])
-        weights = sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)), shape=(len(region), len(bound)))
-        return region, bound, weights
+        return kskinning.displacement_smoothing(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES)
 
     def points(self, skinning: np.ndarray, shapes: list) -> np.ndarray:
         """(n, 3) skeleton-space points: global skinning blended with the muscles' local motion."""

@@ -21,6 +21,7 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse
+from scipy.spatial import cKDTree
 
 from .meshes import as_topology, face_centroids, unique_edges, vertex_adjacency
 
@@ -33,6 +34,7 @@ __all__ = [
     "PreparedLbs",
     "bind_faces_to_joints",
     "dense_joint_weights",
+    "displacement_smoothing",
     "face_joint_distances",
     "prepare_lbs",
     "rigid_influence",
@@ -608,3 +610,45 @@ def dense_joint_weights(joint_indices, joint_weights, n_joints: int) -> np.ndarr
     rows = np.repeat(np.arange(n), indices.shape[1])
     np.add.at(dense, (rows, indices.reshape(-1)), weights.reshape(-1))
     return dense
+
+
+# ---------------------------------------------------------------- displacement smoothing
+
+
+def displacement_smoothing(points, edges, bound, radius_edges: float):
+    """Weights that average a displacement known on some vertices over a rest-space neighbourhood.
+
+    points       : (n, 3) rest points.   edges : (e, 2) mesh edges (their median length sets h).
+    bound        : (b,) sorted vertices that carry a displacement (elsewhere it is 0).
+    radius_edges : h in median edge lengths.
+    returns      : (rows (r,), bound (b,), weights (r, b) CSR): rows are every vertex within h of a
+                   bound one (the bound ones included); row i of weights is the normalized kernel
+                   (1 - (d/h)^2)^3 over the vertices within h of i, restricted to the bound columns
+                   (the others' displacement is 0, which the normalization still counts), so
+                   displacement[rows] = weights @ displacement[bound]. A kernel in space rather
+                   than over mesh neighbours: the short edges of an irregular mesh then get nearly
+                   equal displacements at both ends. Zero displacement stays zero.
+    """
+    x = np.asarray(points, dtype=np.float64)
+    bound = np.asarray(bound, dtype=np.int64)
+    length = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+    h = radius_edges * float(np.median(length[length > 0])) if np.any(length > 0) else 0.0
+    if not h > 0.0:
+        return bound, bound, scipy.sparse.identity(len(bound), format="csr")
+    tree = cKDTree(x)
+    near = tree.query_ball_point(x[bound], h, return_sorted=False)
+    region = np.unique(np.concatenate([np.asarray(v, dtype=np.int64) for v in near] + [bound]))
+    pairs = tree.sparse_distance_matrix(cKDTree(x[region]), h, output_type="coo_matrix").T.tocoo()
+    kernel = (1.0 - (pairs.data / h) ** 2) ** 3
+    rows, cols = pairs.row, pairs.col  # (region row, vertex)
+    total = np.bincount(rows, weights=kernel, minlength=len(region)) + 1.0  # + the vertex itself
+    column = np.full(len(x), -1, dtype=np.int64)
+    column[bound] = np.arange(len(bound))
+    keep = column[cols] >= 0
+    self_rows = np.flatnonzero(column[region] >= 0)
+    data = np.concatenate([kernel[keep], np.ones(len(self_rows))])
+    r_idx = np.concatenate([rows[keep], self_rows])
+    c_idx = np.concatenate([column[cols[keep]], column[region[self_rows]]])
+    weights = scipy.sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)), shape=(len(region), len(bound)))
+    return region, bound, weights
+
