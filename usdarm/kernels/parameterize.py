@@ -351,7 +351,7 @@ def project_to_level(
     if len(x) == 0:
         return x
     kind, geometry, support, centers, reach2 = packed_field(shape_now)
-    specialized(_project_impl, kind)(
+    specialized(_project_impl, kind, project_point=point_projector(kind))(
         x, target, int(iterations), float(max_step), scale, PROJECT_RESIDUAL, GRADIENT_EPS,
         PROJECT_HALVINGS, geometry, support, centers, reach2,
         field_function(shape_now.field_function).code,
@@ -371,37 +371,54 @@ def packed_field(shape: MuscleShape):
     raise TypeError(f"not a muscle shape: {type(shape).__name__}")
 
 
+def _project_point_impl(
+    px, py, pz, goal, iterations, max_step, scale, residual_tol, gradient_eps, halvings,
+    geometry, support, centers, reach2, code,
+):
+    """One point's damped Newton steps toward f = goal (project_to_level's rule): the point
+    reached and the field and gradient there, (px, py, pz, f, gx, gy, gz)."""
+    tiny = np.finfo(np.float64).tiny
+    f, gx, gy, gz = field_at(px, py, pz, geometry, support, centers, reach2, code, True)  # noqa: F821
+    for _ in range(iterations):
+        residual = goal - f
+        g2 = gx * gx + gy * gy + gz * gz
+        if not (abs(residual) > residual_tol and np.sqrt(g2) * scale > gradient_eps):
+            break
+        c = residual / g2
+        sx, sy, sz = c * gx, c * gy, c * gz
+        length = np.sqrt(sx * sx + sy * sy + sz * sz)
+        shrink = min(1.0, max_step / max(length, tiny))
+        sx, sy, sz = sx * shrink, sy * shrink, sz * shrink
+        moved = False
+        for _ in range(halvings + 1):
+            tx, ty, tz = px + sx, py + sy, pz + sz
+            ft, tgx, tgy, tgz = field_at(  # noqa: F821  (bound by specialized)
+                tx, ty, tz, geometry, support, centers, reach2, code, True
+            )
+            if abs(goal - ft) < abs(residual):
+                px, py, pz, f, gx, gy, gz = tx, ty, tz, ft, tgx, tgy, tgz
+                moved = True
+                break
+            sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
+        if not moved:
+            break  # the same step would fail again: the point stays
+    return px, py, pz, f, gx, gy, gz
+
+
+def point_projector(kind: int):
+    """_project_point_impl compiled for one primitive kind, for kernels that project points
+    inside their own loops (bind it into them with primitives.specialized(..., project_point=))."""
+    return specialized(_project_point_impl, kind)
+
+
 def _project_impl(
     x, target, iterations, max_step, scale, residual_tol, gradient_eps, halvings,
     geometry, support, centers, reach2, code,
 ):
     """project_to_level, one point at a time (each point's iterations are independent)."""
-    tiny = np.finfo(np.float64).tiny
     for i in range(x.shape[0]):
-        px, py, pz = x[i, 0], x[i, 1], x[i, 2]
-        goal = target[i]
-        f, gx, gy, gz = field_at(px, py, pz, geometry, support, centers, reach2, code, True)  # noqa: F821
-        for _ in range(iterations):
-            residual = goal - f
-            g2 = gx * gx + gy * gy + gz * gz
-            if not (abs(residual) > residual_tol and np.sqrt(g2) * scale > gradient_eps):
-                break
-            c = residual / g2
-            sx, sy, sz = c * gx, c * gy, c * gz
-            length = np.sqrt(sx * sx + sy * sy + sz * sz)
-            shrink = min(1.0, max_step / max(length, tiny))
-            sx, sy, sz = sx * shrink, sy * shrink, sz * shrink
-            moved = False
-            for _ in range(halvings + 1):
-                tx, ty, tz = px + sx, py + sy, pz + sz
-                ft, tgx, tgy, tgz = field_at(  # noqa: F821  (bound by specialized)
-                    tx, ty, tz, geometry, support, centers, reach2, code, True
-                )
-                if abs(goal - ft) < abs(residual):
-                    px, py, pz, f, gx, gy, gz = tx, ty, tz, ft, tgx, tgy, tgz
-                    moved = True
-                    break
-                sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
-            if not moved:
-                break  # the same step would fail again: the point stays
+        px, py, pz, _, _, _, _ = project_point(  # noqa: F821  (bound by specialized)
+            x[i, 0], x[i, 1], x[i, 2], target[i], iterations, max_step, scale, residual_tol,
+            gradient_eps, halvings, geometry, support, centers, reach2, code,
+        )
         x[i, 0], x[i, 1], x[i, 2] = px, py, pz

@@ -42,7 +42,7 @@ import scipy.sparse
 
 from .fields import field_function
 from .meshes import vertex_normals
-from .parameterize import packed_field, project_to_level
+from .parameterize import packed_field, point_projector, project_to_level
 from .primitives import specialized
 from .tolerances import GRADIENT_EPS, PROJECT_HALVINGS, PROJECT_MAX_STEP, PROJECT_RESIDUAL
 
@@ -178,7 +178,6 @@ def _relax_impl(
     data) in the tangent planes of the gradient, then one damped Newton step of
     project_to_level back onto f = threshold, whose last field evaluation gives the next
     iteration's gradient (project_iterations Newton steps). Compiled per primitive kind by primitives.specialized."""
-    tiny = np.finfo(np.float64).tiny
     n = active.shape[0]
     normal = np.zeros((n, 3))
     moved_to = np.empty((n, 3))
@@ -213,31 +212,10 @@ def _relax_impl(
                 x[i, 0], x[i, 1], x[i, 2] = moved_to[a, 0], moved_to[a, 1], moved_to[a, 2]
         for a in range(n):  # project_to_level(..., project_iterations), keeping the last gradient
             i = active[a]
-            px, py, pz = x[i, 0], x[i, 1], x[i, 2]
-            f, gx, gy, gz = field_at(px, py, pz, geometry, support, centers, reach2, code, True)  # noqa: F821
-            for _ in range(project_iterations):
-                residual = threshold - f
-                g2 = gx * gx + gy * gy + gz * gz
-                if not (abs(residual) > residual_tol and np.sqrt(g2) * scale > gradient_eps):
-                    break
-                c = residual / g2
-                sx, sy, sz = c * gx, c * gy, c * gz
-                length = np.sqrt(sx * sx + sy * sy + sz * sz)
-                shrink = min(1.0, max_step / max(length, tiny))
-                sx, sy, sz = sx * shrink, sy * shrink, sz * shrink
-                moved = False
-                for _ in range(halvings + 1):
-                    tx, ty, tz = px + sx, py + sy, pz + sz
-                    ft, tgx, tgy, tgz = field_at(  # noqa: F821
-                        tx, ty, tz, geometry, support, centers, reach2, code, True
-                    )
-                    if abs(threshold - ft) < abs(residual):
-                        px, py, pz, f, gx, gy, gz = tx, ty, tz, ft, tgx, tgy, tgz
-                        moved = True
-                        break
-                    sx, sy, sz = 0.5 * sx, 0.5 * sy, 0.5 * sz
-                if not moved:
-                    break
+            px, py, pz, _, gx, gy, gz = project_point(  # noqa: F821  (bound by specialized)
+                x[i, 0], x[i, 1], x[i, 2], threshold, project_iterations, max_step, scale, residual_tol,
+                gradient_eps, halvings, geometry, support, centers, reach2, code,
+            )
             x[i, 0], x[i, 1], x[i, 2] = px, py, pz
             length = np.sqrt(gx * gx + gy * gy + gz * gz)
             if length > 0.0:
@@ -302,7 +280,7 @@ class FoldRelax:
         if compiled:
             kind, geometry, support, centers, reach2 = packed_field(shape)
             scale = float(np.min(shape.support))
-            specialized(_relax_impl, kind)(
+            specialized(_relax_impl, kind, project_point=point_projector(kind))(
                 x, active, self.mean.indptr, self.mean.indices, self.mean.data,
                 STEP * weight[active], int(iterations), SUBSTEPS, PROJECT_ITERATIONS, float(shape.threshold),
                 PROJECT_MAX_STEP * scale, scale, PROJECT_RESIDUAL, GRADIENT_EPS, PROJECT_HALVINGS,
