@@ -131,3 +131,16 @@ def test_face_centroids_of_mixed_polygons():
     points = np.array([[0, 0, 0], [3, 0, 0], [0, 3, 0], [3, 3, 0]], dtype=float)
     centroids = meshes.face_centroids(points, [3, 4], [0, 1, 2, 0, 1, 3, 2])
     np.testing.assert_allclose(centroids, [[1, 1, 0], [1.5, 1.5, 0]])
+
+
+def test_vertex_normal_at_equals_vertex_normals_bitwise():
+    from usdarm.kernels.meshes import vertex_normal_at, vertex_normals, vertex_triangles
+
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(40, 3))
+    triangles = rng.integers(0, 40, size=(90, 3))
+    ptr, around = vertex_triangles(triangles, 41)  # one vertex more than used: it has none
+    whole = vertex_normals(np.vstack([points, [[0.0, 0.0, 0.0]]]), triangles)
+    for v in range(41):
+        assert np.array_equal(np.array(vertex_normal_at(v, np.vstack([points, [[0.0, 0.0, 0.0]]]), ptr, around,
+                                                        triangles)), whole[v]), v

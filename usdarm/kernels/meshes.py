@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
@@ -328,6 +329,42 @@ def vertex_normals(points, triangles) -> np.ndarray:
         )
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0.0)
+
+
+def vertex_triangles(triangles, n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The triangles around each vertex as CSR: (ptr (m + 1,) int64, triangle (3t,) int32),
+    vertex v's in triangle[ptr[v]:ptr[v + 1]], in increasing triangle order (vertex_normals'
+    summation order, so vertex_normal_at sums as it does)."""
+    corners = np.asarray(triangles, dtype=np.int64).reshape(-1)
+    order = np.argsort(corners, kind="stable")
+    ptr = np.zeros(n_points + 1, dtype=np.int64)
+    np.cumsum(np.bincount(corners, minlength=n_points), out=ptr[1:])
+    return ptr, np.ascontiguousarray(order // 3, dtype=np.int32)
+
+
+@numba.njit(cache=True, nogil=True)
+def vertex_normal_at(v, points, ptr, around, triangles):
+    """Area-weighted unit normal (nx, ny, nz) of vertex v (vertex_triangles' ptr, around), for
+    compiled kernels that need it at a few vertices; (0, 0, 0) where its triangles cancel."""
+    nx = 0.0
+    ny = 0.0
+    nz = 0.0
+    for k in range(ptr[v], ptr[v + 1]):
+        f = around[k]
+        i0, i1, i2 = triangles[f, 0], triangles[f, 1], triangles[f, 2]
+        ax = points[i1, 0] - points[i0, 0]
+        ay = points[i1, 1] - points[i0, 1]
+        az = points[i1, 2] - points[i0, 2]
+        bx = points[i2, 0] - points[i0, 0]
+        by = points[i2, 1] - points[i0, 1]
+        bz = points[i2, 2] - points[i0, 2]
+        nx += ay * bz - az * by
+        ny += az * bx - ax * bz
+        nz += ax * by - ay * bx
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
+    if length > 0.0:
+        return nx / length, ny / length, nz / length
+    return 0.0, 0.0, 0.0
 
 
 def mesh_extent(points) -> np.ndarray:

@@ -16,7 +16,7 @@ import numba
 import numpy as np
 import scipy.sparse
 
-from .meshes import vertex_normals
+from .meshes import vertex_normal_at, vertex_normals, vertex_triangles
 
 
 def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -> scipy.sparse.csr_matrix:
@@ -93,11 +93,7 @@ class DeltaMush:
         self._indices = np.ascontiguousarray(op.indices, dtype=np.int32)
         self._data = np.ascontiguousarray(op.data, dtype=np.float64)
         # faces around each vertex, in increasing face order (vertex_normals' summation order)
-        corners = self.triangles.reshape(-1)
-        order = np.argsort(corners, kind="stable")
-        self._face_ptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(corners, minlength=n), out=self._face_ptr[1:])
-        self._faces = np.ascontiguousarray(order // 3, dtype=np.int32)
+        self._face_ptr, self._faces = vertex_triangles(self.triangles, n)
         self._all = self.affected = np.arange(n, dtype=np.int64)
         # ring distance of each vertex from the non-rigid ones (0 everywhere: no restriction)
         self._everywhere = self._distance = np.zeros(n, dtype=np.int32)
@@ -250,26 +246,7 @@ def _mush_frames(smooth, triangles, face_ptr, faces, neighbour, delta, affected,
     frame neighbour with its normal part removed, and their cross product."""
     for q in range(affected.shape[0]):
         v = affected[q]
-        nx = 0.0
-        ny = 0.0
-        nz = 0.0
-        for k in range(face_ptr[v], face_ptr[v + 1]):
-            f = faces[k]
-            i0, i1, i2 = triangles[f, 0], triangles[f, 1], triangles[f, 2]
-            ax = smooth[i1, 0] - smooth[i0, 0]
-            ay = smooth[i1, 1] - smooth[i0, 1]
-            az = smooth[i1, 2] - smooth[i0, 2]
-            bx = smooth[i2, 0] - smooth[i0, 0]
-            by = smooth[i2, 1] - smooth[i0, 1]
-            bz = smooth[i2, 2] - smooth[i0, 2]
-            nx += ay * bz - az * by
-            ny += az * bx - ax * bz
-            nz += ax * by - ay * bx
-        length = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if length > 0.0:
-            nx, ny, nz = nx / length, ny / length, nz / length
-        else:
-            nx = ny = nz = 0.0
+        nx, ny, nz = vertex_normal_at(v, smooth, face_ptr, faces, triangles)
         u = neighbour[v]
         tx = smooth[u, 0] - smooth[v, 0]
         ty = smooth[u, 1] - smooth[v, 1]

@@ -34,6 +34,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .meshes import vertex_normal_at, vertex_triangles
+
 #: Edges within [rest / BAND, rest * BAND] exert no force.
 BAND = 1.3
 #: Fraction of the mean edge force applied per iteration (Jacobi; stable below 1).
@@ -42,31 +44,6 @@ STEP = 0.4
 #: the stretch spreads over many rings in few iterations (the sample's armpit at 60 iterations:
 #: worst stretch 5.9x without, 3.7x with 0.9).
 MOMENTUM = 0.9
-
-
-@numba.njit(cache=True, nogil=True)
-def _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals):
-    """Area-weighted unit normal of the deformed surface at vertex i, into normals[i]."""
-    sx = 0.0
-    sy = 0.0
-    sz = 0.0
-    for c in range(corner_indptr[i], corner_indptr[i + 1]):
-        t = corner_triangles[c]
-        a, b, d = triangles[t, 0], triangles[t, 1], triangles[t, 2]
-        ux = points[b, 0] - points[a, 0]
-        uy = points[b, 1] - points[a, 1]
-        uz = points[b, 2] - points[a, 2]
-        vx = points[d, 0] - points[a, 0]
-        vy = points[d, 1] - points[a, 1]
-        vz = points[d, 2] - points[a, 2]
-        sx += uy * vz - uz * vy
-        sy += uz * vx - ux * vz
-        sz += ux * vy - uy * vx
-    length = np.sqrt(sx * sx + sy * sy + sz * sz)
-    if length > 0.0:
-        normals[i, 0] = sx / length
-        normals[i, 1] = sy / length
-        normals[i, 2] = sz / length
 
 
 #: Most steps of the walk that keeps each sliding vertex's anchor (its nearest deformed vertex).
@@ -115,7 +92,8 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
     qy = x[i, 1] + scale * fy + momentum * (x[i, 1] - previous[i, 1])
     qz = x[i, 2] + scale * fz + momentum * (x[i, 2] - previous[i, 2])
     if not has_normal[i]:
-        _vertex_normal(i, points, corner_indptr, corner_triangles, triangles, normals)
+        normals[i, 0], normals[i, 1], normals[i, 2] = vertex_normal_at(i, points, corner_indptr, corner_triangles,
+                                                                       triangles)
         has_normal[i] = True
     a = anchor[i]
     for _ in range(ANCHOR_WALK):
@@ -132,7 +110,8 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
             d = dx * dx + dy * dy + dz * dz
             if d < best_d:
                 if not has_normal[j]:
-                    _vertex_normal(j, points, corner_indptr, corner_triangles, triangles, normals)
+                    normals[j, 0], normals[j, 1], normals[j, 2] = vertex_normal_at(
+                        j, points, corner_indptr, corner_triangles, triangles)
                     has_normal[j] = True
                 # never onto a part of the surface that faces away (the far side of a crease)
                 facing = normals[j, 0] * normals[i, 0] + normals[j, 1] * normals[i, 1] + normals[j, 2] * normals[i, 2]
@@ -241,10 +220,7 @@ class SkinSlide:
         self.indptr = np.searchsorted(both[:, 0], np.arange(len(rest) + 1)).astype(np.int64)
         self.rest_length = np.linalg.norm(rest[both[:, 1]] - rest[both[:, 0]], axis=1)
         # the triangles around each vertex (CSR), for normals where a vertex slides
-        corners = self.triangles.reshape(-1)
-        order = np.argsort(corners, kind="stable")
-        self.corner_triangles = (order // 3).astype(np.int32)
-        self.corner_indptr = np.searchsorted(corners[order], np.arange(len(rest) + 1)).astype(np.int64)
+        self.corner_indptr, self.corner_triangles = vertex_triangles(self.triangles, len(rest))
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         points = np.ascontiguousarray(points, dtype=np.float64)
