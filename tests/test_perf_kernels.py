@@ -111,9 +111,11 @@ def test_rigid_influence_and_transforms():
 
 # ------------------------------------------------------------------ muscle kernels (issue 7)
 
-from usdarm.kernels.muscles import ChainShape, TriangleMeshShape, deform_muscle  # noqa: E402
+from usdarm.kernels.muscles import deform_muscle  # noqa: E402
 from usdarm.kernels.parameterize import project_to_level, reconstruct  # noqa: E402
 from usdarm.kernels.volume import LATTICE_REACH, LatticeVolume, hold_volume, make_preview  # noqa: E402
+
+from test_kernels_volume import design_muscles  # noqa: E402  (the design's chain and sheet)
 
 
 def _turned(degrees, pivot):
@@ -129,21 +131,12 @@ def _turned(degrees, pivot):
 def _folding_muscles():
     """(rest, deformed by the paper's rule) pairs whose previews fold: a 3-segment chain flexed
     130 degrees about its middle, and a 2x2-quad sheet whose insertion edge turns 100 degrees."""
-    chain = ChainShape(np.c_[np.linspace(0, 3, 4), np.zeros(4), np.zeros(4)], [0.5] * 3)
-    g = np.linspace(0.0, 2.0, 3)
-    x, y = np.meshgrid(g, g, indexing="ij")
-    idx = np.arange(9).reshape(3, 3)
-    triangles = []
-    for i in range(2):
-        for j in range(2):
-            triangles += [[idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]],
-                          [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]]]
-    sheet = TriangleMeshShape(np.c_[x.ravel(), y.ravel(), np.zeros(9)], triangles, [0.2] * 8)
-    o, i = np.zeros(3), np.array([3.0, 0, 0])
+    muscles = design_muscles()
+    chain, o, i = muscles["chain"]
+    sheet, so, si = muscles["sheet"]
     return {
         "chain": (chain, deform_muscle(chain, o, i, np.eye(4), _turned(130, np.array([1.5, 0, 0])))),
-        "sheet": (sheet, deform_muscle(sheet, np.array([0.0, 1, 0]), np.array([2.0, 1, 0]), np.eye(4),
-                                       _turned(100, np.array([1.0, 1.0, 0])))),
+        "sheet": (sheet, deform_muscle(sheet, so, si, np.eye(4), _turned(100, np.array([1.0, 1.0, 0])))),
     }
 
 
