@@ -91,8 +91,8 @@ class _SkinEvaluator:
         self.smoothing = None
         if not muscles or skin.settings is None or binding.muscle_index is None:
             return
+        edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
         if skin.settings.slide_iterations > 0:
-            edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations)
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
@@ -109,7 +109,7 @@ class _SkinEvaluator:
                 target,
                 binding.local_weight[rows].astype(np.float64),
             )
-        self.smoothing = self._local_smoothing(skin) if self.subsets else None
+        self.smoothing = self._local_smoothing(skin, edges) if self.subsets else None
         if skin.settings.relax_iterations > 0:
             # Delta-Mush leaves alone the vertices whose whole neighbourhood one joint moves
             # rigidly (when that joint's transform is rigid this frame): every vertex that
@@ -125,9 +125,8 @@ class _SkinEvaluator:
     #: around each vertex, in the rest pose (see points()).
     LOCAL_SMOOTHING_EDGES = 2.5
 
-    def _local_smoothing(self, skin: Skin):
+    def _local_smoothing(self, skin: Skin, edges: np.ndarray):
         """(rows, bound rows, weights) of kskinning.displacement_smoothing over this skin's bound vertices."""
-        edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
         bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
         return kskinning.displacement_smoothing(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES)
 
