@@ -41,7 +41,7 @@ import numpy as np
 import scipy.sparse
 
 from .fields import field_function
-from .meshes import vertex_normals
+from .meshes import unique_edges, vertex_normals
 from .parameterize import packed_field, point_projector, project_to_level
 from .primitives import specialized
 from .tolerances import GRADIENT_EPS, PROJECT_HALVINGS, PROJECT_MAX_STEP, PROJECT_RESIDUAL
@@ -237,8 +237,7 @@ class FoldRelax:
         self.n_points = len(rest)
         self.rest_cosine, self.rest_area = _face_shape_reference(rest, self.faces)
         self.judged = self.rest_area > SLIVER_FRACTION * np.median(self.rest_area)
-        edges = np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]])
-        edges = np.unique(np.sort(edges, axis=1), axis=0)
+        edges = unique_edges(np.full(len(self.faces), 3), self.faces.reshape(-1))
         self.edges = np.concatenate([edges, edges[:, ::-1]])  # both directions, for the rings
         adjacency = scipy.sparse.coo_matrix(
             (np.ones(len(self.edges)), (self.edges[:, 0], self.edges[:, 1])), shape=(len(rest), len(rest))
