@@ -329,6 +329,7 @@ CASES: list[Case] = [
     Case("threshold_out_of_range", _edited(_set(SHEET, tokens.THRESHOLD, 1.5)), SHEET, tokens.THRESHOLD),
     Case("slide_iterations_negative", _edited(_set(SKIN, tokens.SLIDE_ITERATIONS, -3)), SKIN,
          tokens.SLIDE_ITERATIONS),
+    Case("limb_hold_unknown", _edited(_set(SKIN, tokens.LIMB_HOLD, "wholeArm")), SKIN, tokens.LIMB_HOLD),
     # --- time ranges with no time in them
     Case("empty_time_range_arguments", _edited(lambda stage: None), bake_args=("--start", "10", "--end", "5"),
          file_is_valid=True),

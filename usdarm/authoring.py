@@ -91,6 +91,7 @@ class SkinSettings:
     local_deformation: str = "bulge"
     relax_iterations: int = 0
     slide_iterations: int = 0
+    limb_hold: str = "upperArm"
 
 
 # --------------------------------------------------------------------------- validation
@@ -430,6 +431,7 @@ def apply_skin_settings(
     local_deformation: str = "bulge",
     relax_iterations: int = 0,
     slide_iterations: int = 0,
+    limb_hold: str = "upperArm",
 ) -> None:
     """Apply ArmSkinAPI to a skin mesh: the muscles that deform it and how it binds to them."""
     path = str(mesh.GetPath())
@@ -449,6 +451,8 @@ def apply_skin_settings(
         raise UsdArmError(path, tokens.RELAX_ITERATIONS, f"is {relax_iterations}; it must be a whole number >= 0")
     if int(slide_iterations) != slide_iterations or slide_iterations < 0:
         raise UsdArmError(path, tokens.SLIDE_ITERATIONS, f"is {slide_iterations}; it must be a whole number >= 0")
+    if limb_hold not in tokens.LIMB_HOLDS:
+        raise UsdArmError(path, tokens.LIMB_HOLD, f"is {limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
         raise UsdArmError(path, tokens.WEIGHT_SMOOTHING, f"is {weight_smoothing}; it must be a whole number >= 0")
     stage = mesh.GetStage()
@@ -465,6 +469,7 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.LOCAL_DEFORMATION).Set(local_deformation)
     mesh.GetAttribute(tokens.RELAX_ITERATIONS).Set(int(relax_iterations))
     mesh.GetAttribute(tokens.SLIDE_ITERATIONS).Set(int(slide_iterations))
+    mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
 
 
 def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
@@ -479,6 +484,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         local_deformation=str(_get(mesh, tokens.LOCAL_DEFORMATION, "bulge")),
         relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
+        limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
     )
 
 

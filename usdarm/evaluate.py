@@ -5,7 +5,8 @@ Per frame, in one direction:
     skeleton pose (skinning transforms)
     -> muscles: attachments follow their joints, the paper's volume rule,
        then (trueVolume) the radius scale that restores the rest volume
-    -> skin: global = linear blend skinning with the UsdSkel weights;
+    -> skin: global = linear blend skinning with the UsdSkel weights, the upper
+       arm's sunken skin brought back (arm:limbHold);
        local = each bound vertex rebuilt from its rest parameters on the
        deformed muscle and projected to its target field value;
        skin = global + local_weight * (local - global)
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
 from .kernels import muscles as kmuscles
 from .kernels import relax as krelax
@@ -89,9 +91,19 @@ class _SkinEvaluator:
         self.mush = None
         self.slide = None
         self.smoothing = None
+        self.hold = self.hold_smoothing = None
         if not muscles or skin.settings is None or binding.muscle_index is None:
             return
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+        if skin.settings.limb_hold == "upperArm":
+            self.hold, self.hold_joint = self._upper_arm_hold(rig, skin)
+            if self.hold is not None:
+                # averaged among the held rows only: the forearm and the shoulder beyond the
+                # hold's fades stay exactly skinning's (a crease edge there is LBS's worst)
+                region, rows, weights = kskinning.displacement_smoothing(
+                    skin.bind_points, edges, self.hold.rows, self.HOLD_SMOOTHING_EDGES)
+                inside = np.isin(region, rows)
+                self.hold_smoothing = (region[inside], rows, weights[inside])
         if skin.settings.slide_iterations > 0:
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations)
         use_alpha = skin.settings.projection_target == "alpha"
@@ -121,6 +133,27 @@ class _SkinEvaluator:
             self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
                                          rigid_joint=rigid)
 
+    def _upper_arm_hold(self, rig: Rig, skin: Skin):
+        """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""
+        roles = rig.skeleton_settings.roles
+        gh, uh = roles.get("GH", ""), roles.get("UH", "")
+        if gh not in rig.joints or uh not in rig.joints:
+            return None, -1
+        g, u = rig.joints.index(gh), rig.joints.index(uh)
+        # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand).
+        below = np.zeros(len(rig.joints), dtype=bool)
+        below[g] = True
+        for j in range(len(rig.joints)):  # parents come before children in a UsdSkel joint order
+            if rig.parents[j] >= 0 and below[rig.parents[j]]:
+                below[j] = True
+        joints = self.mapper[self.prepared.joint_indices]
+        limb_weight = (self.prepared.joint_weights * below[joints]).sum(axis=1)
+        bind = rig.bind_transforms[:, 3, :3]
+        hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
+        return (hold, g) if hold.rows.size else (None, -1)
+
+    #: The upper arm's hold (arm:limbHold) is averaged over this many median skin edge lengths.
+    HOLD_SMOOTHING_EDGES = 2.5
     #: The local (muscle) displacement is averaged over this many median skin edge lengths
     #: around each vertex, in the rest pose (see points()).
     LOCAL_SMOOTHING_EDGES = 2.5
@@ -134,6 +167,17 @@ class _SkinEvaluator:
         """(n, 3) skeleton-space points: global skinning blended with the muscles' local motion."""
         xforms = skinning if self.identity_mapper else skinning[self.mapper]
         points = kskinning.skin_prepared_lbs(self.prepared, xforms)
+        if self.hold is not None:
+            # Before the muscles: they add their bulge to the upper arm's held shape. The hold's
+            # move is averaged over a rest-space neighbourhood like the muscles' (below): each
+            # vertex's weight follows its own depth, and two ends of a short edge sunk to
+            # different depths would otherwise be held by very different amounts (the coarse
+            # humanoid: 4.3x stretch where LBS has 2.0x; averaged 2.03x).
+            held = self.hold.apply(points, skinning[self.hold_joint])
+            if held is not points:
+                region, rows, weights = self.hold_smoothing
+                points = points.copy()
+                points[region] += weights @ (held[rows] - points[rows])
         if self.smoothing is not None:
             global_region = points[self.smoothing[0]].copy()
             global_bound = points[self.smoothing[1]].copy()

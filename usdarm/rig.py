@@ -345,6 +345,9 @@ class Rig:
                 raise self._error(prim, tokens.LOCAL_DEFORMATION, f"is {settings.local_deformation!r}")
             if settings.projection_target not in tokens.PROJECTION_TARGETS:
                 raise self._error(prim, tokens.PROJECTION_TARGET, f"is {settings.projection_target!r}")
+            if settings.limb_hold not in tokens.LIMB_HOLDS:
+                raise self._error(prim, tokens.LIMB_HOLD,
+                                  f"is {settings.limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
 
         normals_attr = mesh.GetNormalsAttr()
         has_normals = bool(normals_attr and normals_attr.HasAuthoredValue())

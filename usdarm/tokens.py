@@ -42,6 +42,7 @@ INTERPOLATIONS = ("rigidBlend", "translate")
 VOLUME_MODES = ("trueVolume", "paperRule")
 PROJECTION_TARGETS = ("restValue", "alpha")
 LOCAL_DEFORMATIONS = ("bulge", "follow")
+LIMB_HOLDS = ("upperArm", "none")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
 ROLES = ("thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA")
@@ -66,6 +67,7 @@ WEIGHT_SMOOTHING = "arm:weightSmoothing"
 LOCAL_DEFORMATION = "arm:localDeformation"
 RELAX_ITERATIONS = "arm:relaxIterations"
 SLIDE_ITERATIONS = "arm:slideIterations"
+LIMB_HOLD = "arm:limbHold"
 # Skin binding primvars written by `usdarm bind` (names without the "primvars:" prefix).
 PV_MUSCLE_INDEX = "arm:muscleIndex"
 PV_MUSCLE_ELEMENT = "arm:muscleElement"

@@ -1,0 +1,126 @@
+"""The upper arm's hold (kernels/limb_hold.py): exact at rest and under rigid motion, undoes
+skinning's collapse of a flexed elbow's crease, continuous in the pose."""
+
+import numpy as np
+import pytest
+
+from usdarm.kernels import limb_hold as klimb
+from usdarm.kernels.skinning import prepare_lbs, skin_prepared_lbs
+
+UPPER, FORE, RADIUS = 30.0, 25.0, 4.5
+
+
+def arm_tube(rings_per_cm=1.0, sections=32):
+    """An open tube along -y: GH at the origin, UH 30 below, a 25-long forearm; radius 4.5
+    (4 at the wrist). Returns points, triangles, (n, 2) joint indices and weights (GH, UH),
+    weighted like a rig's: all upper arm down to 60 % of the humerus, then fading to the
+    forearm by 10 % past the elbow (the crease half-weighted to the forearm)."""
+    y = -np.linspace(-3.0, UPPER + FORE, int((UPPER + FORE + 3.0) * rings_per_cm) + 1)
+    angle = np.linspace(0.0, 2.0 * np.pi, sections, endpoint=False)
+    radius = np.interp(-y, [0.0, UPPER, UPPER + FORE], [RADIUS, RADIUS, 4.0])
+    points = np.stack([np.outer(radius, np.cos(angle)).ravel(), np.repeat(y, sections),
+                       np.outer(radius, np.sin(angle)).ravel()], axis=1)
+    idx = np.arange(points.shape[0]).reshape(len(y), sections)
+    tris = []
+    for i in range(len(y) - 1):
+        for j in range(sections):
+            a, b, c, d = idx[i, j], idx[i, (j + 1) % sections], idx[i + 1, j], idx[i + 1, (j + 1) % sections]
+            tris += [[a, c, b], [b, c, d]]
+    s = -points[:, 1] / UPPER
+    forearm = np.clip((s - 0.6) / 0.5, 0.0, 1.0)
+    indices = np.tile([0, 1], (points.shape[0], 1))
+    weights = np.stack([1.0 - forearm, forearm], axis=1)
+    return points, np.array(tris), indices, weights
+
+
+def elbow_transforms(degrees):
+    """(2, 4, 4) skinning transforms: GH still, the forearm flexed about the elbow's x axis
+    (towards +z, the front)."""
+    a = -np.radians(degrees)  # about +x, the forearm swings to +z
+    rot = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), np.sin(a)], [0.0, -np.sin(a), np.cos(a)]])
+    elbow = np.array([0.0, -UPPER, 0.0])
+    m = np.eye(4)
+    m[:3, :3] = rot
+    m[3, :3] = elbow - elbow @ rot
+    return np.stack([np.eye(4), m])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    points, tris, indices, weights = arm_tube()
+    hold = klimb.LimbHold(points, tris, np.zeros(3), np.array([0.0, -UPPER, 0.0]), np.ones(len(points)))
+    prepared = prepare_lbs(points, indices, weights)
+    return points, tris, hold, prepared
+
+
+def front_rows(points):
+    s = -points[:, 1] / UPPER
+    return np.flatnonzero((s >= 0.5) & (s <= 0.95) & (points[:, 2] > 0.5 * RADIUS))
+
+
+def test_height_field_is_the_tube_radius(arm):
+    points, _, hold, _ = arm
+    middle = hold.field.radius[(np.linspace(0, klimb.S_MAX, klimb.S_SAMPLES) > 0.1)
+                               & (np.linspace(0, klimb.S_MAX, klimb.S_SAMPLES) < 1.0)]
+    # a 32-gon's inscribed circle .. its circumscribed one
+    assert np.all(np.isfinite(middle))
+    assert middle.min() >= RADIUS * np.cos(np.pi / 32) - 1e-9
+    assert middle.max() <= RADIUS + 1e-9
+
+
+def test_rest_and_rigid_motion_are_returned_unchanged(arm):
+    points, _, hold, _ = arm
+    assert hold.apply(points, np.eye(4)) is points
+    q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))
+    m = np.eye(4)
+    m[:3, :3] = q
+    m[3, :3] = [3.0, -1.0, 2.0]
+    moved = points @ q + m[3, :3]
+    assert hold.apply(moved, m) is moved
+
+
+def test_the_flexed_crease_is_held_on_the_upper_arm(arm):
+    """At 130 degrees, skinning pulls the crease's front in past the axis; held, the front of
+    the lower upper arm stays at its rest distance from the axis (within the depth band)."""
+    points, _, hold, prepared = arm
+    skinned = skin_prepared_lbs(prepared, elbow_transforms(130.0))
+    held = hold.apply(skinned, np.eye(4))
+    rows = front_rows(points)
+    radius = lambda p: np.hypot(p[rows, 0], p[rows, 2])  # noqa: E731 - the axis is y
+    rest = radius(points)
+    assert radius(skinned).mean() / rest.mean() < 0.8  # skinning collapses it
+    ratio = radius(held) / rest
+    # fully held down to the fade-out (s <= 0.95); each at least (1 - band) of its rest depth
+    assert ratio.min() >= 1.0 - klimb.DEPTH_BAND - 1e-9, ratio.min()
+    assert abs(radius(held).mean() / rest.mean() - 1.0) < 0.03
+    # skin that skinning does not sink into the upper arm (the back of the elbow, stretched
+    # outward; the forearm below the fade) is left exactly where skinning put it
+    outside = np.flatnonzero(np.hypot(skinned[:, 0], skinned[:, 2]) >= RADIUS)
+    assert outside.size > 0.3 * len(points)
+    np.testing.assert_array_equal(held[outside], skinned[outside])
+
+
+def test_the_hold_is_continuous_in_the_pose(arm):
+    """Flexed in 0.25-degree steps, no vertex moves more than a few times what skinning moves
+    the fastest one (the hold's weight is a smooth function of depth, not a switch)."""
+    points, _, hold, prepared = arm
+    previous = previous_skinned = None
+    fastest_skinned = fastest_held = 0.0
+    for degrees in np.arange(0.0, 130.01, 0.25):
+        skinned = skin_prepared_lbs(prepared, elbow_transforms(degrees))
+        held = hold.apply(skinned, np.eye(4))
+        if previous is not None:
+            fastest_skinned = max(fastest_skinned, np.linalg.norm(skinned - previous_skinned, axis=1).max())
+            fastest_held = max(fastest_held, np.linalg.norm(held - previous, axis=1).max())
+        previous, previous_skinned = held, skinned
+    assert fastest_held < 3.0 * fastest_skinned, (fastest_held, fastest_skinned)
+
+
+def test_skin_weighted_off_the_limb_is_not_held():
+    """limb_weight 0 (skin of the thorax beside the arm) is never moved."""
+    points, tris, indices, weights = arm_tube()
+    hold = klimb.LimbHold(points, tris, np.zeros(3), np.array([0.0, -UPPER, 0.0]), np.zeros(len(points)))
+    assert hold.rows.size == 0
+    skinned = skin_prepared_lbs(prepare_lbs(points, indices, weights), elbow_transforms(130.0))
+    assert hold.apply(skinned, np.eye(4)) is skinned

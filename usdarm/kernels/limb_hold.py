@@ -1,0 +1,200 @@
+"""Holding a limb's skin outside the limb's rest volume (issue 6: the elbow crease's collapse).
+
+Linear blend skinning collapses a flexed elbow's crease: the skin of the lower upper arm
+is weighted half to the forearm by most rigs (MakeHuman, Mixamo), so at full flexion
+skinning swings it with the forearm into the upper arm -- towards, and past, the humerus's
+axis (plain LBS: the front of the lower upper arm 20-30 % closer to the axis). No muscle
+reaches that skin on every body, and muscles only push out the skin inside their fields.
+
+``LimbHold`` keeps the upper arm's own skin where the upper arm is. At bind time it
+records the upper arm's rest surface as a height field around the bone's axis: for each
+(s, theta) -- s the fraction along the bone, theta the angle about it -- the distance from
+the axis to the first skin surface a ray from the axis meets. Each frame, the skin
+points skinning produced are brought into the bone's rest frame (the inverse of its
+skinning transform); a vertex of the upper arm's surface found deeper than its own rest
+depth below that surface, at the (s, theta) where it now is, is moved toward its rest
+position in that frame -- where it sat on the upper arm -- by a weight that rises smoothly
+from 0 (at its rest depth) to 1 (DEPTH_BAND of the radius deeper). So the upper arm keeps
+its shape as if its tissue held the skin up, and the muscles' bulge is added on top.
+
+The weight is continuous in the pose, so the skin moves continuously. It also fades in
+and out along the bone (FADE_IN, FADE_OUT: the shoulder and the forearm are left to the
+joints) and with the vertex's skinning weight on the arm's own joints (skin weighted to
+the thorax -- the armpit, the chest -- is not the upper arm's).
+
+Exactness: at rest and under any rigid motion of the whole body no vertex is deeper than
+at rest (to round-off), every weight is exactly 0 and the input array is returned.
+
+numpy and trimesh (ray casting, once at bind time); no USD.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+#: The height field's samples along the bone (s in [0, S_MAX]) and around it.
+S_SAMPLES = 61
+THETA_SAMPLES = 48
+S_MAX = 1.25
+#: s where the hold fades in (0 below the first, 1 above the second) and out (1 below the
+#: first, 0 above the second): from the upper arm's upper third to just past the elbow.
+FADE_IN = (0.25, 0.4)
+FADE_OUT = (0.95, 1.15)
+#: Margin (fraction of the bone) over which a vertex's current s leaves the held span.
+WINDOW_MARGIN = 0.1
+#: A vertex belongs to the limb's surface when its rest distance from the axis lies within
+#: this factor of the height field's there (the first surface met from the axis, not the
+#: chest wall or a fold behind it).
+SURFACE_TOLERANCE = 1.15
+#: ... and at most this many times the limb's median radius from the axis.
+MAX_RADIUS = 1.6
+#: Depths (fractions of the local radius) below this count as none: round-off of the inverse
+#: transform at rest and under rigid motion, so that those give back the input exactly.
+REST_SLACK = 1e-9
+#: The hold weight reaches 1 this fraction of the local radius below the vertex's rest depth
+#: (MakeHuman, flexed 130 degrees: 0.05 / 0.1 / 0.2 hold the front of the lower upper arm at
+#: +2.3 / +2.0 / +0.8 % from rest, with the fastest vertex 2.9 / 1.7 / 1.0 x plain skinning's).
+DEPTH_BAND = 0.1
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def _perpendicular(axis: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to a unit axis (deterministic)."""
+    helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
+    v = helper - (helper @ axis) * axis
+    return v / np.linalg.norm(v)
+
+
+class LimbHeightField:
+    """The rest skin's distance from a bone's axis as a function of (s, theta).
+
+    start, end: the bone's joint positions (the axis runs start -> end; s = 0 at start,
+    1 at end); rest points (n, 3) and triangles (t, 3) of the skin in the same space.
+    Samples where the ray meets no skin are NaN (no hold there).
+    """
+
+    def __init__(self, rest_points: np.ndarray, triangles: np.ndarray, start: np.ndarray, end: np.ndarray):
+        start = np.asarray(start, dtype=np.float64)
+        axis = np.asarray(end, dtype=np.float64) - start
+        self.length = float(np.linalg.norm(axis))
+        self.start = start
+        self.axis = axis / self.length
+        self.u = _perpendicular(self.axis)
+        self.v = np.cross(self.axis, self.u)
+        s = np.linspace(0.0, S_MAX, S_SAMPLES)
+        theta = np.linspace(-np.pi, np.pi, THETA_SAMPLES, endpoint=False)
+        S, TH = np.meshgrid(s, theta, indexing="ij")
+        origins = start + np.outer(S.ravel() * self.length, self.axis)
+        directions = np.outer(np.cos(TH.ravel()), self.u) + np.outer(np.sin(TH.ravel()), self.v)
+        # Only the triangles near the bone can be met first: a smaller tree, the same answer.
+        points = np.asarray(rest_points, dtype=np.float64)
+        tris = np.asarray(triangles, dtype=np.int64)
+        _, _, r = self.cylindrical(points)
+        along = (points - start) @ self.axis / self.length
+        near_vertex = (along > -0.3) & (along < S_MAX + 0.3) & (r < 0.6 * self.length)
+        tris = tris[near_vertex[tris].any(axis=1)]
+        radius = np.full(origins.shape[0], np.nan)
+        if len(tris):
+            mesh = trimesh.Trimesh(points, tris, process=False)
+            hits, ray, _ = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
+            if len(ray):
+                np.fmin.at(radius, ray, np.linalg.norm(hits - origins[ray], axis=1))
+        self.radius = radius.reshape(S_SAMPLES, THETA_SAMPLES)
+
+    def cylindrical(self, points: np.ndarray):
+        """(s, theta, r) of (n, 3) points: fraction along the bone, angle about it, distance from it."""
+        rel = points - self.start
+        along = rel @ self.axis
+        radial = rel - np.outer(along, self.axis)
+        return along / self.length, np.arctan2(radial @ self.v, radial @ self.u), np.linalg.norm(radial, axis=1)
+
+    def height(self, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Bilinear height at (s, theta) (s clamped to [0, S_MAX], theta periodic)."""
+        fs = np.clip(s, 0.0, S_MAX) / S_MAX * (S_SAMPLES - 1)
+        i0 = np.clip(np.floor(fs).astype(np.int64), 0, S_SAMPLES - 2)
+        ws = fs - i0
+        ft = (theta + np.pi) / (2.0 * np.pi) * THETA_SAMPLES
+        base = np.floor(ft)
+        wt = ft - base
+        j0 = base.astype(np.int64) % THETA_SAMPLES
+        j1 = (j0 + 1) % THETA_SAMPLES
+        h = self.radius
+        return ((1.0 - ws) * ((1.0 - wt) * h[i0, j0] + wt * h[i0, j1])
+                + ws * ((1.0 - wt) * h[i0 + 1, j0] + wt * h[i0 + 1, j1]))
+
+
+class LimbHold:
+    """Keeps the skin of one limb segment (the upper arm) outside its rest volume.
+
+    rest_points (n, 3), triangles (t, 3): the skin at rest, in the skeleton's bind space;
+    start, end: the bone's joints at bind (GH and UH); limb_weight (n,): each vertex's
+    skinning weight on the limb's joints (GH and every joint below it), in [0, 1].
+    apply(points, bone_transform) takes skinned points and the bone's 4x4 skinning
+    transform (row-vector convention, bind space -> posed space).
+    """
+
+    def __init__(self, rest_points: np.ndarray, triangles: np.ndarray, start: np.ndarray, end: np.ndarray,
+                 limb_weight: np.ndarray):
+        rest_points = np.asarray(rest_points, dtype=np.float64)
+        self.field = LimbHeightField(rest_points, triangles, start, end)
+        s, theta, r = self.field.cylindrical(rest_points)
+        height = self.field.height(s, theta)
+        known = np.isfinite(height)
+        middle = np.isfinite(self.field.radius) & (np.linspace(0, S_MAX, S_SAMPLES) > 0.3)[:, None] & (
+            np.linspace(0, S_MAX, S_SAMPLES) < 0.7)[:, None]
+        median = float(np.median(self.field.radius[middle])) if middle.any() else 0.0
+        safe = np.where(known, height, 1.0)
+        on_surface = known & (r <= SURFACE_TOLERANCE * safe) & (r >= safe / SURFACE_TOLERANCE)
+        fade = (_smoothstep((s - FADE_IN[0]) / (FADE_IN[1] - FADE_IN[0]))
+                * (1.0 - _smoothstep((s - FADE_OUT[0]) / (FADE_OUT[1] - FADE_OUT[0]))))
+        fade = fade * np.clip(np.asarray(limb_weight, dtype=np.float64), 0.0, 1.0)
+        self.rows = np.flatnonzero(on_surface & (r <= MAX_RADIUS * median) & (fade > 0.0))
+        self.rest = rest_points[self.rows]
+        #: each vertex's rest depth as a fraction of the height field's at its rest (s, theta)
+        self.depth_ratio = np.minimum(r[self.rows] / height[self.rows], 1.0)
+        self.fade = fade[self.rows]
+
+    def depth(self, local: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """How far (fraction of the local radius) bone-frame points of the given rows lie below their
+        rest depth; <= 0 where they are not sunken (or outside the height field)."""
+        s, theta, r = self.field.cylindrical(local)
+        target = self.depth_ratio[rows] * self.field.height(s, theta)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            depth = (target - r) / target
+        # Where the vertex now is along the bone: full inside the faded span, going smoothly
+        # to 0 within WINDOW_MARGIN past it (the height field means nothing beyond).
+        window = (_smoothstep((s - FADE_IN[0] + WINDOW_MARGIN) / WINDOW_MARGIN)
+                  * (1.0 - _smoothstep((s - FADE_OUT[1]) / WINDOW_MARGIN)))
+        return np.where(np.isfinite(depth), depth * window, 0.0)
+
+    def weights(self, points: np.ndarray, bone_transform: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(hold weight per row, the rows' points in the bone's rest frame) for skinned points.
+
+        The weight rises smoothly (smoothstep) from 0 at the vertex's rest depth to 1 at
+        DEPTH_BAND deeper, times the vertex's fade. (The least move that puts a sunken vertex
+        back at its rest depth along its path to rest is not continuous: the path can run
+        deeper before it comes back, and the move jumps as the vertex starts to sink.)
+        """
+        inverse = np.linalg.inv(bone_transform)
+        local = points[self.rows] @ inverse[:3, :3] + inverse[3, :3]
+        depth = self.depth(local, np.arange(self.rows.size))
+        depth = np.where(depth > REST_SLACK, depth, 0.0)
+        return self.fade * _smoothstep(depth / DEPTH_BAND), local
+
+    def apply(self, points: np.ndarray, bone_transform: np.ndarray) -> np.ndarray:
+        """Skinned points (n, 3) with the limb's sunken skin brought back; the input when none is."""
+        if self.rows.size == 0:
+            return points
+        weight, local = self.weights(points, bone_transform)
+        moving = np.flatnonzero(weight > 0.0)
+        if moving.size == 0:
+            return points
+        held = local[moving] + weight[moving, None] * (self.rest[moving] - local[moving])
+        out = points.copy()
+        out[self.rows[moving]] = held @ bone_transform[:3, :3] + bone_transform[3, :3]
+        return out
