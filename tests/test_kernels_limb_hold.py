@@ -124,3 +124,29 @@ def test_skin_weighted_off_the_limb_is_not_held():
     assert hold.rows.size == 0
     skinned = skin_prepared_lbs(prepare_lbs(points, indices, weights), elbow_transforms(130.0))
     assert hold.apply(skinned, np.eye(4)) is skinned
+
+
+def test_height_field_matches_trimesh_ray_casting():
+    """The sample-restricted ray casting gives trimesh's nearest hits (its generic ray caster is
+    the oracle) on a bumpy, bent tube, where rays meet several layers."""
+    import trimesh
+
+    points, tris, _, _ = arm_tube(rings_per_cm=0.7, sections=20)
+    rng = np.random.default_rng(11)
+    points = points * (1.0 + 0.15 * rng.random((len(points), 1)) * np.array([[1.0, 0.0, 1.0]]))
+    bend = points[:, 1] < -UPPER
+    points[bend, 2] += 0.3 * (points[bend, 1] + UPPER) ** 2 / 10.0  # the forearm curls off the axis
+    field = klimb.LimbHeightField(points, tris, np.zeros(3), np.array([0.0, -UPPER, 0.0]))
+    s = np.linspace(0.0, klimb.S_MAX, klimb.S_SAMPLES)
+    theta = np.linspace(-np.pi, np.pi, klimb.THETA_SAMPLES, endpoint=False)
+    S, TH = np.meshgrid(s, theta, indexing="ij")
+    origins = field.start + np.outer(S.ravel() * field.length, field.axis)
+    directions = np.outer(np.cos(TH.ravel()), field.u) + np.outer(np.sin(TH.ravel()), field.v)
+    hits, ray, _ = trimesh.Trimesh(points, tris, process=False).ray.intersects_location(
+        origins, directions, multiple_hits=True)
+    expected = np.full(len(origins), np.nan)
+    np.fmin.at(expected, ray, np.linalg.norm(hits - origins[ray], axis=1))
+    expected = expected.reshape(field.radius.shape)
+    hit = np.isfinite(expected)
+    assert hit.mean() > 0.8
+    np.testing.assert_allclose(field.radius[hit], expected[hit], rtol=0, atol=1e-9)

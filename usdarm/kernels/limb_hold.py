@@ -25,13 +25,12 @@ the thorax -- the armpit, the chest -- is not the upper arm's).
 Exactness: at rest and under any rigid motion of the whole body no vertex is deeper than
 at rest (to round-off), every weight is exactly 0 and the input array is returned.
 
-numpy and trimesh (ray casting, once at bind time); no USD.
+numpy only; no USD.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 #: The height field's samples along the bone (s in [0, S_MAX]) and around it.
 S_SAMPLES = 61
@@ -70,12 +69,75 @@ def _perpendicular(axis: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def _first_hits(cylindrical, triangles, points, origins, directions, s_samples, theta_samples):
+    """(S_SAMPLES * THETA_SAMPLES,) distance along each radial ray to the first triangle it meets (NaN: none).
+
+    Every point of the ray at sample (i, j) has s = s_samples[i] and theta = theta_samples[j], so
+    only the triangles whose (s, theta) range covers the sample are tested: s is linear over a
+    triangle, and a triangle whose projection across the axis does not surround it has its
+    extreme angles at its corners (one that does surrounds the axis: every theta). Pairs
+    (triangle, sample) are then intersected in one vectorized Moller-Trumbore test.
+    """
+    s, theta, _ = cylindrical
+    ts, tt = s[triangles], theta[triangles]
+    # angles unwrapped around each triangle's first corner
+    tt = tt[:, :1] + np.mod(tt - tt[:, :1] + np.pi, 2.0 * np.pi) - np.pi
+    p0, p1, p2 = (points[triangles[:, k]] for k in range(3))
+    ds = s_samples[1] - s_samples[0]
+    dt = 2.0 * np.pi / theta_samples.size
+    i0 = np.maximum(np.ceil(ts.min(axis=1) / ds - 1e-9), 0).astype(np.int64)
+    i1 = np.minimum(np.floor(ts.max(axis=1) / ds + 1e-9), s_samples.size - 1).astype(np.int64)
+    j0 = np.ceil((tt.min(axis=1) + np.pi) / dt - 1e-9).astype(np.int64)
+    j1 = np.floor((tt.max(axis=1) + np.pi) / dt + 1e-9).astype(np.int64)
+    surrounds = (tt.max(axis=1) - tt.min(axis=1)) >= np.pi  # (conservatively) every angle
+    j0 = np.where(surrounds, 0, j0)
+    j1 = np.where(surrounds, theta_samples.size - 1, j1)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    count = ni * nj
+    tri = np.repeat(np.arange(len(triangles)), count)
+    k = np.arange(tri.size) - np.repeat(np.cumsum(count) - count, count)
+    i = i0[tri] + k // nj[tri]
+    j = np.mod(j0[tri] + k % nj[tri], theta_samples.size)
+    ray = i * theta_samples.size + j
+    o, d = origins[ray], directions[ray]
+    e1, e2 = p1[tri] - p0[tri], p2[tri] - p0[tri]
+    pv = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, pv)
+    ok = np.abs(det) > 1e-300
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    tv = o - p0[tri]
+    bu = np.einsum("ij,ij->i", tv, pv) * inv
+    qv = np.cross(tv, e1)
+    bv = np.einsum("ij,ij->i", d, qv) * inv
+    t = np.einsum("ij,ij->i", e2, qv) * inv
+    eps = 1e-9
+    hit = ok & (bu >= -eps) & (bv >= -eps) & (bu + bv <= 1.0 + eps) & (t > 0.0)
+    radius = np.full(origins.shape[0], np.nan)
+    np.fmin.at(radius, ray[hit], t[hit])
+    return radius
+
+
+def _fill_along_s(radius: np.ndarray) -> np.ndarray:
+    """NaN samples (rays that met no skin: the bone's axis has left the body, e.g. past a bent
+    elbow) take the nearest hit along s at the same angle, so that the height -- and the hold --
+    does not drop to nothing where a vertex crosses into them; columns with no hit stay NaN."""
+    out = radius.copy()
+    index = np.arange(radius.shape[0])
+    for j in range(radius.shape[1]):
+        known = np.flatnonzero(np.isfinite(radius[:, j]))
+        if known.size and known.size < radius.shape[0]:
+            nearest = known[np.abs(index[:, None] - known[None, :]).argmin(axis=1)]
+            out[:, j] = radius[nearest, j]
+    return out
+
+
 class LimbHeightField:
     """The rest skin's distance from a bone's axis as a function of (s, theta).
 
     start, end: the bone's joint positions (the axis runs start -> end; s = 0 at start,
     1 at end); rest points (n, 3) and triangles (t, 3) of the skin in the same space.
-    Samples where the ray meets no skin are NaN (no hold there).
+    Samples where the ray meets no skin take the nearest hit along s (NaN in a column with none).
     """
 
     def __init__(self, rest_points: np.ndarray, triangles: np.ndarray, start: np.ndarray, end: np.ndarray):
@@ -91,20 +153,10 @@ class LimbHeightField:
         S, TH = np.meshgrid(s, theta, indexing="ij")
         origins = start + np.outer(S.ravel() * self.length, self.axis)
         directions = np.outer(np.cos(TH.ravel()), self.u) + np.outer(np.sin(TH.ravel()), self.v)
-        # Only the triangles near the bone can be met first: a smaller tree, the same answer.
-        points = np.asarray(rest_points, dtype=np.float64)
-        tris = np.asarray(triangles, dtype=np.int64)
-        _, _, r = self.cylindrical(points)
-        along = (points - start) @ self.axis / self.length
-        near_vertex = (along > -0.3) & (along < S_MAX + 0.3) & (r < 0.6 * self.length)
-        tris = tris[near_vertex[tris].any(axis=1)]
-        radius = np.full(origins.shape[0], np.nan)
-        if len(tris):
-            mesh = trimesh.Trimesh(points, tris, process=False)
-            hits, ray, _ = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
-            if len(ray):
-                np.fmin.at(radius, ray, np.linalg.norm(hits - origins[ray], axis=1))
-        self.radius = radius.reshape(S_SAMPLES, THETA_SAMPLES)
+        radius = _first_hits(self.cylindrical(np.asarray(rest_points, dtype=np.float64)),
+                             np.asarray(triangles, dtype=np.int64), np.asarray(rest_points, dtype=np.float64),
+                             origins, directions, s, theta)
+        self.radius = _fill_along_s(radius.reshape(S_SAMPLES, THETA_SAMPLES))
 
     def cylindrical(self, points: np.ndarray):
         """(s, theta, r) of (n, 3) points: fraction along the bone, angle about it, distance from it."""
