@@ -91,8 +91,8 @@ def test_the_flexed_crease_is_held_on_the_upper_arm(arm):
     rest = radius(points)
     assert radius(skinned).mean() / rest.mean() < 0.8  # skinning collapses it
     ratio = radius(held) / rest
-    # fully held down to the fade-out (s <= 0.95); each at least (1 - band) of its rest depth
-    assert ratio.min() >= 1.0 - klimb.DEPTH_BAND - 1e-9, ratio.min()
+    # fully held down to the fade-out (s <= 0.95): none closer to the axis than at rest
+    assert ratio.min() >= 1.0 - 1e-9, ratio.min()
     assert abs(radius(held).mean() / rest.mean() - 1.0) < 0.03
     # skin that skinning does not sink into the upper arm (the back of the elbow, stretched
     # outward; the forearm below the fade) is left exactly where skinning put it
@@ -102,8 +102,9 @@ def test_the_flexed_crease_is_held_on_the_upper_arm(arm):
 
 
 def test_the_hold_is_continuous_in_the_pose(arm):
-    """Flexed in 0.25-degree steps, no vertex moves more than a few times what skinning moves
-    the fastest one (the hold's weight is a smooth function of depth, not a switch)."""
+    """Flexed in 0.25-degree steps, no held vertex moves faster than skinning moves its fastest
+    one (the hand) -- a pop would: a move toward rest over a narrow depth band was 1.6x (band
+    0.1) to 3x (0.05), a switch 40x."""
     points, _, hold, prepared = arm
     previous = previous_skinned = None
     fastest_skinned = fastest_held = 0.0
@@ -114,7 +115,7 @@ def test_the_hold_is_continuous_in_the_pose(arm):
             fastest_skinned = max(fastest_skinned, np.linalg.norm(skinned - previous_skinned, axis=1).max())
             fastest_held = max(fastest_held, np.linalg.norm(held - previous, axis=1).max())
         previous, previous_skinned = held, skinned
-    assert fastest_held < 3.0 * fastest_skinned, (fastest_held, fastest_skinned)
+    assert fastest_held < 1.25 * fastest_skinned, (fastest_held, fastest_skinned)
 
 
 def test_skin_weighted_off_the_limb_is_not_held():

@@ -84,6 +84,8 @@ def main(argv=None):
         worst["stretch_ua"] = max(worst["stretch_ua"], float(sa))
         worst["stretch_lbs"] = max(worst["stretch_lbs"], float(sb))
         worst["frames_over"] += int(sa > sb + 1e-9)
+        if sa > sb + 1e-9:
+            worst.setdefault("over", []).append(f"{t:g}: {sa:.3f}x vs {sb:.3f}x")
         if t == args.flex_frame:
             joints = rig.joint_skel_transforms(t)[:, 3, :3]
             to_local = lambda p: p @ skel_to_local[:3, :3] + skel_to_local[3, :3]  # noqa: E731
@@ -98,7 +100,8 @@ def main(argv=None):
     print(f"  bind pose: max |usdarm - input| = {worst['bind']:.3g} units = {worst['bind'] * mpu:.3g} m")
     print(f"  far skin: max |usdarm - LBS| = {worst['far']:.3g} (at most {worst['far_count']} vertices differ from LBS in a frame)")
     print(f"  arm edges: max stretch usdarm {worst['stretch_ua']:.4f}x, LBS {worst['stretch_lbs']:.4f}x; "
-          f"frames where usdarm's worst exceeds LBS's: {worst['frames_over']}")
+          f"frames where usdarm's worst exceeds LBS's: {worst['frames_over']}"
+          + (f" ({', '.join(worst['over'])})" if worst.get("over") else ""))
     for name in ("usdarm", "LBS"):
         print(f"  front of lower upper arm at frame {args.flex_frame:g}: {name:6s} {rest_d:.4g} -> {flex[name]:.4g} "
               f"({(flex[name] / rest_d - 1) * 100:+.2f}%)")

@@ -881,6 +881,20 @@ def excluded_branches(target: Target) -> set[int]:
     return excluded
 
 
+#: Skin sliding for a rigged body whose median edge is at most this fraction of its humerus.
+SLIDE_MAX_EDGE = 0.05
+#: ... and how many iterations.
+SLIDE_ITERATIONS = 60
+
+
+def slide_iterations_for(median_edge: float, target) -> int:
+    """arm:slideIterations for a body: sliding spreads the crease's stretch over a fine mesh
+    (MakeHuman, edges 0.025 humerus lengths: worst arm stretch 3.0x -> 1.56x at full flexion,
+    plain skinning 2.1x), but on a coarse one a vertex slides off the surface along facets a
+    third of the arm's radius long (the test humanoid, 0.09-0.10: 2.0x -> 3.4x), so those keep 0."""
+    return SLIDE_ITERATIONS if median_edge <= SLIDE_MAX_EDGE * target.frames.humerus else 0
+
+
 def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray:
     """(M, n) float32 in [0, 1]: how much each skin vertex may bind to each muscle."""
     parents = target.parents
@@ -1012,7 +1026,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     smoothing = int(np.clip(round((0.116 * target.frames.humerus / max(edge, 1e-12)) ** 2), 4, 200))
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_data.ALPHA,
                                   blend_band=sample_data.BLEND_BAND, projection_target="restValue",
-                                  weight_smoothing=smoothing)
+                                  weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target))
 
     # bindings: read the composed result back as a rig, keep (or replace) the joint weights
     rig = Rig(over, file=file)

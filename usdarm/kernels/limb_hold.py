@@ -11,19 +11,21 @@ records the upper arm's rest surface as a height field around the bone's axis: f
 (s, theta) -- s the fraction along the bone, theta the angle about it -- the distance from
 the axis to the first skin surface a ray from the axis meets. Each frame, the skin
 points skinning produced are brought into the bone's rest frame (the inverse of its
-skinning transform); a vertex of the upper arm's surface found deeper than its own rest
-depth below that surface, at the (s, theta) where it now is, is moved toward its rest
-position in that frame -- where it sat on the upper arm -- by a weight that rises smoothly
-from 0 (at its rest depth) to 1 (DEPTH_BAND of the radius deeper). So the upper arm keeps
-its shape as if its tissue held the skin up, and the muscles' bulge is added on top.
+skinning transform); a vertex of the upper arm's surface found closer to the bone's axis
+than it was at rest is moved toward its rest position in that frame -- where it sat on the
+upper arm -- by a weight that rises smoothly with how much closer, then out from the axis
+to its rest distance. So the upper arm keeps its shape as if its tissue held the skin up, and the
+muscles' bulge is added on top. (The height field chooses which vertices are the upper
+arm's surface: the first surface met from the axis, not the chest wall beside it or the
+inside of a fold.)
 
 The weight is continuous in the pose, so the skin moves continuously. It also fades in
 and out along the bone (FADE_IN, FADE_OUT: the shoulder and the forearm are left to the
 joints) and with the vertex's skinning weight on the arm's own joints (skin weighted to
 the thorax -- the armpit, the chest -- is not the upper arm's).
 
-Exactness: at rest and under any rigid motion of the whole body no vertex is deeper than
-at rest (to round-off), every weight is exactly 0 and the input array is returned.
+Exactness: at rest and under any rigid motion of the whole body no vertex is closer to the
+axis than at rest (to round-off), every weight is exactly 0 and the input array is returned.
 
 numpy only; no USD.
 """
@@ -51,10 +53,11 @@ MAX_RADIUS = 1.6
 #: Depths (fractions of the local radius) below this count as none: round-off of the inverse
 #: transform at rest and under rigid motion, so that those give back the input exactly.
 REST_SLACK = 1e-9
-#: The hold weight reaches 1 this fraction of the local radius below the vertex's rest depth
-#: (MakeHuman, flexed 130 degrees: 0.05 / 0.1 / 0.2 hold the front of the lower upper arm at
-#: +2.3 / +2.0 / +0.8 % from rest, with the fastest vertex 2.9 / 1.7 / 1.0 x plain skinning's).
-DEPTH_BAND = 0.1
+#: The move toward rest reaches its full weight this fraction of the rest distance closer to the
+#: axis (see LimbHold.apply). On the test tube flexed in quarter degrees: 0.1 / 0.2 / 0.3 / 0.5
+#: move the fastest held vertex 1.6 / 1.0 / 1.0 / 1.5 x as fast as skinning's fastest; the
+#: MakeHuman front of the lower upper arm at full flexion is +3.0 % with each.
+DEPTH_BAND = 0.3
 
 
 def _smoothstep(u: np.ndarray) -> np.ndarray:
@@ -120,8 +123,8 @@ def _first_hits(cylindrical, triangles, points, origins, directions, s_samples, 
 
 def _fill_along_s(radius: np.ndarray) -> np.ndarray:
     """NaN samples (rays that met no skin: the bone's axis has left the body, e.g. past a bent
-    elbow) take the nearest hit along s at the same angle, so that the height -- and the hold --
-    does not drop to nothing where a vertex crosses into them; columns with no hit stay NaN."""
+    elbow) take the nearest hit along s at the same angle, so that the skin there is still
+    judged against a surface; columns with no hit stay NaN."""
     out = radius.copy()
     index = np.arange(radius.shape[0])
     for j in range(radius.shape[1]):
@@ -207,46 +210,63 @@ class LimbHold:
         fade = fade * np.clip(np.asarray(limb_weight, dtype=np.float64), 0.0, 1.0)
         self.rows = np.flatnonzero(on_surface & (r <= MAX_RADIUS * median) & (fade > 0.0))
         self.rest = rest_points[self.rows]
-        #: each vertex's rest depth as a fraction of the height field's at its rest (s, theta)
-        self.depth_ratio = np.minimum(r[self.rows] / height[self.rows], 1.0)
+        #: each row's rest distance from the bone's axis
+        self.rest_radius = r[self.rows]
         self.fade = fade[self.rows]
 
+    def _window(self, s: np.ndarray) -> np.ndarray:
+        """Where a vertex now is along the bone: 1 inside the faded span, going smoothly to 0
+        within WINDOW_MARGIN past it (the upper arm's surface means nothing beyond)."""
+        return (_smoothstep((s - FADE_IN[0] + WINDOW_MARGIN) / WINDOW_MARGIN)
+                * (1.0 - _smoothstep((s - FADE_OUT[1]) / WINDOW_MARGIN)))
+
     def depth(self, local: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """How far (fraction of the local radius) bone-frame points of the given rows lie below their
-        rest depth; <= 0 where they are not sunken (or outside the height field)."""
-        s, theta, r = self.field.cylindrical(local)
-        target = self.depth_ratio[rows] * self.field.height(s, theta)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            depth = (target - r) / target
-        # Where the vertex now is along the bone: full inside the faded span, going smoothly
-        # to 0 within WINDOW_MARGIN past it (the height field means nothing beyond).
-        window = (_smoothstep((s - FADE_IN[0] + WINDOW_MARGIN) / WINDOW_MARGIN)
-                  * (1.0 - _smoothstep((s - FADE_OUT[1]) / WINDOW_MARGIN)))
-        return np.where(np.isfinite(depth), depth * window, 0.0)
+        """How much closer to the bone's axis than at rest (a fraction of the rest distance)
+        bone-frame points of the given rows are, times the window; <= 0 where they are not.
 
-    def weights(self, points: np.ndarray, bone_transform: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(hold weight per row, the rows' points in the bone's rest frame) for skinned points.
+        Measured against each vertex's own rest distance, not the height field's at the angle
+        where it now is: skin that twist joints turn about the axis of an oval arm is not
+        sunk, it is the cross-section turned (MakeHuman: the height field's rule left the front
+        of the lower upper arm 2 % lower)."""
+        s, _, r = self.field.cylindrical(local)
+        target = self.rest_radius[rows]
+        depth = (target - r) / target * self._window(s)
+        return np.where(np.isfinite(depth), depth, 0.0)
 
-        The weight rises smoothly (smoothstep) from 0 at the vertex's rest depth to 1 at
-        DEPTH_BAND deeper, times the vertex's fade. (The least move that puts a sunken vertex
-        back at its rest depth along its path to rest is not continuous: the path can run
-        deeper before it comes back, and the move jumps as the vertex starts to sink.)
+    def apply(self, points: np.ndarray, bone_transform: np.ndarray) -> np.ndarray:
+        """Skinned points (n, 3) with the limb's sunken skin brought back; the input when none is.
+
+        Two moves, both in the bone's rest frame and times the vertex's fade: toward its rest
+        position by a weight rising smoothly with the depth (0 at its rest distance, 1 at
+        DEPTH_BAND closer), which brings back skin swung deep into the arm without scrambling
+        it across the surface; then straight out from the axis by whatever of its rest
+        distance is still missing (times the window), which holds shallow skin exactly at its
+        rest distance. Both are continuous in the points, so the skin moves continuously, and
+        the second never moves a vertex faster than skinning moves it toward the axis (one
+        move toward rest with a narrow band did: 3x plain skinning's fastest vertex).
         """
+        if self.rows.size == 0:
+            return points
         inverse = np.linalg.inv(bone_transform)
         local = points[self.rows] @ inverse[:3, :3] + inverse[3, :3]
         depth = self.depth(local, np.arange(self.rows.size))
-        depth = np.where(depth > REST_SLACK, depth, 0.0)
-        return self.fade * _smoothstep(depth / DEPTH_BAND), local
-
-    def apply(self, points: np.ndarray, bone_transform: np.ndarray) -> np.ndarray:
-        """Skinned points (n, 3) with the limb's sunken skin brought back; the input when none is."""
-        if self.rows.size == 0:
-            return points
-        weight, local = self.weights(points, bone_transform)
-        moving = np.flatnonzero(weight > 0.0)
+        moving = np.flatnonzero(depth > REST_SLACK)
         if moving.size == 0:
             return points
-        held = local[moving] + weight[moving, None] * (self.rest[moving] - local[moving])
+        fade = self.fade[moving]
+        held = local[moving]
+        held = held + (fade * _smoothstep(depth[moving] / DEPTH_BAND))[:, None] * (self.rest[moving] - held)
+        s, _, r = self.field.cylindrical(held)
+        rest_radius = self.rest_radius[moving]
+        missing = np.maximum(rest_radius - r, 0.0) * fade * self._window(s)
+        # no direction to push along on the axis itself: fade the push out within a tenth of
+        # the rest distance of it (skin that deep has been brought most of the way by the first move)
+        missing *= _smoothstep(r / (0.1 * rest_radius))
+        rel = held - self.field.start
+        radial = rel - np.outer(rel @ self.field.axis, self.field.axis)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(r[:, None] > 0.0, radial / r[:, None], 0.0)
+        held = held + missing[:, None] * unit
         out = points.copy()
         out[self.rows[moving]] = held @ bone_transform[:3, :3] + bone_transform[3, :3]
         return out
