@@ -91,8 +91,11 @@ def test_the_flexed_crease_is_held_on_the_upper_arm(arm):
     rest = radius(points)
     assert radius(skinned).mean() / rest.mean() < 0.8  # skinning collapses it
     ratio = radius(held) / rest
-    # fully held down to the fade-out (s <= 0.95): none closer to the axis than at rest
-    assert ratio.min() >= 1.0 - 1e-9, ratio.min()
+    # fully held down to where the hold fades out: none closer to the axis than at rest
+    full = -points[rows, 1] / UPPER <= klimb.FADE_OUT[0]
+    assert full.sum() > 0.5 * len(rows)
+    assert ratio[full].min() >= 1.0 - 1e-9, ratio[full].min()
+    assert ratio.min() > 0.97, ratio.min()
     assert abs(radius(held).mean() / rest.mean() - 1.0) < 0.03
     # skin that skinning does not sink into the upper arm (the back of the elbow, stretched
     # outward; the forearm below the fade) is left exactly where skinning put it

@@ -40,8 +40,11 @@ THETA_SAMPLES = 48
 S_MAX = 1.25
 #: s where the hold fades in (0 below the first, 1 above the second) and out (1 below the
 #: first, 0 above the second): from the upper arm's upper third to just past the elbow.
+#: Fading out from 0.9 rather than 0.95 leaves the crease's last ring room to fold: the sample's
+#: worst squash over its animation 2.8x -> 1.8x, and with skin sliding the MakeHuman front of
+#: the lower upper arm at full flexion +2.7 / +3.5 % -> +3.1 / +4.0 % (default / Mixamo rig).
 FADE_IN = (0.25, 0.4)
-FADE_OUT = (0.95, 1.15)
+FADE_OUT = (0.9, 1.15)
 #: Margin (fraction of the bone) over which a vertex's current s leaves the held span.
 WINDOW_MARGIN = 0.1
 #: A vertex belongs to the limb's surface when its rest distance from the axis lies within
