@@ -245,6 +245,10 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
     # 4 %: the brachialis' belly now slides up the front of the humerus (translate) instead of
     # folding through the elbow with the blended transforms (5.3 % here; 2.5 % with rigidBlend)
     assert d_ua > d_lbs * 1.04, (d_ua, d_lbs)
+    # the upper arm's hold (arm:limbHold) keeps it near its rest distance where LBS loses 25 %
+    # (this coarse body: -0.8 %; without the hold -16 %)
+    d_rest = metrics.point_line_distance(x[front], gh, uh).mean()
+    assert d_ua > 0.97 * d_rest, (d_ua, d_rest)
 
 
 def test_rig_brachialis_stays_on_the_flexion_side(rigged):

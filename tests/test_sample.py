@@ -87,7 +87,9 @@ def test_elbow_flexion_better_than_lbs(rig):
     rest_distance = metrics.point_line_distance(skin.points[front], rig.bind_transforms[gh, 3, :3],
                                                 rig.bind_transforms[uh, 3, :3]).mean()
     usdarm, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
-    for time in range(sample_data.FIRST_FRAME, sample_data.FULL_FLEXION_FRAME + 1, 4):
+    # every frame: the crease's squash after sliding is not monotonic in the pose (one frame
+    # between two sampled ones reached 2.6x while they stayed under 2.2x)
+    for time in range(sample_data.FIRST_FRAME, sample_data.FULL_FLEXION_FRAME + 1):
         joints = rig.joint_skel_transforms(time)[:, 3, :3]
         m = metrics.skin_frame_metrics(skin.points, usdarm.evaluate(time).skin_points[0], triangles, edges, front,
                                        joints[gh], joints[uh])
@@ -101,6 +103,26 @@ def test_elbow_flexion_better_than_lbs(rig):
     theirs = metrics.point_line_distance(lbs.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
     assert theirs < rest_distance, "plain LBS pulls the front of the upper arm in"
     assert ours > rest_distance, "usdarm's biceps pushes it out"
+    # the upper arm's hold keeps the crease's upper side up, the muscles bulge it (+2.75 %)
+    assert ours > 1.02 * rest_distance, ours / rest_distance
+
+
+def test_shoulder_abduction_squash_and_regression_bounds(rig):
+    """Frames 24..48 (elbow back to straight, shoulder abducting 90 deg): finite, no edge squashed
+    past 2.5x. Volume and stretch miss issue 4's bounds at the armpit (+3.7 %, 3.4x: the web
+    between torso and arm, LBS +3.8 %, 7.9x); pinned here at their present values so that they
+    do not get worse unnoticed."""
+    skin = rig.skins[0]
+    triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+    edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
+    usdarm = Evaluator(rig)
+    for time in range(sample_data.FULL_FLEXION_FRAME, sample_data.LAST_FRAME + 1, 2):
+        points = usdarm.evaluate(time).skin_points[0]
+        assert np.all(np.isfinite(points)), time
+        stretch, squash = metrics.edge_ratios(skin.points, points, edges)
+        assert squash <= 2.5, (time, squash)
+        assert stretch <= 3.5, (time, stretch)
+        assert abs(metrics.volume_ratio(skin.points, points, triangles) - 1.0) <= 0.04, time
 
 
 def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
