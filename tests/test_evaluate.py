@@ -77,3 +77,4 @@ def test_time_codes_union_of_samples_and_frames():
     attr = UsdSkel.Animation(anim).GetRotationsAttr()
     attr.Set(attr.Get(1), 1.5)
     assert rig.time_codes(1, 2) == [1.0, 1.5, 2.0]
+

@@ -134,3 +134,22 @@ def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
         for muscle, points in zip(rig.muscles, frame.muscle_points):
             ratio = mesh_volume(points, muscle.preview_triangles) / muscle.rest.preview.rest_volume
             assert abs(ratio - 1.0) <= 0.01, (muscle.spec.path, time, ratio)
+
+
+def test_upper_arm_hold_needs_a_humerus(rig):
+    """arm:limbHold moves the flexed sample's skin; with GH and UH mapped to one joint (no
+    humerus to hold about) the evaluator gives what limbHold = none gives."""
+    flex = sample_data.FULL_FLEXION_FRAME
+    settings, roles = rig.skins[0].settings, rig.skeleton_settings.roles
+    uh = roles["UH"]
+    held = Evaluator(rig).evaluate(flex).skin_points[0]
+    try:
+        settings.limb_hold = "none"
+        plain = Evaluator(rig).evaluate(flex).skin_points[0]
+        settings.limb_hold = "upperArm"
+        roles["UH"] = roles["GH"]
+        one_joint = Evaluator(rig).evaluate(flex).skin_points[0]
+    finally:
+        settings.limb_hold, roles["UH"] = "upperArm", uh
+    assert np.abs(held - plain).max() > 0.5  # cm
+    np.testing.assert_array_equal(one_joint, plain)

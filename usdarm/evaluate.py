@@ -140,6 +140,9 @@ class _SkinEvaluator:
         if gh not in rig.joints or uh not in rig.joints:
             return None, -1
         g, u = rig.joints.index(gh), rig.joints.index(uh)
+        bind = rig.bind_transforms[:, 3, :3]
+        if not np.linalg.norm(bind[u] - bind[g]) > 1e-9 * max(1.0, float(np.abs(bind).max())):
+            return None, -1  # one joint for both roles: no humerus to hold the skin about
         # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand).
         below = np.zeros(len(rig.joints), dtype=bool)
         below[g] = True
@@ -148,7 +151,6 @@ class _SkinEvaluator:
                 below[j] = True
         joints = self.mapper[self.prepared.joint_indices]
         limb_weight = (self.prepared.joint_weights * below[joints]).sum(axis=1)
-        bind = rig.bind_transforms[:, 3, :3]
         hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
         return (hold, g) if hold.rows.size else (None, -1)
 
