@@ -92,7 +92,7 @@ def test_edges_inside_the_band_exert_no_force():
     assert np.array_equal(SkinSlide(rest, edges, tris, 30).apply(stretched), stretched)
 
 
-def reference_slide(rest, points, edges, triangles, iterations, step, band, momentum):
+def reference_slide(rest, points, edges, triangles, iterations, step, band, momentum, tail=0, tail_momentum=0.0):
     """Every vertex, every iteration, in numpy (the anchor walk in Python): what the kernel's
     moving-region loop must equal."""
     normals = vertex_normals(points, triangles)
@@ -105,7 +105,8 @@ def reference_slide(rest, points, edges, triangles, iterations, step, band, mome
     anchor = np.arange(len(rest))
     x = points.copy()
     previous = points.copy()
-    for _ in range(iterations):
+    for iteration in range(iterations):
+        m = momentum if iteration < iterations - tail else tail_momentum
         d = x[edges[:, 1]] - x[edges[:, 0]]
         length = np.linalg.norm(d, axis=1)
         excess = np.where(length > rest_length * band, length - rest_length * band,
@@ -114,7 +115,7 @@ def reference_slide(rest, points, edges, triangles, iterations, step, band, mome
         force = np.zeros_like(x)
         np.add.at(force, edges[:, 0], f)
         np.add.at(force, edges[:, 1], -f)
-        q = x + step * force / np.maximum(degree, 1)[:, None] + momentum * (x - previous)
+        q = x + step * force / np.maximum(degree, 1)[:, None] + m * (x - previous)
         for i in range(len(q)):
             a = anchor[i]
             while True:
@@ -130,10 +131,11 @@ def reference_slide(rest, points, edges, triangles, iterations, step, band, mome
 
 
 def test_moving_region_iterations_equal_iterating_every_vertex():
-    from usdarm.kernels.skin_slide import MOMENTUM, STEP
+    from usdarm.kernels.skin_slide import MOMENTUM, STEP, TAIL, TAIL_MOMENTUM
 
     rest, tris, edges = grid()
     deformed = squeezed(rest)
     deformed[:, 2] = 0.2 * np.cos(deformed[:, 1])
     ours = SkinSlide(rest, edges, tris, 20).apply(deformed)
-    np.testing.assert_allclose(ours, reference_slide(rest, deformed, edges, tris, 20, STEP, BAND, MOMENTUM), atol=1e-12)
+    np.testing.assert_allclose(ours, reference_slide(rest, deformed, edges, tris, 20, STEP, BAND, MOMENTUM,
+                                                   TAIL, TAIL_MOMENTUM), atol=1e-12)

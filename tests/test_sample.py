@@ -108,10 +108,10 @@ def test_elbow_flexion_better_than_lbs(rig):
 
 
 def test_shoulder_abduction_squash_and_regression_bounds(rig):
-    """Frames 24..48 (elbow back to straight, shoulder abducting 90 deg): finite, no edge squashed
-    past 2.5x. Volume and stretch miss issue 4's bounds at the armpit (+3.7 %, 3.4x: the web
-    between torso and arm, LBS +3.8 %, 7.9x); pinned here at their present values so that they
-    do not get worse unnoticed."""
+    """Frames 24..48 (elbow back to straight, shoulder abducting 90 deg): finite, no edge stretched
+    or squashed past 2.5x (the armpit: 2.39x, LBS 7.9x). The volume misses issue 4's bound there
+    (+3.7 %: the web between torso and arm encloses air, LBS +3.8 %); pinned at its present value
+    so that it does not get worse unnoticed."""
     skin = rig.skins[0]
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
@@ -121,7 +121,7 @@ def test_shoulder_abduction_squash_and_regression_bounds(rig):
         assert np.all(np.isfinite(points)), time
         stretch, squash = metrics.edge_ratios(skin.points, points, edges)
         assert squash <= 2.5, (time, squash)
-        assert stretch <= 3.5, (time, stretch)
+        assert stretch <= 2.5, (time, stretch)
         assert abs(metrics.volume_ratio(skin.points, points, triangles) - 1.0) <= 0.04, time
 
 

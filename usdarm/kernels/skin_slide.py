@@ -10,7 +10,7 @@ nearest to it, which it walks to as it slides), so the surface keeps its
 shape, while every edge whose length left
 [rest / BAND, rest * BAND] pulls (stretched) or pushes (squashed) its two ends
 back toward that band: Jacobi iterations of those edge forces, averaged over
-each vertex's edges, with heavy-ball momentum.
+each vertex's edges, with heavy-ball momentum (damped over the last few iterations).
 
 Exactness: at rest and under rigid motion every edge is in the band, every
 force is exactly 0 and the skin is returned unchanged, bit for bit. The forces
@@ -19,12 +19,13 @@ the pose; there is no state carried between frames (a frame's result does not
 depend on which frames came before), and each iteration updates all vertices
 from the previous iterate, so the result does not depend on thread count.
 
-Measured on the sample (python tools/skin_report.py, 60 iterations, every frame): worst
-squash over the elbow frames 13x (LBS) -> 1.8x, over the abduction frames 38x -> 1.8x; worst
-stretch 2.9x -> 1.5x (elbow) and 7.9x -> 3.65x (armpit, which needs the stretch spread over tens
-of centimetres; 120 iterations reach 3.2x at three times the cost). The price: about 80 faces
-inside the elbow's crease at 130 degrees fold over (5 without sliding) -- the crease has too
-little area for its edges, and they are either squashed or folded.
+Measured on the sample (python tools/skin_report.py, the sample's 80 iterations, every frame,
+with the upper arm's hold): worst squash over the whole animation 38x (LBS) -> 1.7x; worst
+stretch 7.9x -> 2.4x (the armpit at 90 degrees' abduction, which needs the stretch spread over
+tens of centimetres: with STEP 0.4 it was 3.4x, and 400 iterations of that reached 2.3x). The
+price: faces that fold over (face normal against its corners' mean normal): 112 of 59k at full
+flexion, inside the elbow's crease (75 with STEP 0.4, 5 without sliding), 105 at full abduction
+(75) -- the crease has too little area for its edges, and they are either squashed or folded.
 
 Plain numpy + numba; no USD.
 """
@@ -38,12 +39,22 @@ from .meshes import vertex_normal_at, vertex_triangles
 
 #: Edges within [rest / BAND, rest * BAND] exert no force.
 BAND = 1.3
-#: Fraction of the mean edge force applied per iteration (Jacobi; stable below 1).
-STEP = 0.4
+#: Fraction of the mean edge force applied per iteration. The mean over a vertex's edges is a
+#: normalized graph Laplacian (eigenvalues below 2, about 1.5 on a triangle mesh) and heavy-ball
+#: iterations with momentum b are stable for STEP * eigenvalue < 2 (1 + b), so with 0.9 up to
+#: about 1.9 even on a bipartite graph. The sample at 90 degrees' abduction, 80 iterations: worst
+#: stretch 3.42x with 0.4, 2.39x with 1.6 (as far as 400 iterations of 0.4 get: 2.26x), for about
+#: 1.3 times the cost (the moving region grows faster).
+STEP = 1.6
 #: Heavy-ball momentum: each iteration also repeats MOMENTUM times the previous one's move, so
 #: the stretch spreads over many rings in few iterations (the sample's armpit at 60 iterations:
 #: worst stretch 5.9x without, 3.7x with 0.9).
 MOMENTUM = 0.9
+#: The last TAIL iterations use TAIL_MOMENTUM instead: heavy-ball iterations oscillate about the
+#: solution, and stopping mid-swing leaves a crease over- or under-spread (elbow squash at frame
+#: 18: 1.74x with full momentum to the end, 1.54x with this tail).
+TAIL = 10
+TAIL_MOMENTUM = 0.5
 
 
 #: Most steps of the walk that keeps each sliding vertex's anchor (its nearest deformed vertex).
@@ -132,7 +143,7 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
 
 @numba.njit(cache=True, nogil=True)
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band, momentum):
+                      iterations, step, band, momentum, tail, tail_momentum):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
     that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
@@ -169,10 +180,11 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
         if active.size == 0:
             break
         moved = np.zeros(active.size, dtype=np.bool_)
+        m = momentum if iteration < iterations - tail else tail_momentum
         for a in range(active.size):
             moved[a] = _edge_force_step(active[a], x, previous, points, normals, has_normal, anchor, triangles,
                                         corner_indptr, corner_triangles, indptr, neighbours, rest_length, step,
-                                        band, momentum, y)
+                                        band, m, y)
         for a in range(active.size):
             i = active[a]
             previous[i, 0] = x[i, 0]
@@ -227,4 +239,5 @@ class SkinSlide:
         if self.iterations <= 0:
             return points
         return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
-                                 self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM)
+                                 self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM,
+                                 min(TAIL, self.iterations), TAIL_MOMENTUM)
