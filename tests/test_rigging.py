@@ -203,8 +203,9 @@ def test_template_onto_the_sample_is_nearly_identity():
         if fm.kind == "point":
             np.testing.assert_allclose(fm.axes, m["axes"], rtol=0.02)
         else:
-            np.testing.assert_allclose(fm.radii, m["radii"], rtol=0.05)
-            assert np.abs(fm.points - m["points"]).max() < (0.3 if fm.kind == "segment" else 2.0), fm.name
+            # sheets are re-laid under the skin: the pectoralis' corner in the armpit's fold 8 %
+            np.testing.assert_allclose(fm.radii, m["radii"], rtol=0.05 if fm.kind == "segment" else 0.1)
+            assert np.abs(fm.points - m["points"]).max() < (0.3 if fm.kind == "segment" else 2.5), fm.name
         assert fm.clearance > 0, fm.name
 
 

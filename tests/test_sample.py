@@ -107,22 +107,21 @@ def test_elbow_flexion_better_than_lbs(rig):
     assert ours > 1.02 * rest_distance, ours / rest_distance
 
 
-def test_shoulder_abduction_squash_and_regression_bounds(rig):
-    """Frames 24..48 (elbow back to straight, shoulder abducting 90 deg): finite, no edge stretched
-    or squashed past 2.5x (the armpit: 2.39x, LBS 7.9x). The volume misses issue 4's bound there
-    (+3.7 %: the web between torso and arm encloses air, LBS +3.8 %); pinned at its present value
-    so that it does not get worse unnoticed."""
+def test_shoulder_abduction_within_issue_4_bounds(rig):
+    """Frames 24..48 (elbow back to straight, the arm raised from the 30-degree A-pose to 103
+    degrees): finite, no edge stretched or squashed past 2.5x (the armpit: 2.1x, LBS 6.3x), the
+    closed volume within 3 % (+2.3 %; from a 13-degree bind the armpit's web made it +3.7 %)."""
     skin = rig.skins[0]
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
     usdarm = Evaluator(rig)
-    for time in range(sample_data.FULL_FLEXION_FRAME, sample_data.LAST_FRAME + 1, 2):
+    for time in range(sample_data.FULL_FLEXION_FRAME, sample_data.LAST_FRAME + 1):
         points = usdarm.evaluate(time).skin_points[0]
         assert np.all(np.isfinite(points)), time
         stretch, squash = metrics.edge_ratios(skin.points, points, edges)
         assert squash <= 2.5, (time, squash)
         assert stretch <= 2.5, (time, stretch)
-        assert abs(metrics.volume_ratio(skin.points, points, triangles) - 1.0) <= 0.04, time
+        assert abs(metrics.volume_ratio(skin.points, points, triangles) - 1.0) <= 0.03, time
 
 
 def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):

@@ -182,9 +182,10 @@ def test_skin_size_extent_and_build_time(skin):
     assert 20_000 <= len(points) <= 40_000, "the default resolution aims at ~25-35k vertices"
     assert elapsed < 10.0, f"skin_mesh took {elapsed:.1f} s"
     lo, hi = points.min(0), points.max(0)
-    # waist ~103 to a neck stub ~153; fingertips ~69; both shoulders; the left arm on +X
-    assert 66.0 < lo[1] < 72.0 and 150.0 < hi[1] < 156.0
-    assert -26.0 < lo[0] < -20.0 and 30.0 < hi[0] < 40.0
+    # waist ~103 to a neck stub ~153; fingertips ~77 (the A-pose arm); both shoulders; the left
+    # arm on +X, its fingertips ~56 out
+    assert 74.0 < lo[1] < 80.0 and 150.0 < hi[1] < 156.0
+    assert -26.0 < lo[0] < -20.0 and 52.0 < hi[0] < 60.0
     assert -13.0 < lo[2] < -8.0 and 10.0 < hi[2] < 15.0
 
 
@@ -225,7 +226,7 @@ def test_arm_does_not_touch_the_torso_below_the_armpit(skin_trimesh):
     gh = sd.bind_positions()[ROLE["GH"]]
     for s in (16.0, 22.0, 28.0):
         y = (gh + s * sd.ARM_DISTAL)[1]
-        xs = np.linspace(12.0, 26.0, 141)
+        xs = np.linspace(12.0, 45.0, 331)
         line = np.stack([xs, np.full_like(xs, y), np.full_like(xs, gh[2])], 1)
         inside = skin_trimesh.contains(line)
         # inside (torso), then outside (the gap), then inside again (the arm)
@@ -251,14 +252,15 @@ def test_joint_table_and_bind_transforms():
     assert np.allclose(bind[:, 3, :3], sd.bind_positions())
     # world = local @ parent world, and the rest pose is the bind pose
     assert np.allclose(sd.world_transforms(sd.rest_local_transforms()), bind, atol=1e-12)
-    # arm joints: +Y down the bone, +Z anterior, +X medial; palm (RA -X... +X) faces the thigh
+    # arm joints: +Y down the bone, +Z anterior, +X medial (in the frontal plane); the palm (RA
+    # local +X) faces medially, toward the thigh, tilted down with the A-pose
     gh, uh, ra = ROLE["GH"], ROLE["UH"], ROLE["RA"]
     p = sd.bind_positions()
     for j, child in ((gh, uh), (uh, ra)):
         d = (p[child] - p[j]) / np.linalg.norm(p[child] - p[j])
         assert np.allclose(bind[j, 1, :3], d)
         assert np.allclose(bind[j, 2, :3], [0.0, 0.0, 1.0])
-    assert bind[ra, 0, 0] < -0.95  # palm normal (local +X) points medially, at the thigh
+    assert np.allclose(bind[ra, 0, :3], -sd.ARM_LATERAL) and bind[ra, 0, 0] < -0.85
 
 
 def test_bind_pose_anatomy():
@@ -267,10 +269,10 @@ def test_bind_pose_anatomy():
     assert 140.0 < p[ROLE["SC"], 1] < 145.0 and p[ROLE["SC"], 2] > 3.0
     assert p[ROLE["AC"], 1] > p[ROLE["GH"], 1] and p[ROLE["AC"], 0] < p[ROLE["GH"], 0]
     assert p[ROLE["ST"], 2] < p[ROLE["GH"], 2] - 3.0, "ST sits on the scapula, behind the shoulder"
-    # arm hanging with 10-15 deg of abduction, elbow straight
+    # A-pose: the arm abducted 25-35 deg, elbow straight
     d = (p[ROLE["UH"]] - p[ROLE["GH"]]) / np.linalg.norm(p[ROLE["UH"]] - p[ROLE["GH"]])
     abduction = np.degrees(np.arctan2(d[0], -d[1]))
-    assert 10.0 <= abduction <= 15.0 and abs(d[2]) < 1e-12
+    assert 25.0 <= abduction <= 35.0 and abs(d[2]) < 1e-12
     e = (p[ROLE["RA"]] - p[ROLE["UH"]]) / np.linalg.norm(p[ROLE["RA"]] - p[ROLE["UH"]])
     assert np.allclose(d, e)
 
@@ -329,16 +331,19 @@ def test_full_flexion_frame_bends_the_elbow_130_degrees_forward():
     assert world[ROLE["RA"], 0, 1] < -0.6
 
 
-def test_full_abduction_frame_raises_the_arm_90_degrees_sideways():
+def test_full_abduction_frame_raises_the_arm_above_horizontal():
+    """103 degrees from hanging (13 above horizontal), 73 from the A-pose bind."""
     upper, fore, world = _arm_directions(sd.FULL_ABDUCTION_FRAME)
     bind_dir = sd.ARM_DISTAL
-    assert np.degrees(np.arccos(np.clip(upper @ bind_dir, -1, 1))) == pytest.approx(90.0, abs=0.5)
+    assert np.degrees(np.arccos(np.clip(upper @ bind_dir, -1, 1))) == pytest.approx(73.0, abs=0.5)
+    assert np.degrees(np.arccos(np.clip(-upper[1], -1, 1))) == pytest.approx(103.0, abs=0.5)
     assert abs(upper[2]) < 1e-9, "abduction stays in the frontal plane"
     assert upper[0] > 0.9, "the arm points out to the left side"
     assert np.allclose(upper, fore), "the elbow is straight again"
     angles = sd.joint_angles_at(sd.FULL_ABDUCTION_FRAME)
     scapulothoracic = angles["sc_elevation"] + angles["st_upward_rotation"]
-    assert angles["gh_abduction"] == pytest.approx(60.0) and scapulothoracic == pytest.approx(30.0)
+    # scapulohumeral rhythm 2:1
+    assert angles["gh_abduction"] == pytest.approx(2.0 * scapulothoracic)
     assert world[ROLE["AC"], 3, 1] > sd.bind_positions()[ROLE["AC"], 1] + 1.0, "the clavicle elevates"
 
 
@@ -347,7 +352,7 @@ def test_animation_eases_in_and_out():
     assert np.all(np.diff(flex[:49]) >= 0) and np.all(np.diff(flex[48:]) <= 0)
     assert flex[1] - flex[0] < 0.2 and flex[48] - flex[47] < 0.2  # slow at the ends
     abd = [sd.joint_angles_at(f)["gh_abduction"] for f in (0, 12, 24, 25, 36, 47.5, 48, 60)]
-    assert abd[:3] == [0.0, 0.0, 0.0] and abd[-2] == abd[-1] == 60.0
+    assert abd[:3] == [0.0, 0.0, 0.0] and abd[-2] == abd[-1] == sd.GH_ABDUCTION_DEG
 
 
 def test_quaternions_mean_what_gf_means():

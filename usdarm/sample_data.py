@@ -148,9 +148,12 @@ JOINT_ROLES: list[str] = [r for _, r in JOINTS]
 PARENTS: np.ndarray = np.array([-1, 0, 1, 2, 3, 4, 5, 6], dtype=np.int64)
 _J = {role: i for i, role in enumerate(JOINT_ROLES)}
 
-#: Bind pose: the arm hangs with this much abduction (degrees, in the frontal plane) so that it
-#: clears the side of the torso; elbow straight; forearm in neutral rotation (palm to the thigh).
-BIND_ABDUCTION_DEG = 13.0
+#: Bind pose: the arm is abducted this much (degrees, in the frontal plane), an A-pose as modellers
+#: bind in; elbow straight; forearm in neutral rotation. Why not the arm hanging (13 degrees, until
+#: session 3): the armpit's skin has no slack at rest, and raising the arm to 103 degrees from 13
+#: spanned a web across the opening armpit that enclosed 3.7 % more volume (plain LBS 3.8 %) and
+#: stretched 3.4x; from 30, +2.3 % and 2.1x, for the same final pose.
+BIND_ABDUCTION_DEG = 30.0
 HUMERUS_LENGTH = 30.0  # GH -> UH (centre of the humeral head -> elbow flexion axis)
 FOREARM_LENGTH = 25.0  # UH -> RA (elbow axis -> wrist centre)
 UR_OFFSET = 2.5  # UH -> UR: the pronation joint sits just below the elbow, on the forearm axis
@@ -307,18 +310,22 @@ def matrix_to_quat(m) -> np.ndarray:
 FIRST_FRAME = 0
 #: Frame at which the elbow is flexed 130 degrees (and the forearm pronated 70 degrees).
 FULL_FLEXION_FRAME = 24
-#: Frame at which the shoulder is abducted 90 degrees (elbow straight again).
+#: Frame at which the arm is abducted furthest (elbow straight again).
 FULL_ABDUCTION_FRAME = 48
 LAST_FRAME = 48
 
 ELBOW_FLEXION_DEG = 130.0
 PRONATION_DEG = 70.0
-#: Arm abduction at FULL_ABDUCTION_FRAME, split in scapulohumeral rhythm 2:1: gleno-humeral 60,
-#: scapulo-thoracic 30 = clavicle elevation at SC (8) + scapular upward rotation at ST (22).
-SHOULDER_ABDUCTION_DEG = 90.0
-GH_ABDUCTION_DEG = 60.0
-SC_ELEVATION_DEG = 8.0
-ST_UPWARD_ROTATION_DEG = 22.0
+#: The arm's abduction from hanging at FULL_ABDUCTION_FRAME: 13 degrees above horizontal (the pose
+#: the sample has always ended in).
+FINAL_ARM_ABDUCTION_DEG = 103.0
+#: The shoulder's abduction from the bind pose to there (73 degrees), split in scapulohumeral rhythm
+#: 2:1: gleno-humeral two thirds, scapulo-thoracic one third = clavicle elevation at SC + scapular
+#: upward rotation at ST in the ratio 8 : 22.
+SHOULDER_ABDUCTION_DEG = FINAL_ARM_ABDUCTION_DEG - BIND_ABDUCTION_DEG
+GH_ABDUCTION_DEG = SHOULDER_ABDUCTION_DEG * 2.0 / 3.0
+SC_ELEVATION_DEG = SHOULDER_ABDUCTION_DEG / 3.0 * 8.0 / 30.0
+ST_UPWARD_ROTATION_DEG = SHOULDER_ABDUCTION_DEG / 3.0 * 22.0 / 30.0
 
 
 def _ease(u):
@@ -331,8 +338,9 @@ def joint_angles_at(frame: float) -> dict[str, float]:
     """Joint angles (degrees) of the sample motion at a (fractional) frame.
 
     frames 0 -> 24: elbow flexion 0 -> 130 with pronation 0 -> 70 (ease in/out);
-    frames 24 -> 48: elbow and forearm back to 0 while the shoulder abducts 0 -> 90
-    (GH 60, SC elevation 8, ST upward rotation 22). Constant outside [0, 48].
+    frames 24 -> 48: elbow and forearm back to 0 while the shoulder abducts 0 -> 73 from the bind
+    pose (to 103 from hanging: GH 48.7, SC elevation 6.5, ST upward rotation 17.8). Constant
+    outside [0, 48].
     """
     f = float(frame)
     bend = _ease(f / FULL_FLEXION_FRAME) if f <= FULL_FLEXION_FRAME else 1.0 - _ease(
