@@ -20,9 +20,10 @@ depend on which frames came before), and each iteration updates all vertices
 from the previous iterate, so the result does not depend on thread count.
 
 Measured on the sample (python tools/skin_report.py, the sample's 80 iterations, every frame,
-with the upper arm's hold): worst squash over the whole animation 38x (LBS) -> 1.7x; worst
-stretch 7.9x -> 2.4x (the armpit at 90 degrees' abduction, which needs the stretch spread over
-tens of centimetres: with STEP 0.4 it was 3.4x, and 400 iterations of that reached 2.3x). The
+with the upper arm's hold; bound with the arm hanging, as until session 3): worst squash over
+the whole animation 38x (LBS) -> 1.7x; worst stretch 7.9x -> 2.4x (the armpit with the arm
+raised, which needs the stretch spread over tens of centimetres: with STEP 0.4 it was 3.4x, and
+400 iterations of that reached 2.3x). The A-pose sample: 28x -> 1.7x and 6.3x -> 2.1x. The
 price: faces that fold over (face normal against its corners' mean normal): 112 of 59k at full
 flexion, inside the elbow's crease (75 with STEP 0.4, 5 without sliding), 105 at full abduction
 (75) -- the crease has too little area for its edges, and they are either squashed or folded.
