@@ -75,8 +75,8 @@ Skin (``skin_mesh``)
 An implicit surface (tapered capsules, ellipsoids and two lofts, smooth-min blended),
 polygonized by marching cubes and Taubin-smoothed: ~30k vertices in ~0.4 s. The torso runs from
 the waist (flat, rounded cut at y = 103) to a neck stub (y = 152.5); the right shoulder is rounded
-off like a mannequin's; the left arm hangs clear of the chest below the armpit (the arm and the
-torso blend only above y = 125-133), the hand is a mitten with a thumb. The skin over the biceps,
+off like a mannequin's; the left arm (in an A-pose) stands clear of the chest below the armpit (the
+arm and the torso blend only above y = 125-133), the hand is a mitten with a thumb. The skin over the biceps,
 triceps, brachialis and brachioradialis is their own iso-surface grown by a thin fat layer, so
 it bulges where they are; the sheets are laid a few mm under the skin.
 """
@@ -819,7 +819,7 @@ _GROUPS = None
 
 # The arm joins the torso only at the shoulder / armpit: the blend width between the two
 # groups fades from _AXILLA_BLEND above y = _AXILLA_TOP to 0 (a plain union) below _AXILLA_LOW, so
-# the hanging arm never fuses with the side of the chest.
+# the arm never fuses with the side of the chest.
 _AXILLA_BLEND = 3.5
 _AXILLA_TOP = 133.0
 _AXILLA_LOW = 125.0
