@@ -1,9 +1,11 @@
 """Skin quality over a rig's animation, usdarm beside plain LBS with the same weights.
 
-    python tools/skin_report.py RIG.usda [--alpha A --band B] [--every K]
+    python tools/skin_report.py RIG.usda [--alpha A --band B] [--every K] [--per-frame]
 
 Prints, per evaluator: worst closed-volume ratio, worst edge stretch and squash,
-and the front-of-upper-arm distance from the humerus axis at full flexion vs rest.
+and the front-of-upper-arm distance from the humerus axis at full flexion vs rest; with
+--per-frame also each frame's volume ratio, worst stretch and squash (the worst of a crease's
+squash after sliding is not monotonic in the pose, so look at every frame).
 The rig needs ArmSkeletonAPI roles GH and UH (the sample has them).
 """
 
@@ -20,7 +22,7 @@ from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
 
 
-def report(rig, evaluator, times, front_rows, gh, uh, triangles, edges, flex_time):
+def report(rig, evaluator, times, front_rows, gh, uh, triangles, edges, flex_time, per_frame=None):
     skin = rig.skins[0]
     rest_d = metrics.point_line_distance(skin.points[front_rows], rig.bind_transforms[gh, 3, :3],
                                          rig.bind_transforms[uh, 3, :3]).mean()
@@ -36,6 +38,8 @@ def report(rig, evaluator, times, front_rows, gh, uh, triangles, edges, flex_tim
         worst["stretch"] = max(worst["stretch"], m.max_stretch)
         worst["squash"] = max(worst["squash"], m.max_squash)
         worst["finite"] &= m.finite
+        if per_frame is not None:
+            per_frame.append((t, m.volume_ratio, m.max_stretch, m.max_squash))
         if t == flex_time:
             flex = m.front_distance
     return worst, rest_d, flex
@@ -49,6 +53,7 @@ def main(argv=None):
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--flex-frame", type=float, default=24)
     parser.add_argument("--anterior", type=float, nargs=3, default=(0, 0, 1))
+    parser.add_argument("--per-frame", action="store_true", help="also print every frame's numbers")
     args = parser.parse_args(argv)
     rig = Rig(Usd.Stage.Open(args.rig))
     skin = rig.skins[0]
@@ -68,7 +73,10 @@ def main(argv=None):
         times = sorted(set(times) | {args.flex_frame})
     print(f"{len(front_rows := front)} front-of-upper-arm points; {len(times)} frames")
     for name, ev in (("usdarm", Evaluator(rig)), ("LBS", Evaluator(rig, muscles=False))):
-        worst, rest_d, flex = report(rig, ev, times, front_rows, gh, uh, triangles, edges, args.flex_frame)
+        frames = [] if args.per_frame else None
+        worst, rest_d, flex = report(rig, ev, times, front_rows, gh, uh, triangles, edges, args.flex_frame, frames)
+        for t, volume, stretch, squash in frames or ():
+            print(f"  {name} frame {t:g}: volume {volume:.4f}  stretch {stretch:.2f}x  squash {squash:.2f}x")
         print(f"{name:7s} volume ratio [{worst['vol_lo']:.4f}, {worst['vol_hi']:.4f}]  max stretch {worst['stretch']:.2f}x"
               f"  max squash {worst['squash']:.2f}x  front distance {rest_d:.3f} -> {flex:.3f}"
               f" ({(flex / rest_d - 1) * 100:+.2f}%)  finite {worst['finite']}")
