@@ -143,12 +143,9 @@ class _SkinEvaluator:
         bind = rig.bind_transforms[:, 3, :3]
         if not np.linalg.norm(bind[u] - bind[g]) > 1e-9 * max(1.0, float(np.abs(bind).max())):
             return None, -1  # one joint for both roles: no humerus to hold the skin about
-        # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand).
-        below = np.zeros(len(rig.joints), dtype=bool)
-        below[g] = True
-        for j in range(len(rig.joints)):  # parents come before children in a UsdSkel joint order
-            if rig.parents[j] >= 0 and below[rig.parents[j]]:
-                below[j] = True
+        # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand), which
+        # UsdSkel's joint paths name as GH's path and the paths under it.
+        below = np.array([j == gh or j.startswith(gh + "/") for j in rig.joints])
         joints = self.mapper[self.prepared.joint_indices]
         limb_weight = (self.prepared.joint_weights * below[joints]).sum(axis=1)
         hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
@@ -176,9 +173,8 @@ class _SkinEvaluator:
             # different depths would otherwise be held by very different amounts (the coarse
             # humanoid: 4.3x stretch where LBS has 2.0x; averaged 2.03x).
             held = self.hold.apply(points, skinning[self.hold_joint])
-            if held is not points:
+            if held is not points:  # (points is skinning's fresh array: changed in place here and below)
                 region, rows, weights = self.hold_smoothing
-                points = points.copy()
                 points[region] += weights @ (held[rows] - points[rows])
         if self.smoothing is not None:
             global_region = points[self.smoothing[0]].copy()

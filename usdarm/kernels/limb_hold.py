@@ -154,7 +154,7 @@ class LimbHeightField:
         self.axis = axis / self.length
         self.u = _perpendicular(self.axis)
         self.v = np.cross(self.axis, self.u)
-        s = np.linspace(0.0, S_MAX, S_SAMPLES)
+        self.s_samples = s = np.linspace(0.0, S_MAX, S_SAMPLES)
         theta = np.linspace(-np.pi, np.pi, THETA_SAMPLES, endpoint=False)
         S, TH = np.meshgrid(s, theta, indexing="ij")
         origins = start + np.outer(S.ravel() * self.length, self.axis)
@@ -203,8 +203,8 @@ class LimbHold:
         s, theta, r = self.field.cylindrical(rest_points)
         height = self.field.height(s, theta)
         known = np.isfinite(height)
-        middle = np.isfinite(self.field.radius) & (np.linspace(0, S_MAX, S_SAMPLES) > 0.3)[:, None] & (
-            np.linspace(0, S_MAX, S_SAMPLES) < 0.7)[:, None]
+        s_samples = self.field.s_samples[:, None]
+        middle = np.isfinite(self.field.radius) & (s_samples > 0.3) & (s_samples < 0.7)
         median = float(np.median(self.field.radius[middle])) if middle.any() else 0.0
         safe = np.where(known, height, 1.0)
         on_surface = known & (r <= SURFACE_TOLERANCE * safe) & (r >= safe / SURFACE_TOLERANCE)
@@ -223,17 +223,16 @@ class LimbHold:
         return (_smoothstep((s - FADE_IN[0] + WINDOW_MARGIN) / WINDOW_MARGIN)
                 * (1.0 - _smoothstep((s - FADE_OUT[1]) / WINDOW_MARGIN)))
 
-    def depth(self, local: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """How much closer to the bone's axis than at rest (a fraction of the rest distance)
-        bone-frame points of the given rows are, times the window; <= 0 where they are not.
+    def depth(self, local: np.ndarray) -> np.ndarray:
+        """How much closer to the bone's axis than at rest (a fraction of the rest distance) the
+        rows' points, in the bone's rest frame, are, times the window; <= 0 where they are not.
 
         Measured against each vertex's own rest distance, not the height field's at the angle
         where it now is: skin that twist joints turn about the axis of an oval arm is not
         sunk, it is the cross-section turned (MakeHuman: the height field's rule left the front
         of the lower upper arm 2 % lower)."""
         s, _, r = self.field.cylindrical(local)
-        target = self.rest_radius[rows]
-        depth = (target - r) / target * self._window(s)
+        depth = (self.rest_radius - r) / self.rest_radius * self._window(s)
         return np.where(np.isfinite(depth), depth, 0.0)
 
     def apply(self, points: np.ndarray, bone_transform: np.ndarray) -> np.ndarray:
@@ -252,7 +251,7 @@ class LimbHold:
             return points
         inverse = np.linalg.inv(bone_transform)
         local = points[self.rows] @ inverse[:3, :3] + inverse[3, :3]
-        depth = self.depth(local, np.arange(self.rows.size))
+        depth = self.depth(local)
         moving = np.flatnonzero(depth > REST_SLACK)
         if moving.size == 0:
             return points

@@ -342,6 +342,19 @@ def vertex_triangles(triangles, n_points: int) -> tuple[np.ndarray, np.ndarray]:
     return ptr, np.ascontiguousarray(order // 3, dtype=np.int32)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def triangle_cross(points, i0, i1, i2):
+    """(x, y, z) of (p1 - p0) x (p2 - p0) for the triangle (i0, i1, i2), in np.cross's operation
+    order (so compiled kernels built on it match their numpy references bit for bit)."""
+    ax = points[i1, 0] - points[i0, 0]
+    ay = points[i1, 1] - points[i0, 1]
+    az = points[i1, 2] - points[i0, 2]
+    bx = points[i2, 0] - points[i0, 0]
+    by = points[i2, 1] - points[i0, 1]
+    bz = points[i2, 2] - points[i0, 2]
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
 @numba.njit(cache=True, nogil=True)
 def vertex_normal_at(v, points, ptr, around, triangles):
     """Area-weighted unit normal (nx, ny, nz) of vertex v (vertex_triangles' ptr, around), for
@@ -351,16 +364,10 @@ def vertex_normal_at(v, points, ptr, around, triangles):
     nz = 0.0
     for k in range(ptr[v], ptr[v + 1]):
         f = around[k]
-        i0, i1, i2 = triangles[f, 0], triangles[f, 1], triangles[f, 2]
-        ax = points[i1, 0] - points[i0, 0]
-        ay = points[i1, 1] - points[i0, 1]
-        az = points[i1, 2] - points[i0, 2]
-        bx = points[i2, 0] - points[i0, 0]
-        by = points[i2, 1] - points[i0, 1]
-        bz = points[i2, 2] - points[i0, 2]
-        nx += ay * bz - az * by
-        ny += az * bx - ax * bz
-        nz += ax * by - ay * bx
+        cx, cy, cz = triangle_cross(points, triangles[f, 0], triangles[f, 1], triangles[f, 2])
+        nx += cx
+        ny += cy
+        nz += cz
     length = np.sqrt(nx * nx + ny * ny + nz * nz)
     if length > 0.0:
         return nx / length, ny / length, nz / length

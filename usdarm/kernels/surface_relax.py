@@ -41,7 +41,7 @@ import numpy as np
 import scipy.sparse
 
 from .fields import field_function
-from .meshes import unique_edges, vertex_normals
+from .meshes import triangle_cross, unique_edges, vertex_normals
 from .parameterize import packed_field, point_projector, project_to_level
 from .primitives import specialized
 from .tolerances import GRADIENT_EPS, PROJECT_HALVINGS, PROJECT_MAX_STEP, PROJECT_RESIDUAL
@@ -94,16 +94,7 @@ def _face_vectors(points, faces):
     cross = np.empty((nf, 3))
     normals = np.zeros((points.shape[0], 3))
     for f in range(nf):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        u0 = points[b, 0] - points[a, 0]
-        u1 = points[b, 1] - points[a, 1]
-        u2 = points[b, 2] - points[a, 2]
-        v0 = points[c, 0] - points[a, 0]
-        v1 = points[c, 1] - points[a, 1]
-        v2 = points[c, 2] - points[a, 2]
-        cross[f, 0] = u1 * v2 - u2 * v1
-        cross[f, 1] = u2 * v0 - u0 * v2
-        cross[f, 2] = u0 * v1 - u1 * v0
+        cross[f, 0], cross[f, 1], cross[f, 2] = triangle_cross(points, faces[f, 0], faces[f, 1], faces[f, 2])
     for f in range(nf):  # bincount's order: corners in face order
         for k in range(3):
             v = faces[f, k]
