@@ -125,11 +125,13 @@ class _SkinEvaluator:
         if skin.settings.relax_iterations > 0:
             # Delta-Mush leaves alone the vertices whose whole neighbourhood one joint moves
             # rigidly (when that joint's transform is rigid this frame): every vertex that
-            # blends joints, is bound to a muscle or shares a muscle's displacement is not rigid.
+            # blends joints, is bound to a muscle, shares a muscle's displacement or may be
+            # moved by the upper arm's hold is not rigid.
             rigid = kskinning.rigid_influence(self.prepared.joint_indices, self.prepared.joint_weights)
             rigid[binding.local_weight > 0] = -1
-            if self.smoothing is not None:
-                rigid[self.smoothing[0]] = -1
+            for moved in (self.smoothing, self.hold_smoothing):
+                if moved is not None:
+                    rigid[moved[0]] = -1
             self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
                                          rigid_joint=rigid)
 
