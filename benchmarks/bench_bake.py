@@ -19,10 +19,13 @@ stage, so all three bakes deform with identical joint weights. What is timed is 
 BakeSkinning's whole call (it reads the stage, skins, writes), and for usdarm the Evaluator, every
 frame and write_bake into the layer; reading the rig and binding it (bind-time work, done once per
 rig) are timed apart (rig_s, bind_s). Peak memory is the process's high-water mark (VmHWM), reset
-before each bake where Linux allows, so each bake's peak is its own.
+before each bake where Linux allows, so each bake's peak is its own; but this process also holds
+every size's stages and rigs, so the memory target is measured as a user meets it: at each size
+the stage is written to a .usdc file and `usdarm bake` runs on it in a fresh process (bake_process:
+its VmHWM, and its whole run's seconds, reading, binding and saving included).
 
 JSON keys: ratio_full_vs_usdskel, ratio_global_vs_usdskel (at 1x), by_size (per size: vertices,
-times, ratios, peaks), scaling (time at the largest size over 1x, per bake), peak_rss_mb (the
+times, ratios, peaks, bake_process), scaling (time at the largest size over 1x, per bake), peak_rss_mb (the
 process's), memory (input and output data, the target's limit), targets (each target and whether
 it is met), accuracy (--accuracy: every muscle's true-volume and preview-mesh volume drift over the
 animation at 1x), machine, command.
@@ -31,6 +34,7 @@ animation at 1x), machine, command.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import json
 import os
@@ -72,6 +76,42 @@ def _reset_peak() -> bool:
         return True
     except OSError:
         return False
+
+
+#: Run in a fresh interpreter by bake_process: the CLI's bake, then the process's peak memory.
+_BAKE_AND_REPORT_PEAK = """
+import sys
+from usdarm import cli
+code = cli.main(sys.argv[1:])
+with open("/proc/self/status") as f:
+    peak = next((int(line.split()[1]) for line in f if line.startswith("VmHWM:")), -1)
+print("VmHWM_kB", peak)
+sys.exit(code)
+"""
+
+
+def bake_process(stage: Usd.Stage, times: list[float], threads: int | None) -> dict:
+    """``usdarm bake`` of ``stage`` (flattened to a .usdc file) in a fresh process:
+    {"seconds", "peak_rss_mb", "input_file_mb", "output_file_mb"}."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="usdarm-bench-") as folder:
+        source, baked = Path(folder) / "input.usdc", Path(folder) / "baked.usdc"
+        stage.Flatten().Export(str(source))
+        env = dict(os.environ)
+        if threads is not None:
+            env["USDARM_BAKE_THREADS"] = str(threads)
+        command = [sys.executable, "-c", _BAKE_AND_REPORT_PEAK, "bake", "-q", str(source), "-o", str(baked),
+                   "--start", repr(float(times[0])), "--end", repr(float(times[-1]))]
+        t0 = time.perf_counter()
+        done = subprocess.run(command, env=env, capture_output=True, text=True)
+        seconds = time.perf_counter() - t0
+        if done.returncode != 0:
+            raise RuntimeError(f"usdarm bake failed ({done.returncode}): {done.stderr.strip()}")
+        peak_kb = int(done.stdout.split("VmHWM_kB")[-1].split()[0])
+        return {"seconds": seconds, "peak_rss_mb": peak_kb / 1024.0,
+                "input_file_mb": source.stat().st_size / 2**20, "output_file_mb": baked.stat().st_size / 2**20}
 
 
 def _peak_mb() -> float:
@@ -281,10 +321,16 @@ class UsdSkelBake:
 class UsdArmBake:
     """usdarm's bake of a bound rig (global only or full) into a new anonymous layer."""
 
-    def __init__(self, stage: Usd.Stage, times: list[float], *, muscles: bool, threads: int | None):
+    def __init__(self, stage: Usd.Stage, times: list[float], *, muscles: bool, threads: int | None,
+                 volume_mode: str | None = None, slide_iterations: int | None = None):
         t0 = time.perf_counter()
         self.rig = Rig(stage)
         self.rig_s = time.perf_counter() - t0
+        if slide_iterations is not None:  # --variants: the rig as if authored with this arm:slideIterations
+            for skin in self.rig.skins:
+                if skin.settings is not None:
+                    skin.settings = dataclasses.replace(skin.settings, slide_iterations=slide_iterations)
+        self.volume_mode = volume_mode
         t0 = time.perf_counter()
         binding.bind_rig(self.rig)
         self.bind_s = time.perf_counter() - t0
@@ -294,7 +340,7 @@ class UsdArmBake:
     def __call__(self) -> None:
         self.layer = Sdf.Layer.CreateAnonymous("bake.usda")
         bake.write_bake(self.layer, self.rig, bake.bake_frames(self.rig, self.times, muscles=self.muscles,
-                                                               threads=self.threads))
+                                                               threads=self.threads, volume_mode=self.volume_mode))
 
     def clear(self) -> None:
         self.layer = None
@@ -417,6 +463,9 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=None, metavar="N", help="the first N frames (default all)")
     parser.add_argument("--repeat", type=int, default=5, help="timed runs per bake after a warm-up (median; default 5)")
     parser.add_argument("--threads", type=int, default=None, help="usdarm's frame threads (default: the CPUs)")
+    parser.add_argument("--variants", action="store_true",
+                        help="also time the full bake with the paper's volume rule only (--volume-mode paperRule), "
+                             "without skin sliding (arm:slideIterations 0), and with neither")
     parser.add_argument("--accuracy", action="store_true", help="also measure every muscle's volume drift at 1x")
     parser.add_argument("--json", type=Path, required=True, metavar="OUT", help="where to write the results")
     args = parser.parse_args(argv)
@@ -441,22 +490,35 @@ def main(argv=None) -> int:
         full_bake = UsdArmBake(stage, times, muscles=True, threads=args.threads)
         bakes = {"usdskel": UsdSkelBake(stage, times),
                  "global": UsdArmBake(stage, times, muscles=False, threads=args.threads), "full": full_bake}
+        if args.variants:
+            bakes["full_paper_rule"] = UsdArmBake(stage, times, muscles=True, threads=args.threads,
+                                                  volume_mode="paperRule")
+            bakes["full_no_slide"] = UsdArmBake(stage, times, muscles=True, threads=args.threads, slide_iterations=0)
+            bakes["full_paper_rule_no_slide"] = UsdArmBake(stage, times, muscles=True, threads=args.threads,
+                                                           volume_mode="paperRule", slide_iterations=0)
         runs, peaks = time_bakes(bakes, args.repeat)
         med = {name: statistics.median(v) for name, v in runs.items()}
         rig, rig_s, bind_s = full_bake.rig, full_bake.rig_s, full_bake.bind_s
         usdskel_peak, glob_peak, full_peak = peaks["usdskel"], peaks["global"], peaks["full"]
+        for name in med:
+            if name.startswith("full_"):
+                print(f"    {name:26s} {med[name] * 1e3:8.1f} ms ({med[name] / med['usdskel']:.2f}x)", flush=True)
         in_mb, out_mb = data_mb(stage, rig, len(times))
         input_output = (in_mb, out_mb)
+        process = bake_process(stage, times, args.threads)
         by_size.append({
             "subdivisions": level, "vertices": vertices, "frames": len(times),
             "times_s": med, "runs_s": runs,
-            "ratios": {"full_vs_usdskel": med["full"] / med["usdskel"], "global_vs_usdskel": med["global"] / med["usdskel"]},
-            "peak_rss_mb": {"usdskel": usdskel_peak, "global": glob_peak, "full": full_peak},
+            "ratios": {f"{name}_vs_usdskel": med[name] / med["usdskel"] for name in med if name != "usdskel"},
+            "peak_rss_mb": peaks,
             "rig_s": rig_s, "bind_s": bind_s, "input_mb": in_mb, "output_mb": out_mb,
+            "bake_process": process, "limit_mb": 2.0 * (in_mb + out_mb) + 300.0,
         })
         print(f"    usdskel {med['usdskel'] * 1e3:8.1f} ms   global {med['global'] * 1e3:8.1f} ms "
               f"({med['global'] / med['usdskel']:.2f}x)   full {med['full'] * 1e3:8.1f} ms "
-              f"({med['full'] / med['usdskel']:.2f}x)   peak {max(usdskel_peak, glob_peak, full_peak):.0f} MB", flush=True)
+              f"({med['full'] / med['usdskel']:.2f}x)   peak {max(usdskel_peak, glob_peak, full_peak):.0f} MB in this "
+              f"process; usdarm bake alone {process['peak_rss_mb']:.0f} MB (limit {2.0 * (in_mb + out_mb) + 300.0:.0f}), "
+              f"{process['seconds']:.1f} s", flush=True)
         del bakes, full_bake
         if level:
             del stage, rig
@@ -468,7 +530,10 @@ def main(argv=None) -> int:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     in_mb, out_mb = input_output
     limit = 2.0 * (in_mb + out_mb) + 300.0
-    usdarm_peak = max(max(s["peak_rss_mb"]["global"], s["peak_rss_mb"]["full"]) for s in by_size)
+    # the target: every size's `usdarm bake` in its own process within its own limit
+    usdarm_peak = by_size[-1]["bake_process"]["peak_rss_mb"]
+    within = all(s["bake_process"]["peak_rss_mb"] <= s["limit_mb"] for s in by_size)
+    in_process_peak = max(max(s["peak_rss_mb"]["global"], s["peak_rss_mb"]["full"]) for s in by_size)
     result = {
         "ratio_full_vs_usdskel": first["ratios"]["full_vs_usdskel"],
         "ratio_global_vs_usdskel": first["ratios"]["global_vs_usdskel"],
@@ -476,13 +541,16 @@ def main(argv=None) -> int:
         "scaling": {"vertices": growth, **scaling},
         "peak_rss_mb": peak,
         "memory": {"largest_input_mb": in_mb, "largest_output_mb": out_mb, "limit_mb": limit,
-                   "usdarm_bake_peak_mb": usdarm_peak},
+                   "usdarm_bake_peak_mb": usdarm_peak, "in_process_bake_peak_mb": in_process_peak},
         "targets": {
             "full_le_8x_usdskel": first["ratios"]["full_vs_usdskel"] <= 8.0,
             "global_le_1x_usdskel": first["ratios"]["global_vs_usdskel"] <= 1.0,
             f"{growth:.0f}x_vertices_full_le_{1.125 * growth:.0f}x_time": scaling["full"] <= 1.125 * growth,
             f"{growth:.0f}x_vertices_global_le_{1.125 * growth:.0f}x_time": scaling["global"] <= 1.125 * growth,
-            "peak_memory_le_limit": usdarm_peak <= limit,
+            # the largest size is the memory target proper (memory that grows with the data); at 1x
+            # the data is ~20 MB and the runtime itself (Python, USD, numba's loaded kernels) is ~330
+            "peak_memory_le_limit": usdarm_peak <= by_size[-1]["limit_mb"],
+            "peak_memory_le_limit_every_size": within,
         },
         "machine": {**machine(), "load_average_before": load_before},
         "command": " ".join([Path(sys.executable).name, *sys.argv]),

@@ -443,6 +443,22 @@ def bake_threads() -> int:
 SERIAL_FRAME_SECONDS = 0.005
 
 
+def release_freed_memory() -> None:
+    """Hand the C heap's free pages back to the system (glibc's malloc_trim; elsewhere nothing).
+
+    Binding a rig and preparing its Evaluator allocate several times what they keep (a
+    490k-vertex skin: 480 MB at the peak, 250 MB kept), and glibc keeps most of the freed heap
+    mapped, so the process would carry ~170 MB of it through the whole bake, under the frames
+    and the growing output layer (benchmarks/bench_bake.py measures the bake's peak)."""
+    try:
+        libc = ctypes.CDLL(None)
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return
+    trim.argtypes = [ctypes.c_size_t]
+    trim(0)
+
+
 def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
                 progress=None, threads: int | None = None):
     """Evaluate every time, yielding FrameResults in time order (no writes).
@@ -456,6 +472,7 @@ def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None,
     from .evaluate import Evaluator
 
     evaluator = Evaluator(rig, muscles=muscles, volume_mode=volume_mode)
+    release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
     upcoming = iter(times)
     for t in upcoming:

@@ -177,7 +177,9 @@ class _SkinEvaluator:
             held = self.hold.apply(points, skinning[self.hold_joint])
             if held is not points:  # (points is skinning's fresh array: changed in place here and below)
                 region, rows, weights = self.hold_smoothing
-                points[region] += weights @ (held[rows] - points[rows])
+                move = held[rows] - points[rows]
+                del held  # a whole skin's copy, not to be carried through the passes below
+                points[region] += weights @ move
         if self.smoothing is not None:
             global_region = points[self.smoothing[0]].copy()
             global_bound = points[self.smoothing[1]].copy()
