@@ -636,8 +636,10 @@ def displacement_smoothing(points, edges, bound, radius_edges: float):
     if not h > 0.0:
         return bound, bound, scipy.sparse.identity(len(bound), format="csr")
     tree = cKDTree(x)
-    near = tree.query_ball_point(x[bound], h, return_sorted=False)
-    region = np.unique(np.concatenate([np.asarray(v, dtype=np.int64) for v in near] + [bound]))
+    # every vertex within h of a bound one: its nearest bound vertex is (one query per vertex,
+    # not a Python list of neighbours per bound vertex, which took most of this function's time)
+    nearest, _ = cKDTree(x[bound]).query(x, k=1, distance_upper_bound=np.nextafter(h, np.inf))
+    region = np.flatnonzero(np.isfinite(nearest))
     pairs = tree.sparse_distance_matrix(cKDTree(x[region]), h, output_type="coo_matrix").T.tocoo()
     kernel = (1.0 - (pairs.data / h) ** 2) ** 3
     rows, cols = pairs.row, pairs.col  # (region row, vertex)
