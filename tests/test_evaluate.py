@@ -78,3 +78,53 @@ def test_time_codes_union_of_samples_and_frames():
     attr.Set(attr.Get(1), 1.5)
     assert rig.time_codes(1, 2) == [1.0, 1.5, 2.0]
 
+
+
+def _float32_rotation(degrees, axis):
+    """A rotation (4, 4) rounded to float32, as joint transforms authored in float are:
+    orthonormal only to ~1e-7."""
+    axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    a = np.radians(degrees)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    matrix = np.eye(4)
+    matrix[:3, :3] = np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k
+    return matrix.astype(np.float32).astype(np.float64)
+
+
+def test_muscle_state_moved_from_the_origin_frame_matches_in_place_for_float_transforms():
+    # The whole skeleton turned by a float32-rounded rotation: each muscle's origin transform
+    # is rigid to ~1e-7 only, as a third-party asset's are. The state computed in the origin's
+    # frame and moved there must match the state computed in place to float precision, and the
+    # relative pose must be recognized as recurring (the state reused) on a second frame.
+    stage = make_tube_rig(frames=3, flex_deg=100)
+    rig = binding.bind_rig(Rig(stage))
+    turn = _float32_rotation(37.0, [0.3, 1.0, 0.2])
+    assert 1e-9 < np.abs(turn[:3, :3] @ turn[:3, :3].T - np.eye(3)).max() <= Evaluator.RIGID_TOLERANCE
+    u, _, vt = np.linalg.svd(turn[:3, :3])
+    exact = np.eye(4)
+    exact[:3, :3] = u @ vt  # the nearest exact rotation
+    skinning = rig.skinning_transforms(2) @ turn
+    evaluator = Evaluator(rig)
+    for muscle in rig.muscles:
+        shape, points, volume, _, _ = evaluator.muscle_state(muscle, skinning)
+        _, reference, reference_volume, _, _ = Evaluator(rig).muscle_state(
+            muscle, rig.skinning_transforms(2) @ exact)
+        size = np.abs(reference).max()
+        assert np.abs(points - reference).max() <= 1e-5 * size, muscle.spec.path
+        assert volume == pytest.approx(reference_volume, rel=1e-5)
+        # in place, the volume hold measures on a lattice turned against the muscle: the same
+        # state to the hold's tolerance (a wrongly moved state would be off by the muscle's size)
+        _, in_place, _, _, _ = evaluator._muscle_state_at(
+            muscle, skinning[muscle.origin_joint], skinning[muscle.insertion_joint])
+        assert np.abs(points - in_place).max() <= 1e-4 * size, muscle.spec.path
+        states = evaluator._relative_states[id(muscle)]
+        assert len(states) == 1, "a rigid-to-float-precision origin computes in its own frame"
+        evaluator.muscle_state(muscle, skinning)
+        assert len(states) == 1, "the same relative pose is reused"
+    # a transform that is not rigid (scaled by 1 %) is evaluated in place, never cached
+    scaled = skinning.copy()
+    scaled[:, :3, :3] *= 1.01
+    evaluator = Evaluator(rig)
+    for muscle in rig.muscles:
+        evaluator.muscle_state(muscle, scaled)
+        assert len(evaluator._relative_states[id(muscle)]) == 0
