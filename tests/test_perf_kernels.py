@@ -175,3 +175,97 @@ def test_lattice_volume_shared_crossings_equal_reference(kind):
     reference = LatticeVolume(now, spacing, LATTICE_REACH, share_crossings=False)
     for s in (1.0, 0.9, 1.1, 0.97, 1.0, LATTICE_REACH):
         assert fast.volume(s) == reference.volume(s)
+
+
+@pytest.mark.parametrize("references", [True, False])
+def test_chain_reconstruct_compiled_equals_reference(references):
+    """The compiled chain rebuild (knot blends included) is the array version's to rounding (its
+    sin, cos and atan2 are libm's), with and without the deformed chain's theta references."""
+    from dataclasses import replace
+
+    from usdarm.kernels import parameterize as kparameterize
+
+    rest, now = _folding_muscles()["chain"]
+    if not references:
+        now = replace(now, theta_references=None)
+    preview = make_preview(rest, 32)
+    blended = (preview.coords[:, 0] < kparameterize.KNOT_BLEND) & (preview.element > 0)
+    assert blended.any()  # the knot blend runs
+    fast = kparameterize._chain_reconstruct(rest, now, preview.element, preview.coords)
+    reference = kparameterize._chain_reconstruct_reference(rest, now, preview.element, preview.coords)
+    assert np.max(np.abs(fast - reference)) <= 1e-13 * np.max(np.abs(reference))
+    assert np.array_equal(fast, reconstruct(rest, now, preview.element, preview.coords))
+
+
+def test_lattice_cut_tables_equal_tet_inside():
+    """_lattice_volume's per-pattern tables give _tet_inside's fractions bit for bit, for every
+    above-pattern of a cell's corners."""
+    from usdarm.kernels import volume as kvolume
+
+    rng = np.random.default_rng(3)
+    te = rng.uniform(0.0, 1.0, len(kvolume._KUHN_EDGES))
+    for mask in range(256):
+        above = np.array([(mask >> c) & 1 == 1 for c in range(8)])
+        cut = {e for e, (a, b) in enumerate(kvolume._KUHN_EDGES) if above[a] != above[b]}
+        count = kvolume._CUT_COUNT[mask]
+        assert set(kvolume._CUT_EDGES[mask, :count].tolist()) == cut
+        assert all(above[a] and not above[b] for a, b in kvolume._CUT_ENDS[mask, :count])
+        for t, tet in enumerate(kvolume._KUHN_TETS):
+            expected = kvolume._tet_inside(above, te, tet, kvolume._EDGE_OF)
+            kind, edges = kvolume._TET_CASE[mask, t], te[kvolume._TET_EDGES[mask, t]]
+            if kind == 0:
+                got = 0.0
+            elif kind == 1:
+                got = 1.0
+            elif kind == 2:
+                got = edges[0] * edges[1] * edges[2]
+            elif kind == 3:
+                got = 1.0 - ((1.0 - edges[0]) * (1.0 - edges[1]) * (1.0 - edges[2]))
+            else:
+                p1, p2, q1, q2 = edges
+                got = p1 * p2 * (1.0 - q2) + p1 * q2 * (1.0 - q1) + q1 * q2
+            assert got == expected
+
+
+def test_lattice_volumes_share_work_arrays():
+    """Lattices share their thread's work arrays: interleaved evaluations of two lattices (a
+    large one first, so the arrays are bigger than the small one needs) give each one's numbers
+    bit for bit as a lattice built and evaluated alone."""
+    shapes = _folding_muscles()
+    chain, sheet = shapes["chain"][1], shapes["sheet"][1]
+    spacing = {"chain": make_preview(shapes["chain"][0], 32).lattice_spacing,
+               "sheet": make_preview(shapes["sheet"][0], 32).lattice_spacing}
+    scales = (1.0, 0.93, 1.1)
+    alone = {}
+    for name, shape in (("sheet", sheet), ("chain", chain)):
+        alone[name] = [LatticeVolume(shape, spacing[name], LATTICE_REACH).volume(s) for s in scales]
+    big = LatticeVolume(sheet, spacing["sheet"] / 2.0, LATTICE_REACH)  # grows the work arrays
+    big.volume(1.0)
+    a = LatticeVolume(sheet, spacing["sheet"], LATTICE_REACH)
+    b = LatticeVolume(chain, spacing["chain"], LATTICE_REACH)
+    for k, s in enumerate(scales):
+        assert b.volume(s) == alone["chain"][k]
+        assert a.volume(s) == alone["sheet"][k]
+
+
+def test_shape_kept_values_follow_their_fields():
+    """A shape's kept values (theta frames, packings) are read-only, shared by scaled copies,
+    and computed anew when a field they depend on changes, in place or assigned."""
+    from usdarm.kernels.parameterize import _pack, packed_field
+
+    rest, now = _folding_muscles()["chain"]
+    frames = now.theta_frames()
+    assert all(not f.flags.writeable for f in frames)
+    assert now.theta_frames() is frames
+    assert now.scaled(1.1).theta_frames() is frames  # radii do not move them
+    packed = packed_field(now)
+    assert packed[1].flags.writeable  # callers get copies
+    for x, y in zip(packed_field(now.scaled(1.1))[1:], _pack(now.scaled(1.1))[1:]):
+        assert np.array_equal(x, y)  # the copy's radii count
+    now.points[1] += 0.05  # in place
+    fresh = now.theta_frames()
+    assert fresh is not frames and not np.array_equal(fresh[0], frames[0])
+    for x, y in zip(packed_field(now)[1:], _pack(now)[1:]):
+        assert np.array_equal(x, y)
+    now.theta_references = None  # assigned
+    assert np.array_equal(now.theta_frames()[1], now._theta_frames()[1])

@@ -323,7 +323,11 @@ SEGMENTS_FAR_FROM_REST = {
         0.641633975421559, "rigidBlend",
         dict(elbow_flexion=132.95837385479177, shoulder_abduction=10.2, shoulder_flexion=49.53049431001749,
              shoulder_twist=34.116118551624695, wrist_flexion=-55.2331902581932, wrist_deviation=18.764418399881237)),
-    # on the upper arm, inserted on the elbow joint 9 cm above it, 7 cm -> 13 cm: true volume +1.18 %
+    # on the upper arm, inserted on the elbow joint 9 cm above it, 7 cm -> 13 cm: true volume +1.21 %
+    # measured in place on the world lattice; since its state is computed in its origin's frame
+    # (whose float-authored rotation was not taken for rigid before session 4) +0.58 %, within
+    # the bound, so it is no longer expected to fail (the limitation is the same: a lattice 2.5
+    # to 5 cells across, whose error depends on how the muscle lies in it)
     "stretched-1.9x": (
         [(-1.46447296, -8.99124985, -1.92749525e-03), (-1.22185070, -16.0, 9.05466237e-03)], 0.8, "nishimura",
         0.5786083741361336, "translate",
@@ -332,9 +336,12 @@ SEGMENTS_FAR_FROM_REST = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="the volume hold measures on the preview's grid (2.5 to 5 cells across "
-                   "these chains), whose error changes as a segment's length and radius change far from rest")
-@pytest.mark.parametrize("case", SEGMENTS_FAR_FROM_REST)
+_LATTICE_LIMIT = pytest.mark.xfail(
+    strict=True, reason="the volume hold measures on the preview's grid (2.5 to 5 cells across these chains), "
+    "whose error changes as a segment's length and radius change far from rest")
+
+
+@pytest.mark.parametrize("case", [pytest.param("compressed-3.5x", marks=_LATTICE_LIMIT), "stretched-1.9x"])
 def test_a_segment_far_from_its_rest_length_keeps_its_true_volume(case):
     points, radius, function, threshold, interpolation, pose = SEGMENTS_FAR_FROM_REST[case]
     muscle = dict(kind="segment", origin_joint=JOINTS[0], origin_point=points[0], insertion_joint=JOINTS[1],

@@ -82,6 +82,35 @@ class _SoftObject:
         """(f (n,), grad f (n, 3)) at points x (n, 3); grad in 1 / stage unit."""
         return self._evaluate(np.asarray(x, dtype=np.float64).reshape(-1, 3), gradient=True)
 
+    def kept(self, name: str, compute, depends: tuple[str, ...]):
+        """compute() (an array, or a tuple of arrays and numbers), kept on the shape with the
+        values of the fields ``depends`` it came from and returned again while those fields
+        hold the same numbers (a field assigned or changed in place: computed anew). Kept
+        arrays are read-only, so no caller changes what the next one gets. The per-frame
+        kernels ask the rest shape for the same frames every frame."""
+        store = self.__dict__.setdefault("_kept", {})
+        entry = store.get(name)
+        values = [getattr(self, field) for field in depends]
+        if entry is not None and entry[0] == depends and all(
+            (old is None and new is None)
+            or (old is not None and new is not None and np.array_equal(old, new))
+            for old, new in zip(entry[1], values)
+        ):
+            return entry[2]
+        result = compute()
+        for array in (result if isinstance(result, tuple) else (result,)):
+            if isinstance(array, np.ndarray):
+                array.flags.writeable = False
+        store[name] = (depends, [None if v is None else np.array(v) for v in values], result)
+        return result
+
+    def _share_kept(self, copy):
+        """``copy`` (a replace() of this shape) starting with this shape's kept values (each
+        still checked against its fields when asked for)."""
+        if "_kept" in self.__dict__:
+            copy._kept = dict(self._kept)
+        return copy
+
     def _reach(self, above: float, count: int) -> float:
         """Normalized distance s_* (in units of each primitive's support) beyond which the summed
         field of ``count`` primitives is <= ``above``: each term is then <= above / count.
@@ -171,7 +200,13 @@ class ChainShape(_SoftObject):
         e1 is theta_references made perpendicular to d, or, without them, the perpendicular of
         the first segment to the world axis least along it, carried from segment to segment by
         the minimal rotation between their directions (parallel transport: no twist).
+
+        Kept on the shape while its points and references hold the same numbers (``kept``):
+        read-only arrays.
         """
+        return self.kept("theta_frames", self._theta_frames, ("points", "theta_references"))
+
+    def _theta_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d, _ = segment_directions(self.points)
         if self.theta_references is not None:
             along = np.einsum("ij,ij->i", self.theta_references, d)[:, None]
@@ -195,8 +230,8 @@ class ChainShape(_SoftObject):
         )
 
     def scaled(self, s: float) -> "ChainShape":
-        """A copy with every radius times s."""
-        return replace(self, radii=self.radii * s)
+        """A copy with every radius times s (it keeps this one's theta frames)."""
+        return self._share_kept(replace(self, radii=self.radii * s))
 
     def bounds(self, above: float = 0.0) -> np.ndarray:
         """(2, 3) axis-aligned box holding the set f > above (0: the support, T: the solid)."""
@@ -251,8 +286,8 @@ class TriangleMeshShape(_SoftObject):
         )
 
     def scaled(self, s: float) -> "TriangleMeshShape":
-        """A copy with every radius times s."""
-        return replace(self, radii=self.radii * s)
+        """A copy with every radius times s (it keeps this one's kept values)."""
+        return self._share_kept(replace(self, radii=self.radii * s))
 
     def bounds(self, above: float = 0.0) -> np.ndarray:
         """(2, 3) axis-aligned box holding the set f > above (0: the support, T: the solid)."""

@@ -164,8 +164,102 @@ def _smooth01(u):
     return u * u * (3.0 - 2.0 * u)
 
 
+def _chain_now_frames(rest: ChainShape, now: ChainShape):
+    """Per-segment (d, e1, e2) of the deformed chain that _chain_reconstruct_on rebuilds on."""
+    if now.theta_references is not None:
+        return now.theta_frames()
+    # a chain built without references: rest frames carried by the minimal rotation
+    d_rest, e1_rest, _ = rest.theta_frames()
+    d_now, _ = segment_directions(now.points)
+    e1_now = normalized(rotate_minimal(e1_rest, d_rest, d_now))
+    return d_now, e1_now, np.cross(d_now, e1_now)
+
+
 def _chain_reconstruct(rest: ChainShape, now: ChainShape, j, coords):
-    """Rebuild on segment j, blended with the neighbouring segment near a knot (KNOT_BLEND)."""
+    """Rebuild on segment j, blended with the neighbouring segment near a knot (KNOT_BLEND):
+    _chain_reconstruct_reference's arithmetic, one point at a time (compiled; the same numbers
+    up to the rounding of its sin, cos and atan2)."""
+    d_now, e1_now, e2_now = _chain_now_frames(rest, now)
+    _, e1_rest, e2_rest = rest.theta_frames()
+    d_rr, e1_rr, e2_rr = rest.kept(
+        "rest_rebuild_frames", lambda: _chain_now_frames(rest, rest), ("points", "theta_references")
+    )
+    rest_vec = np.diff(rest.points, axis=0)
+    out = np.empty((len(j), 3))
+    # copies of the (read-only, kept) frames: the kernel's one signature takes writable arrays
+    _chain_reconstruct_kernel(
+        j, np.ascontiguousarray(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
+        np.array(e1_rest), np.array(e2_rest), np.array(d_rr), np.array(e1_rr), np.array(e2_rr),
+        now.points, np.diff(now.points, axis=0), now.radii / rest.radii,
+        np.array(d_now), np.array(e1_now), np.array(e2_now), KNOT_BLEND, out,
+    )
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _chain_point_on(j, axial, r, theta, points, vec, rest_length, grow, d, e1, e2):
+    """One point of _chain_reconstruct_on on segment j (its operation order)."""
+    on_segment = min(max(axial, 0.0), 1.0)
+    along = grow[j] * (axial - on_segment) * rest_length[j]
+    out = grow[j] * r
+    c, s = np.cos(theta), np.sin(theta)
+    x = points[j, 0] + on_segment * vec[j, 0] + along * d[j, 0] + out * (c * e1[j, 0] + s * e2[j, 0])
+    y = points[j, 1] + on_segment * vec[j, 1] + along * d[j, 1] + out * (c * e1[j, 1] + s * e2[j, 1])
+    z = points[j, 2] + on_segment * vec[j, 2] + along * d[j, 2] + out * (c * e1[j, 2] + s * e2[j, 2])
+    return x, y, z
+
+
+@numba.njit(cache=True, nogil=True)
+def _chain_reconstruct_kernel(
+    j, coords, rest_points, rest_vec, rest_length, e1_rest, e2_rest, d_rr, e1_rr, e2_rr,
+    now_points, now_vec, grow, d_now, e1_now, e2_now, knot_blend, out,
+):
+    """_chain_reconstruct per point: the rebuild on its segment and, near a knot, the rebuild
+    through the neighbouring segment's coordinates of its rest position, blended in. (e1, e2)
+    _rest: the rest chain's theta frames (the coordinates' angle 0); (d, e1, e2) _rr: the frames
+    a rest point is rebuilt with on the rest chain (_chain_now_frames(rest, rest))."""
+    n = rest_length.shape[0]
+    ones = np.ones(n)
+    for i in range(j.shape[0]):
+        s = j[i]
+        axial, r, theta = coords[i, 0], coords[i, 1], coords[i, 2]
+        x, y, z = _chain_point_on(
+            s, axial, r, theta, now_points, now_vec, rest_length, grow, d_now, e1_now, e2_now
+        )
+        out[i, 0], out[i, 1], out[i, 2] = x, y, z
+        if n < 2:
+            continue
+        before = axial < knot_blend and s > 0
+        after = axial > 1.0 - knot_blend and s < n - 1 and not before
+        if not (before or after):
+            continue
+        k = s - 1 if before else s + 1
+        near = axial if before else 1.0 - axial
+        u = min(max(max(near, 0.0) / knot_blend, 0.0), 1.0)
+        weight = 0.5 * (1.0 - u * u * (3.0 - 2.0 * u))
+        # the rest position (on the rest chain, grow 1) in segment k's cylindrical coordinates
+        rx, ry, rz = _chain_point_on(
+            s, axial, r, theta, rest_points, rest_vec, rest_length, ones, d_rr, e1_rr, e2_rr
+        )
+        wx, wy, wz = rx - rest_points[k, 0], ry - rest_points[k, 1], rz - rest_points[k, 2]
+        vx, vy, vz = rest_vec[k, 0], rest_vec[k, 1], rest_vec[k, 2]
+        axial_k = (wx * vx + wy * vy + wz * vz) / (vx * vx + vy * vy + vz * vz)
+        px, py, pz = wx - axial_k * vx, wy - axial_k * vy, wz - axial_k * vz
+        r_k = np.sqrt(px * px + py * py + pz * pz)
+        theta_k = np.arctan2(
+            px * e2_rest[k, 0] + py * e2_rest[k, 1] + pz * e2_rest[k, 2],
+            px * e1_rest[k, 0] + py * e1_rest[k, 1] + pz * e1_rest[k, 2],
+        )
+        kx, ky, kz = _chain_point_on(
+            k, axial_k, r_k, theta_k, now_points, now_vec, rest_length, grow, d_now, e1_now, e2_now
+        )
+        out[i, 0] += weight * (kx - x)
+        out[i, 1] += weight * (ky - y)
+        out[i, 2] += weight * (kz - z)
+
+
+def _chain_reconstruct_reference(rest: ChainShape, now: ChainShape, j, coords):
+    """The array version of _chain_reconstruct, which it is tested against."""
     x = _chain_reconstruct_on(rest, now, j, coords)
     n = len(rest.radii)
     if n < 2:
@@ -258,8 +352,24 @@ def _mesh_parameterize(shape: TriangleMeshShape, x: np.ndarray):
     return k, np.stack([beta, gamma, h], axis=1)
 
 
-def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords):
+def _mesh_rest_frames(rest: TriangleMeshShape):
+    """_mesh_reconstruct's arrays of the rest shape: _triangle_frames, the rows of its affine
+    maps and the triangles as triangle_nearest_paired sees them (edges from the corners)."""
     a_r, e0_r, e1_r, n_r, flat_r = _triangle_frames(rest)
+    rest_rows = np.where(flat_r[:, None, None], np.stack([e0_r, e1_r, n_r], axis=1), np.eye(3))
+    near = _Triangles(a_r, a_r + e0_r, a_r + e1_r)
+    return (
+        *(np.ascontiguousarray(v) for v in (a_r, e0_r, e1_r, n_r)), flat_r, rest_rows,
+        near.a, near.e0, near.e1, near.flat,
+    )
+
+
+def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords):
+    # the rest shape's arrays are the same every frame: kept on it (read-only; the kernel gets
+    # copies, its one signature takes writable arrays)
+    a_r, e0_r, e1_r, n_r, flat_r, rest_rows, near_a, near_e0, near_e1, near_flat = rest.kept(
+        "mesh_rest_frames", lambda: _mesh_rest_frames(rest), ("points", "triangles")
+    )
     a_n, e0_n, e1_n, n_n, flat_n = _triangle_frames(now)
     # a triangle squeezed flat has no normal of its own: it keeps the rest one
     n_n = np.where(flat_n[:, None], n_n, n_r)
@@ -268,15 +378,12 @@ def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords
     # map) and scales with its radius, so points beyond an edge do not stretch with the triangle
     # F (k, 3, 3) with rest_rows @ F = now_rows (rows e0, e1, n); identity for the degenerate
     # rest triangles, which parameterize never chooses
-    rest_rows = np.where(flat_r[:, None, None], np.stack([e0_r, e1_r, n_r], axis=1), np.eye(3))
     now_rows = np.where(flat_r[:, None, None], np.stack([e0_n, e1_n, n_n], axis=1), np.eye(3))
     rotation = np.ascontiguousarray(nearest_rotation(np.linalg.solve(rest_rows, now_rows)))
-    # the rest triangles as triangle_nearest_paired sees them (edges from the corners)
-    near = _Triangles(a_r, a_r + e0_r, a_r + e1_r)
     out = np.empty((len(k), 3))
     _mesh_reconstruct_kernel(
-        k, np.ascontiguousarray(coords), np.ascontiguousarray(a_r), np.ascontiguousarray(e0_r),
-        np.ascontiguousarray(e1_r), np.ascontiguousarray(n_r), near.a, near.e0, near.e1, near.flat,
+        k, np.ascontiguousarray(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
+        np.array(n_r), np.array(near_a), np.array(near_e0), np.array(near_e1), np.array(near_flat),
         np.ascontiguousarray(a_n), np.ascontiguousarray(e0_n), np.ascontiguousarray(e1_n), rotation,
         np.ascontiguousarray(now.radii / rest.radii), out,
     )
@@ -360,7 +467,21 @@ def project_to_level(
 
 
 def packed_field(shape: MuscleShape):
-    """The shape's primitives packed for the compiled field_at (primitives.pack_*)."""
+    """The shape's primitives packed for the compiled field_at (primitives.pack_*).
+
+    A chain's or mesh's packing is kept on the shape (its projection and FoldRelax pack the
+    same one); the caller gets writable copies (the kernels' one signature)."""
+    if isinstance(shape, ChainShape):
+        depends = ("points", "radii", "field_function", "threshold")
+    elif isinstance(shape, TriangleMeshShape):
+        depends = ("points", "triangles", "radii", "field_function", "threshold")
+    else:
+        return _pack(shape)
+    kind, *arrays = shape.kept("packed_field", lambda: _pack(shape), depends)
+    return (kind, *(np.array(a) for a in arrays))
+
+
+def _pack(shape: MuscleShape):
     if isinstance(shape, ChainShape):
         return pack_segments(shape.points[:-1], shape.points[1:], shape.support)
     if isinstance(shape, TriangleMeshShape):

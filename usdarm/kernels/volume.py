@@ -30,6 +30,7 @@ under the paper's rule measures within 0.07 % of exact at 120.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -195,6 +196,48 @@ _KUHN_EDGES = np.array(
 _EDGE_OF = np.full((8, 8), -1, np.int64)
 for _e, (_a, _b) in enumerate(_KUHN_EDGES):
     _EDGE_OF[_a, _b] = _EDGE_OF[_b, _a] = _e
+
+
+def _cut_tables():
+    """Per above-pattern of a cell's corners (bit c: corner c has f > T), the lookups of
+    _lattice_volume's cut: the cut edges (n,) count, (256, 19) edge numbers and (256, 19, 2)
+    corners (above, below); per tetrahedron, _tet_inside's case (256, 6) (0: none above, 1: all,
+    2: one, 3: three, 4: two) and its edges (256, 6, 4) in _tet_inside's order (one: a0b0,
+    a0b1, a0b2; three: a0b0, a1b0, a2b0; two: p1 = a0b0, p2 = a0b1, q1 = a1b0, q2 = a1b1)."""
+    n_edges = len(_KUHN_EDGES)
+    count = np.zeros(256, np.int64)
+    edges = np.zeros((256, n_edges), np.int64)
+    ends = np.zeros((256, n_edges, 2), np.int64)
+    case = np.zeros((256, len(_KUHN_TETS)), np.int64)
+    tet_edges = np.zeros((256, len(_KUHN_TETS), 4), np.int64)
+    for mask in range(256):
+        above = [(mask >> c) & 1 == 1 for c in range(8)]
+        for e, (a, b) in enumerate(_KUHN_EDGES):
+            if above[a] != above[b]:
+                edges[mask, count[mask]] = e
+                ends[mask, count[mask]] = (a, b) if above[a] else (b, a)
+                count[mask] += 1
+        for t, tet in enumerate(_KUHN_TETS):
+            up = [c for c in tet if above[c]]
+            down = [c for c in tet if not above[c]]
+            if len(up) == 4:
+                case[mask, t] = 1
+            elif len(up) == 1:
+                case[mask, t] = 2
+                tet_edges[mask, t, :3] = [_EDGE_OF[up[0], b] for b in down]
+            elif len(up) == 3:
+                case[mask, t] = 3
+                tet_edges[mask, t, :3] = [_EDGE_OF[a, down[0]] for a in up]
+            elif len(up) == 2:
+                case[mask, t] = 4
+                tet_edges[mask, t] = [
+                    _EDGE_OF[up[0], down[0]], _EDGE_OF[up[0], down[1]],
+                    _EDGE_OF[up[1], down[0]], _EDGE_OF[up[1], down[1]],
+                ]
+    return count, edges, ends, case, tet_edges
+
+
+_CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES = _cut_tables()
 #: (d^2, x - nearest) of a lattice point to primitive j of each packed kind (the fill's ``nearest``)
 _NEAREST = {PACKED_SEGMENTS: _packed_segment_to, PACKED_TRIANGLES: _packed_triangle}
 #: Bracketed Newton steps of an edge crossing after the linear guess. Two measured best on the
@@ -230,7 +273,7 @@ def _crossing(fa, da, fb, db, threshold, iterations):
 def _tet_inside(above, te, tet, edge_of):
     """Fraction of a tetrahedron (corners tet (4,)) on the side f > T, from the corners' above
     flags (8,) and the crossing fraction te (19,) of each cut edge, measured from its corner
-    above."""
+    above. _lattice_volume does this through _cut_tables' lookups (tested equal)."""
     # stable partition: corners above first
     a0 = a1 = a2 = b0 = b1 = b2 = 0
     n_up = 0
@@ -326,13 +369,16 @@ def _lattice_fill_impl(geometry, support, reach, lo, hi, first, counts, h, idx, 
 
 
 @numba.njit(cache=True, nogil=True)
-def _lattice_compact(idx, u, w, n, counts):
+def _lattice_compact(idx, u, w, n, counts, slot, mark):
     """Number the lattice points the pairs touch (in first-touch order), regroup the pairs by
     point (stable: each point keeps its primitives' order) and list the cells with any touched
     corner. Returns (start (count + 1,), u, w of the regrouped pairs, cells (c, 8) compact
-    corner numbers with -1 for an untouched corner (f = 0 there))."""
+    corner numbers with -1 for an untouched corner (f = 0 there)).
+
+    slot (>= nx ny nz,) int32 all -1 and mark (>= nx ny nz,) uint8 all 0 are work arrays of
+    the whole grid, handed back in that state (only the entries used are reset: no pass over
+    the grid)."""
     nx, ny, nz = counts[0], counts[1], counts[2]
-    slot = np.full(nx * ny * nz, -1, np.int32)
     points = np.empty(n, np.int64)
     per_point = np.zeros(n + 1, np.int64)
     count = 0
@@ -356,7 +402,6 @@ def _lattice_compact(idx, u, w, n, counts):
         w_out[at, 1] = w[p, 1]
         w_out[at, 2] = w[p, 2]
     # cells, numbered by their corner 0, found through the points they hold
-    mark = np.zeros(nx * ny * nz, np.uint8)
     cells = np.empty(8 * count, np.int64)
     n_cells = 0
     syz = ny * nz
@@ -382,13 +427,17 @@ def _lattice_compact(idx, u, w, n, counts):
         for corner in range(8):
             gi = cell + (corner & 1) * syz + ((corner >> 1) & 1) * nz + ((corner >> 2) & 1)
             corners[q, corner] = slot[gi]
+    for c in range(count):
+        slot[points[c]] = -1
+    for q in range(n_cells):
+        mark[cells[q]] = 0
     return start, u_out, w_out, corners
 
 
 @numba.njit(cache=True, nogil=True)
 def _lattice_volume(
-    start, u, w, corners, inv_s2, code, threshold, iterations, f, g, need, cut, offsets, tets,
-    edges, edge_of, crossings,
+    start, u, w, corners, inv_s2, code, threshold, iterations, f, g, need, cut, offsets,
+    edges, crossings, cut_count, cut_edges, cut_ends, tet_case, tet_edges,
 ):
     """Volume in cells of the polyhedron {f > T} of the scaled shape (inv_s2 = 1 / s^2).
 
@@ -396,7 +445,8 @@ def _lattice_volume(
     crossing is computed once, in crossings (count, 8), indexed by the edge's lower
     end and its direction (the corner bits it adds: every Kuhn edge goes from a corner to a
     superset of its bits), and reused -- the same inputs, so the same numbers. An empty
-    crossings (0, 8) computes every crossing where it is used (the reference)."""
+    crossings (0, 8) computes every crossing where it is used (the reference). cut_count ...
+    tet_edges: _cut_tables(), the cut edges and tetrahedron cases of each above-pattern."""
     count = start.shape[0] - 1
     cached = crossings.shape[0] > 0
     for q in range(count):  # the field at every touched point
@@ -436,46 +486,81 @@ def _lattice_volume(
                 gy += slope * w[p, 1]
                 gz += slope * w[p, 2]
             g[q, 0], g[q, 1], g[q, 2] = gx, gy, gz
+    # each cut cell through the tables of its above-pattern (_cut_tables): _tet_inside's and
+    # the edge loop's arithmetic, in their order, without their per-cell case analysis
     cf = np.empty(8)
-    cg = np.zeros((8, 3))
-    above = np.empty(8, np.bool_)
     te = np.empty(edges.shape[0])
     for i in range(n_cut):
         c = cut[i]
+        mask = 0
         for corner in range(8):
             q = corners[c, corner]
-            if q >= 0:
-                cf[corner] = f[q]
-                cg[corner, 0], cg[corner, 1], cg[corner, 2] = g[q, 0], g[q, 1], g[q, 2]
-            else:
-                cf[corner] = 0.0
-                cg[corner, 0] = cg[corner, 1] = cg[corner, 2] = 0.0
-            above[corner] = cf[corner] > threshold
-        for e in range(edges.shape[0]):
-            a, b = edges[e, 0], edges[e, 1]
-            if above[a] == above[b]:
-                continue
-            low = corners[c, a] if cached else -1
+            cf[corner] = f[q] if q >= 0 else 0.0
+            if cf[corner] > threshold:
+                mask |= 1 << corner
+        for slot in range(cut_count[mask]):
+            e = cut_edges[mask, slot]
+            low = corners[c, edges[e, 0]] if cached else -1
+            direction = edges[e, 0] ^ edges[e, 1]
             if low >= 0:
-                known = crossings[low, a ^ b]
+                known = crossings[low, direction]
                 if known >= 0.0:
                     te[e] = known
                     continue
-            if not above[a]:
-                a, b = b, a
+            a, b = cut_ends[mask, slot, 0], cut_ends[mask, slot, 1]
             ex = offsets[b, 0] - offsets[a, 0]
             ey = offsets[b, 1] - offsets[a, 1]
             ez = offsets[b, 2] - offsets[a, 2]
-            da = cg[a, 0] * ex + cg[a, 1] * ey + cg[a, 2] * ez
-            db = cg[b, 0] * ex + cg[b, 1] * ey + cg[b, 2] * ez
+            qa, qb = corners[c, a], corners[c, b]
+            da = db = 0.0
+            if qa >= 0:
+                da = g[qa, 0] * ex + g[qa, 1] * ey + g[qa, 2] * ez
+            if qb >= 0:
+                db = g[qb, 0] * ex + g[qb, 1] * ey + g[qb, 2] * ez
             te[e] = _crossing(cf[a], da, cf[b], db, threshold, iterations)
             if low >= 0:
-                crossings[low, a ^ b] = te[e]
+                crossings[low, direction] = te[e]
         part = 0.0
-        for t in range(tets.shape[0]):
-            part += _tet_inside(above, te, tets[t], edge_of)
+        for t in range(tet_case.shape[1]):
+            kind = tet_case[mask, t]
+            if kind == 0:
+                continue
+            if kind == 1:
+                part += 1.0
+            elif kind == 2:  # a corner tetrahedron at the one corner above
+                part += te[tet_edges[mask, t, 0]] * te[tet_edges[mask, t, 1]] * te[tet_edges[mask, t, 2]]
+            elif kind == 3:  # all but a corner tetrahedron at the one corner below
+                part += 1.0 - (
+                    (1.0 - te[tet_edges[mask, t, 0]]) * (1.0 - te[tet_edges[mask, t, 1]])
+                    * (1.0 - te[tet_edges[mask, t, 2]])
+                )
+            else:  # a prism, as three tetrahedra
+                p1 = te[tet_edges[mask, t, 0]]
+                p2 = te[tet_edges[mask, t, 1]]
+                q1 = te[tet_edges[mask, t, 2]]
+                q2 = te[tet_edges[mask, t, 3]]
+                part += p1 * p2 * (1.0 - q2) + p1 * q2 * (1.0 - q1) + q1 * q2
         total += part / 6.0
     return total
+
+
+_WORK = threading.local()
+
+
+def _work(name: str, shape: tuple, dtype, fill=None) -> np.ndarray:
+    """A C-contiguous view of shape ``shape`` into this thread's work array ``name``, grown
+    (by a quarter more than asked) when too small and otherwise reused: a lattice's pairs and
+    grid take megabytes, which fresh each time cost more in page faults than the kernels'
+    work on them. ``fill``: the array's value when (re)allocated, which its users restore."""
+    arrays = _WORK.__dict__.setdefault("arrays", {})
+    array = arrays.get(name)
+    if array is None or array.shape[0] < shape[0]:
+        rows = max(shape[0], int(1.25 * shape[0]), 1)
+        array = np.empty((rows,) + tuple(shape[1:]), dtype)
+        if fill is not None:
+            array[...] = fill
+        arrays[name] = array
+    return array[: shape[0]]
 
 
 class LatticeVolume:
@@ -519,32 +604,37 @@ class LatticeVolume:
         lo = np.maximum(np.ceil(low / h).astype(np.int64) - first, 0)
         hi = np.minimum(np.floor(high / h).astype(np.int64) - first, counts - 1)
         capacity = int(np.prod(np.maximum(hi - lo + 1, 0), axis=1).sum())
-        idx = np.empty(capacity, np.int64)
-        u = np.empty(capacity)
-        w = np.empty((capacity, 3))
+        # the pairs' and the grid's work arrays are the thread's, reused by every lattice
+        idx = _work("idx", (capacity,), np.int64)
+        u = _work("u", (capacity,), np.float64)
+        w = _work("w", (capacity, 3), np.float64)
+        grid = int(np.prod(counts))
         fill = specialized(_lattice_fill_impl, kind, nearest=_NEAREST[kind])
         n = fill(geometry, support, self.reach, lo, hi, first, counts, h, idx, u, w, kind == PACKED_TRIANGLES)
-        self._start, self._u, self._w, self._corners = _lattice_compact(idx, u, w, n, counts)
+        self._start, self._u, self._w, self._corners = _lattice_compact(
+            idx, u, w, n, counts, _work("slot", (grid,), np.int32, -1), _work("mark", (grid,), np.uint8, 0)
+        )
         count = len(self._start) - 1
         self.points = count
         self.cells = len(self._corners)
-        self._f = np.empty(count)
-        self._g = np.empty((count, 3))
-        self._need = np.empty(count, np.uint8)
-        self._cut = np.empty(len(self._corners), np.int64)
         # each lattice edge's crossing, computed once per volume for the cells sharing it
         # (share_crossings=False: in every cell, the reference; the same numbers)
-        self._crossings = np.empty((count if share_crossings else 0, 8))
+        self._share_crossings = bool(share_crossings)
 
     def volume(self, s: float = 1.0) -> float:
         """Volume (stage units cubed) inside f = T of shape.scaled(s), 0 < s <= reach."""
         s = float(s)
         if not 0.0 < s <= self.reach * (1.0 + 1e-12):
             raise ValueError(f"scale {s} outside (0, {self.reach}] of this lattice")
+        # per-evaluation work arrays, the thread's (each evaluation sets what it reads)
+        count = self.points
         cells = _lattice_volume(
             self._start, self._u, self._w, self._corners, 1.0 / (s * s), self.code,
-            self.threshold, self.iterations, self._f, self._g, self._need, self._cut,
-            _CUBE_OFFSETS, _KUHN_TETS, _KUHN_EDGES, _EDGE_OF, self._crossings,
+            self.threshold, self.iterations, _work("f", (count,), np.float64),
+            _work("g", (count, 3), np.float64), _work("need", (count,), np.uint8),
+            _work("cut", (self.cells,), np.int64), _CUBE_OFFSETS, _KUHN_EDGES,
+            _work("crossings", (count if self._share_crossings else 0, 8), np.float64),
+            _CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES,
         )
         return cells * self.spacing**3
 
