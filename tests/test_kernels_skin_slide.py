@@ -3,6 +3,7 @@ stays in the deformed surface's tangent planes, and does not depend on the threa
 
 import numba
 import numpy as np
+import pytest
 
 from usdarm.kernels.meshes import unique_edges, vertex_normals
 from usdarm.kernels.skin_slide import ANCHOR_FACING, BAND, SkinSlide
@@ -139,3 +140,61 @@ def test_moving_region_iterations_equal_iterating_every_vertex():
     ours = SkinSlide(rest, edges, tris, 20).apply(deformed)
     np.testing.assert_allclose(ours, reference_slide(rest, deformed, edges, tris, 20, STEP, BAND, MOMENTUM,
                                                    TAIL, TAIL_MOMENTUM), atol=1e-12)
+
+
+def test_edge_csr_equals_the_lexsorted_directed_pairs_in_any_edge_order():
+    """The counting-sort CSR is the lexsort of both directions of every edge, whatever the
+    order and orientation of the edges given (unique_edges gives them sorted)."""
+    from usdarm.kernels.skin_slide import _edge_csr
+
+    rest, tris, edges = grid(9)
+    rest = rest + np.random.default_rng(4).normal(scale=0.01, size=rest.shape)
+    both = np.concatenate([edges, edges[:, ::-1]])
+    both = both[np.lexsort((both[:, 1], both[:, 0]))]
+    shuffled = edges[np.random.default_rng(5).permutation(len(edges))]
+    shuffled[::2] = shuffled[::2, ::-1]
+    for given in (edges, np.ascontiguousarray(shuffled)):
+        indptr, neighbours, rest_length = _edge_csr(given, rest, len(rest))
+        assert np.array_equal(neighbours, both[:, 1])
+        assert np.array_equal(indptr, np.searchsorted(both[:, 0], np.arange(len(rest) + 1)))
+        assert np.array_equal(rest_length, np.linalg.norm(rest[both[:, 1]] - rest[both[:, 0]], axis=1))
+
+
+def test_vertex_triangles_counting_sort_equals_a_stable_argsort():
+    from usdarm.kernels.meshes import vertex_triangles
+
+    _, tris, _ = grid(7)
+    tris = np.concatenate([tris, [[3, 3, 5]]])  # a repeated corner lists its triangle twice
+    corners = tris.reshape(-1)
+    want_ptr = np.concatenate([[0], np.cumsum(np.bincount(corners, minlength=60))])
+    want_around = (np.argsort(corners, kind="stable") // 3).astype(np.int32)
+    ptr, around = vertex_triangles(tris, 60)
+    assert ptr.dtype == np.int64 and np.array_equal(ptr, want_ptr)
+    assert around.dtype == np.int32 and np.array_equal(around, want_around)
+    with pytest.raises(ValueError, match="triangles must index"):
+        vertex_triangles(tris, 10)
+
+
+def test_out_of_range_indices_are_refused():
+    rest, tris, edges = grid(5)
+    with pytest.raises(ValueError):
+        SkinSlide(rest, np.concatenate([edges, [[0, len(rest)]]]), tris, 10)
+    with pytest.raises(ValueError):
+        SkinSlide(rest, edges, np.concatenate([tris, [[-1, 0, 1]]]), 10)
+
+
+def test_the_squared_band_test_never_contradicts_the_exact_one():
+    """_surely_in_band (no square root) accepts only edges the exact test keeps in band, here
+    for lengths within a few roundings of both bounds and of the rest length."""
+    from usdarm.kernels.skin_slide import _SQUARED_MARGIN, _surely_in_band
+
+    lo_sq = (1.0 / BAND) ** 2 * (1.0 + _SQUARED_MARGIN)
+    hi_sq = BAND * BAND * (1.0 - _SQUARED_MARGIN)
+    rng = np.random.default_rng(6)
+    for rest in np.concatenate([rng.uniform(1e-6, 1e3, 200), [0.0, 1e-200, 1.0]]):
+        for bound in (rest * BAND, rest / BAND, rest):
+            for length in bound * (1.0 + np.arange(-40, 41) * 2.0 ** -52) + np.array([0.0]):
+                squared = length * length
+                exact = not (np.sqrt(squared) > rest * BAND or np.sqrt(squared) < rest / BAND)
+                if _surely_in_band(squared, rest, lo_sq, hi_sq):
+                    assert exact, (rest, length)

@@ -269,3 +269,56 @@ def test_shape_kept_values_follow_their_fields():
         assert np.array_equal(x, y)
     now.theta_references = None  # assigned
     assert np.array_equal(now.theta_frames()[1], now._theta_frames()[1])
+
+
+def _umbrella_by_scipy(n_points, triangles, step=0.5):
+    """umbrella_operator as it was built: a COO of the 6t directed corner pairs, then scipy."""
+    import scipy.sparse
+
+    tri = np.asarray(triangles, dtype=np.int64)
+    i = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2], tri[:, 1], tri[:, 2], tri[:, 0]])
+    j = np.concatenate([tri[:, 1], tri[:, 2], tri[:, 0], tri[:, 0], tri[:, 1], tri[:, 2]])
+    adjacency = scipy.sparse.coo_matrix((np.ones(i.size), (i, j)), shape=(n_points, n_points)).tocsr()
+    adjacency.data[:] = 1.0
+    degree = np.asarray(adjacency.sum(axis=1)).reshape(-1)
+    inverse = np.divide(1.0, degree, out=np.zeros_like(degree), where=degree > 0)
+    keep = np.where(degree > 0, 1.0 - step, 1.0)
+    return (scipy.sparse.diags(keep) + scipy.sparse.diags(step * inverse) @ adjacency).tocsr()
+
+
+def test_umbrella_operator_is_scipys_entry_for_entry(capsule):
+    """The compiled CSR build is the scipy construction's matrix, in its entry order (the
+    order the smoothing sums in), also with degenerate triangles (a repeated corner: the
+    vertex its own neighbour), unused vertices and steps that zero the diagonal or the rest."""
+    points, triangles = capsule[:2]
+    rng = np.random.default_rng(7)
+    odd = rng.integers(0, 30, size=(60, 3))
+    odd[:5, 1] = odd[:5, 0]
+    odd[5] = 7
+    for n, tri, step in ((len(points), triangles, 0.5), (40, odd, 0.5), (40, odd, 0.3), (40, odd, 1.0),
+                         (40, odd, 0.0)):
+        got, want = krelax.umbrella_operator(n, tri, step), _umbrella_by_scipy(n, tri, step)
+        for name in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), (n, step, name)
+
+
+def test_delta_mush_frame_neighbours_and_detail_as_numpy_computes_them(capsule):
+    """__init__'s compiled frame neighbours and blockwise rest detail are the numpy ones."""
+    points, triangles = capsule[:2]
+    mush = krelax.DeltaMush(points, triangles, 4)
+    n = len(points)
+    first = np.full(n, -1, dtype=np.int64)
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        unset = first[triangles[:, a]] < 0
+        first[triangles[unset, a]] = triangles[unset, b]
+    assert np.array_equal(mush.neighbour, np.where(first >= 0, first, np.arange(n)))
+    smooth = mush._smooth_reference(points)
+    want = np.einsum("nij,nj->ni", mush._frames(smooth), points - smooth)
+    old_block = krelax.DeltaMush._DELTA_BLOCK
+    try:
+        krelax.DeltaMush._DELTA_BLOCK = 1000  # several blocks, the last one short
+        blocked = krelax.DeltaMush(points, triangles, 4).delta
+    finally:
+        krelax.DeltaMush._DELTA_BLOCK = old_block
+    assert np.array_equal(mush.delta, want)
+    assert np.array_equal(blocked, want)

@@ -343,11 +343,38 @@ def vertex_triangles(triangles, n_points: int) -> tuple[np.ndarray, np.ndarray]:
     """The triangles around each vertex as CSR: (ptr (m + 1,) int64, triangle (3t,) int32),
     vertex v's in triangle[ptr[v]:ptr[v + 1]], in increasing triangle order (vertex_normals'
     summation order, so vertex_normal_at sums as it does)."""
-    corners = np.asarray(triangles, dtype=np.int64).reshape(-1)
-    order = np.argsort(corners, kind="stable")
-    ptr = np.zeros(n_points + 1, dtype=np.int64)
-    np.cumsum(np.bincount(corners, minlength=n_points), out=ptr[1:])
-    return ptr, np.ascontiguousarray(order // 3, dtype=np.int32)
+    triangles = checked_indices(triangles, n_points, "triangles").reshape(-1, 3)
+    return _vertex_triangles(triangles, int(n_points))
+
+
+@numba.njit(cache=True, nogil=True)
+def _vertex_triangles(triangles, n):
+    """vertex_triangles by a counting sort: a stable argsort of the corners gave the same
+    arrays with two (3t,) int64 temporaries (a 979k-triangle skin: 47 MB)."""
+    t = triangles.shape[0]
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for f in range(t):
+        for c in range(3):
+            ptr[triangles[f, c] + 1] += 1
+    for v in range(n):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:n].copy()
+    around = np.empty(3 * t, dtype=np.int32)
+    for f in range(t):
+        for c in range(3):
+            v = triangles[f, c]
+            around[fill[v]] = f
+            fill[v] += 1
+    return ptr, around
+
+
+def checked_indices(indices, n: int, what: str) -> np.ndarray:
+    """indices as int64 (the caller's array when it is one already), checked to lie in [0, n):
+    the compiled builders index with them unchecked."""
+    indices = np.ascontiguousarray(indices, dtype=np.int64)
+    if indices.size and (indices.min() < 0 or indices.max() >= n):
+        raise ValueError(f"{what} must index the {n} points")
+    return indices
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .meshes import vertex_normal_at, vertex_triangles
+from .meshes import checked_indices, vertex_normal_at, vertex_triangles
 
 #: Edges within [rest / BAND, rest * BAND] exert no force.
 BAND = 1.3
@@ -64,9 +64,31 @@ ANCHOR_WALK = 64
 ANCHOR_FACING = 0.7
 
 
-@numba.njit(cache=True, nogil=True)
+#: Margins of _surely_in_band's squared test: far above its few roundings (about 1e-15
+#: relative), far below any length that matters.
+_SQUARED_MARGIN = 1e-9
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
+    """True when an edge of squared length ``squared`` is certainly within [rest / BAND,
+    rest * BAND] as the exact test (sqrt, then compare) decides it: most edges are, and this
+    skips their square root and division. band_lo_sq = BAND^-2 (1 + margin), band_hi_sq =
+    BAND^2 (1 - margin); the margins exceed the roundings of both tests, so an edge it
+    accepts the exact test accepts too (undecided ones, near a bound, go to the exact test:
+    the result is bit for bit the same). Tiny or huge rest lengths (r^2 not a normal
+    float) are left to the exact test."""
+    r2 = rest * rest
+    return 1e-280 < r2 < 1e280 and squared <= r2 * band_hi_sq and squared >= r2 * band_lo_sq
+
+
+# inline: called once per active vertex per iteration, and its ~20 array arguments cost
+# more to pass than most of its vertices' arithmetic; error_model "numpy": its divisions are
+# guarded (no ZeroDivisionError to raise), so the check numba adds is dropped
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triangles, corner_indptr,
-                     corner_triangles, indptr, neighbours, rest_length, step, band, momentum, out):
+                     corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq, band_hi_sq,
+                     momentum, out):
     """Vertex i's next position (written to out[i]); True when it differs from x[i].
 
     The step (edge forces + momentum) is put back onto the deformed surface: onto the tangent
@@ -86,8 +108,11 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
         dz = x[j, 2] - x[i, 2]
-        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        squared = dx * dx + dy * dy + dz * dz
         rest = rest_length[k]
+        if _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
+            continue
+        length = np.sqrt(squared)
         if length > rest * band:
             excess = length - rest * band
         elif length < rest / band:
@@ -103,17 +128,25 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
     qx = x[i, 0] + scale * fx + momentum * (x[i, 0] - previous[i, 0])
     qy = x[i, 1] + scale * fy + momentum * (x[i, 1] - previous[i, 1])
     qz = x[i, 2] + scale * fz + momentum * (x[i, 2] - previous[i, 2])
+    if anchor[i] == i and qx == points[i, 0] and qy == points[i, 1] and qz == points[i, 2]:
+        # still at its deformed position (the edge of the moving region: no force, no
+        # velocity): the walk would stay at i (distance 0) and the projection move it by
+        # 0 * normal, so out is q, without the walk or i's normal
+        out[i, 0] = qx
+        out[i, 1] = qy
+        out[i, 2] = qz
+        return qx != x[i, 0] or qy != x[i, 1] or qz != x[i, 2]
     if not has_normal[i]:
         normals[i, 0], normals[i, 1], normals[i, 2] = vertex_normal_at(i, points, corner_indptr, corner_triangles,
                                                                        triangles)
         has_normal[i] = True
     a = anchor[i]
+    dx = points[a, 0] - qx
+    dy = points[a, 1] - qy
+    dz = points[a, 2] - qz
+    best_d = dx * dx + dy * dy + dz * dz
     for _ in range(ANCHOR_WALK):
-        best = a
-        dx = points[a, 0] - qx
-        dy = points[a, 1] - qy
-        dz = points[a, 2] - qz
-        best_d = dx * dx + dy * dy + dz * dz
+        best = a  # best_d is a's: computed above, or as a neighbour in the previous step
         for k in range(indptr[a], indptr[a + 1]):
             j = neighbours[k]
             dx = points[j, 0] - qx
@@ -142,7 +175,7 @@ def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triang
     return out[i, 0] != x[i, 0] or out[i, 1] != x[i, 1] or out[i, 2] != x[i, 2]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
                       iterations, step, band, momentum, tail, tail_momentum):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
@@ -151,42 +184,74 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     off-band edge; normals only where an anchor needs one. The same result as iterating every
     vertex (to rounding), at the cost of the moving region only (1,000 to 4,000 of the sample's
     29,670 vertices). Serial: over so few vertices threads cost more than they save (measured
-    86-319 ms with 2 threads on a busy machine vs 28 ms)."""
+    86-319 ms with 2 threads on a busy machine vs 28 ms).
+
+    A vertex's step reads only the previous iterate and its own anchor (normals are a cache of
+    values fixed for the frame), so the order the active vertices are visited in does not
+    change the result; they are visited in increasing order for memory locality."""
     n = points.shape[0]
+    band_lo_sq = (1.0 / band) ** 2 * (1.0 + _SQUARED_MARGIN)
+    band_hi_sq = band * band * (1.0 - _SQUARED_MARGIN)
     count = 0
     on_off_band = np.zeros(n, dtype=np.bool_)
+    # each undirected edge once (from its lower end): its length is the same from both ends
     for i in range(n):
         for k in range(indptr[i], indptr[i + 1]):
             j = neighbours[k]
+            if j < i:
+                continue
             dx = points[j, 0] - points[i, 0]
             dy = points[j, 1] - points[i, 1]
             dz = points[j, 2] - points[i, 2]
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if length > rest_length[k] * band or length < rest_length[k] / band:
+            squared = dx * dx + dy * dy + dz * dz
+            rest = rest_length[k]
+            if _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
+                continue
+            length = np.sqrt(squared)
+            if length > rest * band or length < rest / band:
                 on_off_band[i] = True
+                on_off_band[j] = True
                 count += 1
-                break
     if count == 0 or iterations <= 0:
         return points
-    active = np.flatnonzero(on_off_band)
     x = points.copy()
-    y = points.copy()
+    y = np.empty_like(points)  # read only where this iteration wrote it
     previous = points.copy()
-    normals = np.zeros((n, 3))
+    normals = np.empty((n, 3))  # read only where has_normal
     has_normal = np.zeros(n, dtype=np.bool_)
     anchor = np.arange(n)
+    active = np.empty(n, dtype=np.int64)
+    size = 0
+    for i in range(n):
+        if on_off_band[i]:
+            active[size] = i
+            size += 1
+    # mark[v] == iteration + 1: v is active in the next iteration (moved, or next to one that did)
     mark = np.zeros(n, dtype=np.int64)
-    gather = np.empty(n, dtype=np.int64)
     for iteration in range(iterations):
-        if active.size == 0:
+        if size == 0:
             break
-        moved = np.zeros(active.size, dtype=np.bool_)
         m = momentum if iteration < iterations - tail else tail_momentum
-        for a in range(active.size):
-            moved[a] = _edge_force_step(active[a], x, previous, points, normals, has_normal, anchor, triangles,
-                                        corner_indptr, corner_triangles, indptr, neighbours, rest_length, step,
-                                        band, m, y)
-        for a in range(active.size):
+        stamp = iteration + 1
+        lo = n
+        hi = -1
+        for a in range(size):
+            i = active[a]
+            if _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triangles, corner_indptr,
+                                corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq,
+                                band_hi_sq, m, y):
+                # marked here, while its row is in cache, rather than in a second pass
+                if mark[i] != stamp:
+                    mark[i] = stamp
+                    lo = min(lo, i)
+                    hi = max(hi, i)
+                for k in range(indptr[i], indptr[i + 1]):
+                    j = neighbours[k]
+                    if mark[j] != stamp:
+                        mark[j] = stamp
+                        lo = min(lo, j)
+                        hi = max(hi, j)
+        for a in range(size):
             i = active[a]
             previous[i, 0] = x[i, 0]
             previous[i, 1] = x[i, 1]
@@ -194,24 +259,54 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
             x[i, 0] = y[i, 0]
             x[i, 1] = y[i, 1]
             x[i, 2] = y[i, 2]
-        # next: every vertex that moved and its neighbours, in increasing order (deterministic)
-        stamp = iteration + 1
-        count = 0
-        for a in range(active.size):
-            if moved[a]:
-                i = active[a]
-                if mark[i] != stamp:
-                    mark[i] = stamp
-                    gather[count] = i
-                    count += 1
-                for k in range(indptr[i], indptr[i + 1]):
-                    j = neighbours[k]
-                    if mark[j] != stamp:
-                        mark[j] = stamp
-                        gather[count] = j
-                        count += 1
-        active = np.sort(gather[:count])
+        # the next active set in increasing order: a scan of the marked span, cheaper than sorting
+        size = 0
+        for v in range(lo, hi + 1):
+            if mark[v] == stamp:
+                active[size] = v
+                size += 1
     return x
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_csr(edges, rest, n):
+    """Each vertex's edge neighbours as CSR, (indptr (n + 1,) int64, neighbours (2e,) int32,
+    rest_length (2e,) float64): a counting sort of the (e, 2) undirected edges, each row in
+    increasing neighbour order (as a lexsort of the directed pairs gives; unique_edges' sorted
+    rows come out sorted already), and each entry's rest length as np.linalg.norm sums it. Two
+    passes over the edges and no (2e, 2) int64 pair arrays to sort: a fraction of the memory."""
+    e = edges.shape[0]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for q in range(e):
+        indptr[edges[q, 0] + 1] += 1
+        indptr[edges[q, 1] + 1] += 1
+    for v in range(n):
+        indptr[v + 1] += indptr[v]
+    fill = indptr[:n].copy()
+    neighbours = np.empty(2 * e, dtype=np.int32)
+    for q in range(e):
+        a, b = edges[q, 0], edges[q, 1]
+        neighbours[fill[a]] = b
+        fill[a] += 1
+        neighbours[fill[b]] = a
+        fill[b] += 1
+    rest_length = np.empty(2 * e)
+    for v in range(n):
+        start, stop = indptr[v], indptr[v + 1]
+        for k in range(start + 1, stop):  # insertion sort: rows are short and usually sorted
+            c = neighbours[k]
+            m = k - 1
+            while m >= start and neighbours[m] > c:
+                neighbours[m + 1] = neighbours[m]
+                m -= 1
+            neighbours[m + 1] = c
+        for k in range(start, stop):
+            j = neighbours[k]
+            dx = rest[j, 0] - rest[v, 0]
+            dy = rest[j, 1] - rest[v, 1]
+            dz = rest[j, 2] - rest[v, 2]
+            rest_length[k] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return indptr, neighbours, rest_length
 
 
 class SkinSlide:
@@ -222,18 +317,14 @@ class SkinSlide:
     """
 
     def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int):
-        rest = np.asarray(rest_points, dtype=np.float64)
+        rest = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
+        n = len(rest)
         self.iterations = int(iterations)
-        self.triangles = np.asarray(triangles, dtype=np.int64)
-        edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-        both = np.concatenate([edges, edges[:, ::-1]])
-        order = np.lexsort((both[:, 1], both[:, 0]))
-        both = both[order]
-        self.neighbours = np.ascontiguousarray(both[:, 1], dtype=np.int32)
-        self.indptr = np.searchsorted(both[:, 0], np.arange(len(rest) + 1)).astype(np.int64)
-        self.rest_length = np.linalg.norm(rest[both[:, 1]] - rest[both[:, 0]], axis=1)
+        self.triangles = checked_indices(triangles, n, "triangles").reshape(-1, 3)
+        edges = checked_indices(edges, n, "edges").reshape(-1, 2)
+        self.indptr, self.neighbours, self.rest_length = _edge_csr(edges, rest, n)
         # the triangles around each vertex (CSR), for normals where a vertex slides
-        self.corner_indptr, self.corner_triangles = vertex_triangles(self.triangles, len(rest))
+        self.corner_indptr, self.corner_triangles = vertex_triangles(self.triangles, n)
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         points = np.ascontiguousarray(points, dtype=np.float64)
