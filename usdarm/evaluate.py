@@ -104,8 +104,12 @@ class _SkinEvaluator:
                     skin.bind_points, edges, self.hold.rows, self.HOLD_SMOOTHING_EDGES)
                 inside = np.isin(region, rows)
                 self.hold_smoothing = (region[inside], rows, weights[inside])
+        # the triangles around each vertex, for sliding's and Delta-Mush's normals: built once
+        vertex_faces = (kmeshes.vertex_triangles(self.triangles, len(skin.points))
+                        if skin.settings.slide_iterations > 0 or skin.settings.relax_iterations > 0 else None)
         if skin.settings.slide_iterations > 0:
-            self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations)
+            self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations,
+                                          vertex_faces=vertex_faces)
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):
@@ -133,7 +137,7 @@ class _SkinEvaluator:
                 if moved is not None:
                     rigid[moved[0]] = -1
             self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
-                                         rigid_joint=rigid)
+                                         rigid_joint=rigid, vertex_faces=vertex_faces)
 
     def _upper_arm_hold(self, rig: Rig, skin: Skin):
         """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""

@@ -149,11 +149,16 @@ def triangulate_faces(face_vertex_counts, face_vertex_indices) -> tuple[np.ndarr
                            triangle_face (t,) int64 source face of each triangle)
     A face with c vertices gives c - 2 triangles (v0, v_i, v_i+1), in face order.
     Fans are exact for convex faces; scanned quads are convex enough in practice.
+    On an all-triangle mesh given as int64, triangles is a view of face_vertex_indices.
     """
     counts, indices = as_topology(face_vertex_counts, face_vertex_indices)
     if np.any(counts < 3):
         face = int(np.flatnonzero(counts < 3)[0])
         raise ValueError(f"face {face} has {int(counts[face])} vertices; polygons need >= 3")
+    if np.all(counts == 3):
+        # already triangles: a view of the indices, not a copy (a 979k-triangle skin: 22 MB
+        # less for every pass that keeps them)
+        return indices.reshape(-1, 3), np.arange(counts.size, dtype=np.int64)
     per_face = counts - 2
     triangle_face = np.repeat(np.arange(counts.size, dtype=np.int64), per_face)
     starts = face_offsets(counts)[triangle_face]

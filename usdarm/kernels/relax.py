@@ -153,7 +153,8 @@ class DeltaMush:
     with the motion), so ``apply`` returns those vertices unchanged and computes only the
     others (``affected``); the smoothing then runs on the rows whose values reach them
     (within 2 (iterations + 1) rings of a non-rigid vertex, fewer each iteration). The result
-    on the affected vertices is bitwise the unrestricted one.
+    on the affected vertices is bitwise the unrestricted one. vertex_faces, optional:
+    meshes.vertex_triangles(triangles, n) when the caller has it (shared, not rebuilt).
 
     The per-frame work is compiled (numba): the smoothing runs over the operator's CSR rows in
     scipy's order (bitwise equal to ``operator @ x`` repeated), the frames and the detail in
@@ -163,7 +164,7 @@ class DeltaMush:
     """
 
     def __init__(self, rest_points: np.ndarray, triangles: np.ndarray, iterations: int, *,
-                 rigid_joint: np.ndarray | None = None):
+                 rigid_joint: np.ndarray | None = None, vertex_faces: tuple | None = None):
         self.iterations = int(iterations)
         rest = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
         n = len(rest)
@@ -174,7 +175,8 @@ class DeltaMush:
         # one neighbour per vertex gives the tangent direction of its frame
         self.neighbour = _frame_neighbours(self.triangles, n)
         # faces around each vertex, in increasing face order (vertex_normals' summation order)
-        self._face_ptr, self._faces = vertex_triangles(self.triangles, n)
+        # (vertex_faces: the caller's meshes.vertex_triangles of these triangles, shared)
+        self._face_ptr, self._faces = vertex_faces or vertex_triangles(self.triangles, n)
         self._all = self.affected = np.arange(n, dtype=np.int32)
         # ring distance of each vertex from the non-rigid ones (0 everywhere: no restriction)
         self._everywhere = self._distance = np.zeros(n, dtype=np.int32)

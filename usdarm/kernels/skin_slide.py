@@ -312,11 +312,13 @@ def _edge_csr(edges, rest, n):
 class SkinSlide:
     """Slides one skin mesh's vertices over its deformed surface (module doc).
 
-    rest_points (n, 3), edges (e, 2) unique undirected, triangles (t, 3) for the normals.
+    rest_points (n, 3), edges (e, 2) unique undirected, triangles (t, 3) for the normals;
+    vertex_faces: meshes.vertex_triangles(triangles, n) when the caller has it.
     ``apply(points)`` returns (n, 3), a new array (``points`` itself when no edge is off band).
     """
 
-    def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int):
+    def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int, *,
+                 vertex_faces: tuple | None = None):
         rest = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
         n = len(rest)
         self.iterations = int(iterations)
@@ -324,7 +326,8 @@ class SkinSlide:
         edges = checked_indices(edges, n, "edges").reshape(-1, 2)
         self.indptr, self.neighbours, self.rest_length = _edge_csr(edges, rest, n)
         # the triangles around each vertex (CSR), for normals where a vertex slides
-        self.corner_indptr, self.corner_triangles = vertex_triangles(self.triangles, n)
+        # (vertex_faces: the caller's meshes.vertex_triangles of these triangles, shared)
+        self.corner_indptr, self.corner_triangles = vertex_faces or vertex_triangles(self.triangles, n)
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         points = np.ascontiguousarray(points, dtype=np.float64)
