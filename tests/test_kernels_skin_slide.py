@@ -198,3 +198,22 @@ def test_the_squared_band_test_never_contradicts_the_exact_one():
                 exact = not (np.sqrt(squared) > rest * BAND or np.sqrt(squared) < rest / BAND)
                 if _surely_in_band(squared, rest, lo_sq, hi_sq):
                     assert exact, (rest, length)
+
+
+def test_compact_arrays_growing_mid_iteration_change_nothing():
+    """The moving region's state lives in compact arrays grown as it spreads: growing them from
+    as small as they can start (at every chance) gives the same result, bit for bit, as
+    room for every vertex from the start."""
+    from usdarm.kernels.skin_slide import MOMENTUM, STEP, TAIL, TAIL_MOMENTUM, _slide_iterations
+
+    rest, tris, edges = grid(41, size=4.0)
+    deformed = squeezed(rest * 0.5) * 2.0
+    deformed[:, 2] = 0.2 * np.cos(deformed[:, 1])
+    slide = SkinSlide(rest, edges, tris, 30)
+    args = (deformed, slide.triangles, slide.corner_indptr, slide.corner_triangles, slide.indptr, slide.neighbours,
+            slide.rest_length, 30, STEP, BAND, MOMENTUM, TAIL, TAIL_MOMENTUM)
+    roomy = _slide_iterations(*args, len(rest))
+    grown = _slide_iterations(*args, 1)
+    assert np.array_equal(grown, roomy)
+    assert np.array_equal(slide.apply(deformed), roomy)
+    assert np.abs(roomy - deformed).max() > 0.01  # it did slide

@@ -82,120 +82,63 @@ def _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
     return 1e-280 < r2 < 1e280 and squared <= r2 * band_hi_sq and squared >= r2 * band_lo_sq
 
 
-# inline: called once per active vertex per iteration, and its ~20 array arguments cost
-# more to pass than most of its vertices' arithmetic; error_model "numpy": its divisions are
-# guarded (no ZeroDivisionError to raise), so the check numba adds is dropped
-@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triangles, corner_indptr,
-                     corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq, band_hi_sq,
-                     momentum, out):
-    """Vertex i's next position (written to out[i]); True when it differs from x[i].
+# not inlined: numba keeps (atomic) reference counts of an inlined call's array arguments at
+# each call, and this is needed once per vertex per frame (callers test slot_of[v] >= 0 first)
+@numba.njit(cache=True, nogil=True)
+def _new_slot(v, points, x, previous, has_normal, anchor, mark, slot_of, vertex_of, used):
+    """Gives vertex v (which has none) a slot in the compact per-vertex arrays and returns it:
+    at its deformed position with no velocity, its own anchor, no normal yet, unmarked. The
+    caller keeps room (used[0] below the arrays' length)."""
+    s = slot_of[v]
+    if s < 0:
+        s = used[0]
+        used[0] = s + 1
+        slot_of[v] = s
+        vertex_of[s] = v
+        for c in range(3):
+            x[s, c] = points[v, c]
+            previous[s, c] = points[v, c]
+        anchor[s] = v
+        has_normal[s] = False
+        mark[s] = -1
+    return s
 
-    The step (edge forces + momentum) is put back onto the deformed surface: onto the tangent
-    plane at the deformed vertex nearest to it (its anchor, found by walking the mesh from the
-    previous anchor), so a vertex that slides far over a curved surface (an arm) stays on it
-    to within about edge^2 / radius instead of leaving along its first tangent plane.
-    """
-    start, stop = indptr[i], indptr[i + 1]
-    if stop == start:
-        out[i] = x[i]
-        return False
-    fx = 0.0
-    fy = 0.0
-    fz = 0.0
-    for k in range(start, stop):
-        j = neighbours[k]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        dz = x[j, 2] - x[i, 2]
-        squared = dx * dx + dy * dy + dz * dz
-        rest = rest_length[k]
-        if _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
-            continue
-        length = np.sqrt(squared)
-        if length > rest * band:
-            excess = length - rest * band
-        elif length < rest / band:
-            excess = length - rest / band
-        else:
-            continue
-        if length > 0.0:
-            scale = excess / length
-            fx += scale * dx
-            fy += scale * dy
-            fz += scale * dz
-    scale = step / (stop - start)
-    qx = x[i, 0] + scale * fx + momentum * (x[i, 0] - previous[i, 0])
-    qy = x[i, 1] + scale * fy + momentum * (x[i, 1] - previous[i, 1])
-    qz = x[i, 2] + scale * fz + momentum * (x[i, 2] - previous[i, 2])
-    if anchor[i] == i and qx == points[i, 0] and qy == points[i, 1] and qz == points[i, 2]:
-        # still at its deformed position (the edge of the moving region: no force, no
-        # velocity): the walk would stay at i (distance 0) and the projection move it by
-        # 0 * normal, so out is q, without the walk or i's normal
-        out[i, 0] = qx
-        out[i, 1] = qy
-        out[i, 2] = qz
-        return qx != x[i, 0] or qy != x[i, 1] or qz != x[i, 2]
-    if not has_normal[i]:
-        normals[i, 0], normals[i, 1], normals[i, 2] = vertex_normal_at(i, points, corner_indptr, corner_triangles,
-                                                                       triangles)
-        has_normal[i] = True
-    a = anchor[i]
-    dx = points[a, 0] - qx
-    dy = points[a, 1] - qy
-    dz = points[a, 2] - qz
-    best_d = dx * dx + dy * dy + dz * dz
-    for _ in range(ANCHOR_WALK):
-        best = a  # best_d is a's: computed above, or as a neighbour in the previous step
-        for k in range(indptr[a], indptr[a + 1]):
-            j = neighbours[k]
-            dx = points[j, 0] - qx
-            dy = points[j, 1] - qy
-            dz = points[j, 2] - qz
-            d = dx * dx + dy * dy + dz * dz
-            if d < best_d:
-                if not has_normal[j]:
-                    normals[j, 0], normals[j, 1], normals[j, 2] = vertex_normal_at(
-                        j, points, corner_indptr, corner_triangles, triangles)
-                    has_normal[j] = True
-                # never onto a part of the surface that faces away (the far side of a crease)
-                facing = normals[j, 0] * normals[i, 0] + normals[j, 1] * normals[i, 1] + normals[j, 2] * normals[i, 2]
-                if facing >= ANCHOR_FACING:
-                    best = j
-                    best_d = d
-        if best == a:
-            break
-        a = best
-    anchor[i] = a
-    nx, ny, nz = normals[a, 0], normals[a, 1], normals[a, 2]
-    along = (qx - points[a, 0]) * nx + (qy - points[a, 1]) * ny + (qz - points[a, 2]) * nz
-    out[i, 0] = qx - along * nx
-    out[i, 1] = qy - along * ny
-    out[i, 2] = qz - along * nz
-    return out[i, 0] != x[i, 0] or out[i, 1] != x[i, 1] or out[i, 2] != x[i, 2]
+
+@numba.njit(cache=True, nogil=True)
+def _grown_rows(a, capacity, used):
+    """a's first used rows in a new (capacity, columns) array (the rest unset)."""
+    grown = np.empty((capacity, a.shape[1]), dtype=a.dtype)
+    grown[:used] = a[:used]
+    return grown
+
+
+@numba.njit(cache=True, nogil=True)
+def _grown(a, capacity, used):
+    """a's first used entries in a new (capacity,) array (the rest unset)."""
+    grown = np.empty(capacity, dtype=a.dtype)
+    grown[:used] = a[:used]
+    return grown
+
+
+#: Slots the compact per-vertex arrays of _slide_iterations start with (they double as needed).
+_FIRST_SLOTS = 4096
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band, momentum, tail, tail_momentum):
-    """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
-    that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
-    stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
-    off-band edge; normals only where an anchor needs one. The same result as iterating every
-    vertex (to rounding), at the cost of the moving region only (1,000 to 4,000 of the sample's
-    29,670 vertices). Serial: over so few vertices threads cost more than they save (measured
-    86-319 ms with 2 threads on a busy machine vs 28 ms).
-
-    A vertex's step reads only the previous iterate and its own anchor (normals are a cache of
-    values fixed for the frame), so the order the active vertices are visited in does not
-    change the result; they are visited in increasing order for memory locality."""
+def _off_band_vertices(points, indptr, neighbours, rest_length, band_lo_sq, band_hi_sq, band):
+    """The vertices on an off-band edge: (slot_of, count, lo, hi, most_edges) with slot_of[v]
+    -2 for those (count of them, all in [lo, hi]) and -1 elsewhere, or empty when there are
+    none (most frames have some; at rest and under rigid motion none); most_edges: the most
+    edges at a vertex."""
     n = points.shape[0]
-    band_lo_sq = (1.0 / band) ** 2 * (1.0 + _SQUARED_MARGIN)
-    band_hi_sq = band * band * (1.0 - _SQUARED_MARGIN)
+    slot_of = np.empty(0, dtype=np.int32)
     count = 0
-    on_off_band = np.zeros(n, dtype=np.bool_)
+    most_edges = 0
+    lo = n
+    hi = -1
     # each undirected edge once (from its lower end): its length is the same from both ends
     for i in range(n):
+        most_edges = max(most_edges, indptr[i + 1] - indptr[i])
         for k in range(indptr[i], indptr[i + 1]):
             j = neighbours[k]
             if j < i:
@@ -209,25 +152,234 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
                 continue
             length = np.sqrt(squared)
             if length > rest * band or length < rest / band:
-                on_off_band[i] = True
-                on_off_band[j] = True
-                count += 1
-    if count == 0 or iterations <= 0:
-        return points
-    x = points.copy()
-    y = np.empty_like(points)  # read only where this iteration wrote it
-    previous = points.copy()
-    normals = np.empty((n, 3))  # read only where has_normal
-    has_normal = np.zeros(n, dtype=np.bool_)
-    anchor = np.arange(n)
-    active = np.empty(n, dtype=np.int64)
+                if slot_of.shape[0] == 0:
+                    slot_of = np.full(n, -1, dtype=np.int32)
+                if slot_of[i] == -1:
+                    slot_of[i] = -2
+                    count += 1
+                if slot_of[j] == -1:
+                    slot_of[j] = -2
+                    count += 1
+                lo = min(lo, i)
+                hi = max(hi, j)
+    return slot_of, count, lo, hi, most_edges
+
+
+# error_model "numpy": its divisions are guarded (no ZeroDivisionError to raise), so the
+# check numba adds is dropped
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, normals, has_normal, anchor, mark, slot_of,
+                 vertex_of, used, points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
+                 step, band, band_lo_sq, band_hi_sq, momentum):
+    """One iteration's steps of active[first:size] into y, marking (mark == stamp) the next
+    iteration's active vertices within [lo, hi]: returns (where it stopped, lo, hi), stopping
+    early when fewer than room slots are left (the caller grows the arrays and goes on).
+
+    The step is written out here rather than called inline: numba keeps (atomic) reference
+    counts of an inlined call's array arguments, once per call (a fifth of the time on the
+    sample; over half where the arrays are reassigned, as they are where they grow).
+
+    Vertex i's step (edge forces + momentum) is put back onto the deformed surface: onto the
+    tangent plane at the deformed vertex nearest to it (its anchor, found by walking the mesh
+    from the previous anchor), so a vertex that slides far over a curved surface (an arm) stays
+    on it to within about edge^2 / radius instead of leaving along its first tangent plane. A
+    neighbour j's current position is x[slot_of[j]] where it has a slot, else its deformed one
+    (points[j]: a vertex without a slot has never moved). Each walked vertex whose normal is
+    needed gets a slot: at most ANCHOR_WALK * (most edges at a vertex), within room."""
+    n = points.shape[0]
+    capacity = x.shape[0]
+    for p in range(first, size):
+        if capacity < n and used[0] + room > capacity:
+            return p, lo, hi
+        i = active[p]
+        si = slot_of[i]
+        start, stop = indptr[i], indptr[i + 1]
+        xi0, xi1, xi2 = x[si, 0], x[si, 1], x[si, 2]
+        if stop == start:
+            y[si, 0], y[si, 1], y[si, 2] = xi0, xi1, xi2
+            continue
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        for k in range(start, stop):
+            j = neighbours[k]
+            sj = slot_of[j]
+            if sj >= 0:
+                dx = x[sj, 0] - xi0
+                dy = x[sj, 1] - xi1
+                dz = x[sj, 2] - xi2
+            else:
+                dx = points[j, 0] - xi0
+                dy = points[j, 1] - xi1
+                dz = points[j, 2] - xi2
+            squared = dx * dx + dy * dy + dz * dz
+            rest = rest_length[k]
+            if _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
+                continue
+            length = np.sqrt(squared)
+            if length > rest * band:
+                excess = length - rest * band
+            elif length < rest / band:
+                excess = length - rest / band
+            else:
+                continue
+            if length > 0.0:
+                scale = excess / length
+                fx += scale * dx
+                fy += scale * dy
+                fz += scale * dz
+        scale = step / (stop - start)
+        qx = xi0 + scale * fx + momentum * (xi0 - previous[si, 0])
+        qy = xi1 + scale * fy + momentum * (xi1 - previous[si, 1])
+        qz = xi2 + scale * fz + momentum * (xi2 - previous[si, 2])
+        if anchor[si] == i and qx == points[i, 0] and qy == points[i, 1] and qz == points[i, 2]:
+            # still at its deformed position (the edge of the moving region: no force, no
+            # velocity): the walk would stay at i (distance 0) and the projection move it by
+            # 0 * normal, so out is q, without the walk or i's normal
+            y[si, 0] = qx
+            y[si, 1] = qy
+            y[si, 2] = qz
+            moved = qx != xi0 or qy != xi1 or qz != xi2
+        else:
+            if not has_normal[si]:
+                normals[si, 0], normals[si, 1], normals[si, 2] = vertex_normal_at(i, points, corner_indptr,
+                                                                                  corner_triangles, triangles)
+                has_normal[si] = True
+            a = anchor[si]
+            sa = slot_of[a]  # the anchor always has a slot: its normal was needed to choose it
+            dx = points[a, 0] - qx
+            dy = points[a, 1] - qy
+            dz = points[a, 2] - qz
+            best_d = dx * dx + dy * dy + dz * dz
+            for _ in range(ANCHOR_WALK):
+                best = a  # best_d is a's: computed above, or as a neighbour in the previous step
+                best_slot = sa
+                for k in range(indptr[a], indptr[a + 1]):
+                    j = neighbours[k]
+                    dx = points[j, 0] - qx
+                    dy = points[j, 1] - qy
+                    dz = points[j, 2] - qz
+                    d = dx * dx + dy * dy + dz * dz
+                    if d < best_d:
+                        sj = slot_of[j]
+                        if sj < 0:
+                            sj = _new_slot(j, points, x, previous, has_normal, anchor, mark, slot_of, vertex_of, used)
+                        if not has_normal[sj]:
+                            normals[sj, 0], normals[sj, 1], normals[sj, 2] = vertex_normal_at(
+                                j, points, corner_indptr, corner_triangles, triangles)
+                            has_normal[sj] = True
+                        # never onto a part of the surface that faces away (the far side of a crease)
+                        facing = (normals[sj, 0] * normals[si, 0] + normals[sj, 1] * normals[si, 1]
+                                  + normals[sj, 2] * normals[si, 2])
+                        if facing >= ANCHOR_FACING:
+                            best = j
+                            best_slot = sj
+                            best_d = d
+                if best == a:
+                    break
+                a = best
+                sa = best_slot
+            anchor[si] = a
+            nx, ny, nz = normals[sa, 0], normals[sa, 1], normals[sa, 2]
+            along = (qx - points[a, 0]) * nx + (qy - points[a, 1]) * ny + (qz - points[a, 2]) * nz
+            ox = qx - along * nx
+            oy = qy - along * ny
+            oz = qz - along * nz
+            y[si, 0] = ox
+            y[si, 1] = oy
+            y[si, 2] = oz
+            moved = ox != xi0 or oy != xi1 or oz != xi2
+        if moved:
+            # marked here, while its row is in cache, rather than in a second pass
+            if mark[si] != stamp:
+                mark[si] = stamp
+                lo = min(lo, i)
+                hi = max(hi, i)
+            for k in range(indptr[i], indptr[i + 1]):
+                j = neighbours[k]
+                sj = slot_of[j]
+                if sj < 0:
+                    sj = _new_slot(j, points, x, previous, has_normal, anchor, mark, slot_of, vertex_of, used)
+                if mark[sj] != stamp:
+                    mark[sj] = stamp
+                    lo = min(lo, j)
+                    hi = max(hi, j)
+    return size, lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
+def _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of):
+    """Ends an iteration: its steps (y) become the current iterate; returns the next active set's
+    size, written to active in increasing vertex order (a scan of the marked span, cheaper than
+    sorting)."""
+    for a in range(size):
+        s = slot_of[active[a]]
+        previous[s, 0] = x[s, 0]
+        previous[s, 1] = x[s, 1]
+        previous[s, 2] = x[s, 2]
+        x[s, 0] = y[s, 0]
+        x[s, 1] = y[s, 1]
+        x[s, 2] = y[s, 2]
     size = 0
-    for i in range(n):
-        if on_off_band[i]:
-            active[size] = i
+    for v in range(lo, hi + 1):
+        s = slot_of[v]
+        if s >= 0 and mark[s] == stamp:
+            active[size] = v
             size += 1
-    # mark[v] == iteration + 1: v is active in the next iteration (moved, or next to one that did)
-    mark = np.zeros(n, dtype=np.int64)
+    return size
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
+                      iterations, step, band, momentum, tail, tail_momentum, first_slots=_FIRST_SLOTS):
+    """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
+    that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
+    stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
+    off-band edge; normals only where an anchor needs one. The same result as iterating every
+    vertex (to rounding), at the cost of the moving region only (1,000 to 4,000 of the sample's
+    29,670 vertices). Serial: over so few vertices threads cost more than they save (measured
+    86-319 ms with 2 threads on a busy machine vs 28 ms).
+
+    Memory: only the vertices that are ever active or walked over (1 to 15 % of a skin) have
+    state, in compact arrays (slot_of[v]: v's slot, -1 for none; given in the order first
+    needed, grown by doubling), so a frame costs its (n,) int32 slot map and the returned copy
+    rather than eight (n,)-long arrays (57 MB at 490k vertices).
+
+    A vertex's step reads only the previous iterate and its own anchor (normals are a cache of
+    values fixed for the frame), so the order the active vertices are visited in does not
+    change the result; they are visited in increasing order for memory locality. first_slots:
+    the compact arrays' least first length (tests: a small one makes them grow)."""
+    n = points.shape[0]
+    if iterations <= 0:
+        return points
+    band_lo_sq = (1.0 / band) ** 2 * (1.0 + _SQUARED_MARGIN)
+    band_hi_sq = band * band * (1.0 - _SQUARED_MARGIN)
+    slot_of, count, lo, hi, most_edges = _off_band_vertices(points, indptr, neighbours, rest_length, band_lo_sq,
+                                                            band_hi_sq, band)
+    if count == 0:
+        return points
+    # the most slots one vertex's step can add: its neighbours' (marked) and the anchor walk's
+    room = (ANCHOR_WALK + 1) * most_edges + 1
+    capacity = min(n, max(first_slots, 2 * count + room))
+    x = np.empty((capacity, 3))
+    y = np.empty((capacity, 3))  # read only where this iteration wrote it
+    previous = np.empty((capacity, 3))
+    normals = np.empty((capacity, 3))  # read only where has_normal
+    has_normal = np.empty(capacity, dtype=np.bool_)
+    anchor = np.empty(capacity, dtype=np.int32)
+    # mark[s] == iteration + 1: the slot's vertex is active in the next iteration (moved, or
+    # next to one that did); -1 (given with the slot): not yet
+    mark = np.empty(capacity, dtype=np.int32)
+    vertex_of = np.empty(capacity, dtype=np.int32)
+    active = np.empty(capacity, dtype=np.int32)
+    used = np.zeros(1, dtype=np.int64)
+    size = 0
+    for v in range(lo, hi + 1):
+        if slot_of[v] == -2:
+            slot_of[v] = -1
+            _new_slot(v, points, x, previous, has_normal, anchor, mark, slot_of, vertex_of, used)
+            active[size] = v
+            size += 1
     for iteration in range(iterations):
         if size == 0:
             break
@@ -235,37 +387,29 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
         stamp = iteration + 1
         lo = n
         hi = -1
-        for a in range(size):
-            i = active[a]
-            if _edge_force_step(i, x, previous, points, normals, has_normal, anchor, triangles, corner_indptr,
-                                corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq,
-                                band_hi_sq, m, y):
-                # marked here, while its row is in cache, rather than in a second pass
-                if mark[i] != stamp:
-                    mark[i] = stamp
-                    lo = min(lo, i)
-                    hi = max(hi, i)
-                for k in range(indptr[i], indptr[i + 1]):
-                    j = neighbours[k]
-                    if mark[j] != stamp:
-                        mark[j] = stamp
-                        lo = min(lo, j)
-                        hi = max(hi, j)
-        for a in range(size):
-            i = active[a]
-            previous[i, 0] = x[i, 0]
-            previous[i, 1] = x[i, 1]
-            previous[i, 2] = x[i, 2]
-            x[i, 0] = y[i, 0]
-            x[i, 1] = y[i, 1]
-            x[i, 2] = y[i, 2]
-        # the next active set in increasing order: a scan of the marked span, cheaper than sorting
-        size = 0
-        for v in range(lo, hi + 1):
-            if mark[v] == stamp:
-                active[size] = v
-                size += 1
-    return x
+        done = 0
+        while True:
+            done, lo, hi = _step_active(done, size, room, stamp, lo, hi, active, x, y, previous, normals, has_normal,
+                                        anchor, mark, slot_of, vertex_of, used, points, triangles, corner_indptr,
+                                        corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq,
+                                        band_hi_sq, m)
+            if done == size:
+                break
+            capacity = min(n, max(2 * capacity, used[0] + room))
+            x, y, previous, normals = (_grown_rows(x, capacity, used[0]), _grown_rows(y, capacity, used[0]),
+                                       _grown_rows(previous, capacity, used[0]),
+                                       _grown_rows(normals, capacity, used[0]))
+            has_normal, anchor, mark, vertex_of, active = (
+                _grown(has_normal, capacity, used[0]), _grown(anchor, capacity, used[0]),
+                _grown(mark, capacity, used[0]), _grown(vertex_of, capacity, used[0]), _grown(active, capacity, size))
+        size = _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of)
+    result = points.copy()
+    for s in range(used[0]):
+        v = vertex_of[s]
+        result[v, 0] = x[s, 0]
+        result[v, 1] = x[s, 1]
+        result[v, 2] = x[s, 2]
+    return result
 
 
 @numba.njit(cache=True, nogil=True)
