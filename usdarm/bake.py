@@ -472,7 +472,8 @@ def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None,
     from .evaluate import Evaluator
 
     evaluator = Evaluator(rig, muscles=muscles, volume_mode=volume_mode)
-    release_freed_memory()
+    if muscles:  # (a global-only Evaluator prepares skinning alone: little to hand back)
+        release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
     upcoming = iter(times)
     for t in upcoming:
