@@ -250,14 +250,6 @@ class Evaluator:
     #: Relative transforms are rounded to this (translations: times the muscle's size) before a
     #: state is computed from them: 2^-40, about 1e-12.
     RELATIVE_QUANTUM = 2.0**-40
-    #: An origin transform counts as rigid when its rotation is orthonormal to this. Not 1e-12:
-    #: joint transforms authored in float (every third-party asset: MakeHuman's are orthonormal
-    #: to 2.5e-7) then never were, and no muscle state was ever reused (49 of 49 frames computed
-    #: for every muscle). Moving a state by such a transform changes its lengths by at most this
-    #: relative amount, 3e-5 cm on a 30 cm muscle: below the float32 points the bake writes, and
-    #: below the input's own rounding.
-    RIGID_TOLERANCE = 1e-6
-
     def muscle_state(self, muscle: Muscle, skinning: np.ndarray):
         """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle.
 
@@ -276,11 +268,16 @@ class Evaluator:
         spec = muscle.spec
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
         rotation = m_origin[:3, :3]
+        # rigid as Delta-Mush's restriction takes it (krelax.RIGID_TOLERANCE, 1e-6: joint
+        # transforms authored in float, every third-party asset's, are orthonormal to ~1e-7, and
+        # with 1e-12 no state of MakeHuman's rig was ever reused; moving a state by such a
+        # transform changes its lengths by 3e-5 cm on a 30 cm muscle, below the float32 points
+        # written), with the projective column exactly (0, 0, 0, 1): the state is moved by the
+        # rotation and translation alone
         rigid_origin = (
             spec.interpolation in ("rigidBlend", "translate")
             and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and m_origin[3, 3] == 1.0
-            and np.abs(rotation @ rotation.T - np.eye(3)).max() <= self.RIGID_TOLERANCE
-            and np.linalg.det(rotation) > 0.0
+            and bool(krelax.rigid_transforms(m_origin)[0])
         )
         if not rigid_origin:
             return self._muscle_state_at(muscle, m_origin, m_insertion)

@@ -373,6 +373,21 @@ def _vertex_triangles(triangles, n):
     return ptr, around
 
 
+@numba.njit(cache=True, nogil=True)
+def sort_csr_rows(indptr, values):
+    """Sort each row values[indptr[r]:indptr[r + 1]] in place, increasing (insertion sort:
+    mesh adjacency rows are short, and often sorted already)."""
+    for r in range(indptr.shape[0] - 1):
+        start, stop = indptr[r], indptr[r + 1]
+        for k in range(start + 1, stop):
+            value = values[k]
+            m = k - 1
+            while m >= start and values[m] > value:
+                values[m + 1] = values[m]
+                m -= 1
+            values[m + 1] = value
+
+
 def checked_indices(indices, n: int, what: str) -> np.ndarray:
     """indices as int64 (the caller's array when it is one already), checked to lie in [0, n):
     the compiled builders index with them unchecked."""

@@ -16,7 +16,7 @@ import numba
 import numpy as np
 import scipy.sparse
 
-from .meshes import checked_indices, vertex_normal_at, vertex_normals, vertex_triangles
+from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_normals, vertex_triangles
 
 
 def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -> scipy.sparse.csr_matrix:
@@ -66,17 +66,11 @@ def _umbrella_csr(triangles, n, step):
             raw[fill[v]] = triangles[f, (c + 1) % 3]
             raw[fill[v] + 1] = triangles[f, (c + 2) % 3]
             fill[v] += 2
-    # each row sorted (insertion sort: rows are short), then its distinct columns counted
+    # each row sorted, then its distinct columns counted
+    sort_csr_rows(ptr, raw)
     degree = np.zeros(n, dtype=np.int64)
     for v in range(n):
         start, stop = ptr[v], ptr[v + 1]
-        for k in range(start + 1, stop):
-            col = raw[k]
-            m = k - 1
-            while m >= start and raw[m] > col:
-                raw[m + 1] = raw[m]
-                m -= 1
-            raw[m + 1] = col
         for k in range(start, stop):
             if k == start or raw[k] != raw[k - 1]:
                 degree[v] += 1

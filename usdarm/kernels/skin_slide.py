@@ -36,7 +36,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .meshes import checked_indices, vertex_normal_at, vertex_triangles
+from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_triangles
 
 #: Edges within [rest / BAND, rest * BAND] exert no force.
 BAND = 1.3
@@ -434,17 +434,10 @@ def _edge_csr(edges, rest, n):
         fill[a] += 1
         neighbours[fill[b]] = a
         fill[b] += 1
+    sort_csr_rows(indptr, neighbours)
     rest_length = np.empty(2 * e)
     for v in range(n):
-        start, stop = indptr[v], indptr[v + 1]
-        for k in range(start + 1, stop):  # insertion sort: rows are short and usually sorted
-            c = neighbours[k]
-            m = k - 1
-            while m >= start and neighbours[m] > c:
-                neighbours[m + 1] = neighbours[m]
-                m -= 1
-            neighbours[m + 1] = c
-        for k in range(start, stop):
+        for k in range(indptr[v], indptr[v + 1]):
             j = neighbours[k]
             dx = rest[j, 0] - rest[v, 0]
             dy = rest[j, 1] - rest[v, 1]
