@@ -39,7 +39,7 @@ RADIUS = 4.5  # cm, the tube skin's radius
 
 
 def author_skeleton(stage: Usd.Stage, frames: int) -> UsdSkel.Skeleton:
-    """A 3-joint chain hanging along -Y and an animation flexing the elbow about +X."""
+    """A 3-joint chain hanging along -Y and an animation flexing the elbow about -X (the forearm toward +Z)."""
     skel = UsdSkel.Skeleton.Define(stage, "/Arm/Skel")
     skel.GetJointsAttr().Set(JOINTS)
     world = [(0, 0, 0), (0, -UPPER_ARM, 0), (0, -UPPER_ARM - FOREARM, 0)]  # bind pose, skeleton space
@@ -52,7 +52,7 @@ def author_skeleton(stage: Usd.Stage, frames: int) -> UsdSkel.Skeleton:
     anim.GetScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(JOINTS)))
     for frame in range(frames):
         angle = 120.0 * frame / max(frames - 1, 1)  # degrees of elbow flexion
-        elbow = Gf.Quatf(Gf.Rotation(Gf.Vec3d(1, 0, 0), angle).GetQuat())
+        elbow = Gf.Quatf(Gf.Rotation(Gf.Vec3d(-1, 0, 0), angle).GetQuat())
         anim.GetRotationsAttr().Set(Vt.QuatfArray([Gf.Quatf(1), elbow, Gf.Quatf(1)]), frame)
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
     return skel
