@@ -35,7 +35,7 @@ from pathlib import Path
 import pytest
 from pxr import Sdf
 
-from usdarm import bake, cli
+from usdarm import bake, cli, files
 
 from small_rigs import make_tube_rig
 
@@ -243,14 +243,14 @@ def _raise_wrapped(inner: BaseException):
         raise SystemError("CPUDispatcher(<function kernel>) returned a result with an exception set") from exc
 
 
-@pytest.mark.parametrize("inner", [KeyboardInterrupt(), bake._Terminated()], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("inner", [KeyboardInterrupt(), files.Terminated()], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_wrapped_by_a_compiled_kernel_is_still_an_interrupt(inner):
     """The deterministic stand-in for a race the subprocesses above hit about once in fifteen runs:
     without it the command reported an internal error and exited 1 instead of 130."""
     with pytest.raises(KeyboardInterrupt):
-        bake._terminate_as_interrupt(_raise_wrapped)(inner)
+        files.terminate_as_interrupt(_raise_wrapped)(inner)
     with pytest.raises(SystemError):  # a real SystemError stays one
-        bake._terminate_as_interrupt(_raise_wrapped)(ValueError("not a signal"))
+        files.terminate_as_interrupt(_raise_wrapped)(ValueError("not a signal"))
 
 
 # --------------------------------------------------------------------------- -o never names an input

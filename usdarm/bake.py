@@ -13,14 +13,9 @@ and (for bakes) retype the SkelRoot to Xform so that no client skins twice.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import functools
 import logging
 import os
-import signal
-import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,152 +23,13 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
-from . import __version__, tokens
-from .errors import UsdArmError
+from . import tokens
+from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt
 from .rig import Rig, layer_stack_paths, open_stage
 
 log = logging.getLogger("usdarm")
 
-SUFFIXES = (".usda", ".usdc", ".usd")
 PREVIEW_SCOPE = "MusclePreviews"
-
-
-# --------------------------------------------------------------------------- atomic files
-
-
-def _check_output(output: Path, inputs: list[Path]) -> Path:
-    output = Path(output)
-    if output.suffix.lower() not in SUFFIXES:
-        raise UsdArmError("", "", f"has extension {output.suffix or '(none)'!r}; use .usda or .usdc", file=str(output))
-    if output.is_dir():
-        raise UsdArmError("", "", "is a directory; give a file name", file=str(output))
-    resolved = output.resolve()
-    for path in inputs:
-        if resolved == Path(path).resolve():
-            raise UsdArmError("", "", "is a layer of the input; usdarm never writes over its input", file=str(output))
-    if not resolved.parent.is_dir():
-        raise UsdArmError("", "", f"cannot be written: folder {resolved.parent} does not exist", file=str(output))
-    return resolved
-
-
-class _Terminated(BaseException):
-    """SIGTERM arrived. A BaseException, as KeyboardInterrupt is, so that no ``except Exception``
-    on the way (ours or a library's) mistakes it for an error and carries on or reports it."""
-
-
-@contextlib.contextmanager
-def _terminate_as_exception():
-    """Turn SIGTERM into an exception so temporary files are removed on the way out."""
-    if sys.platform == "win32" or signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, None):
-        yield
-        return
-
-    def handler(signum, frame):
-        raise _Terminated()
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread (a Dask worker): no signal handling there
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def _interrupted(exc: BaseException) -> bool:
-    """Whether ``exc`` is Ctrl-C or SIGTERM, possibly wrapped by compiled code.
-
-    A signal's exception raised while a numba kernel calls back into Python
-    comes out as ``SystemError: CPUDispatcher(...) returned a result with an
-    exception set``, caused (``__cause__``) by the KeyboardInterrupt.
-    """
-    while isinstance(exc, SystemError) and exc.__cause__ is not None:
-        exc = exc.__cause__
-    return isinstance(exc, (KeyboardInterrupt, _Terminated))
-
-
-def _terminate_as_interrupt(function):
-    """Decorator: SIGTERM during ``function`` raises KeyboardInterrupt, as Ctrl-C does.
-
-    A farm stops a job with SIGTERM at any time, mostly while frames are being
-    computed (before atomic_output's own handler is installed): the command then
-    exits 130 like an interrupted one instead of dying by the signal, and a
-    signal that a numba kernel wrapped in a SystemError is still an interrupt.
-    """
-
-    @functools.wraps(function)
-    def wrapper(*args, **kwargs):
-        try:
-            with _terminate_as_exception():
-                return function(*args, **kwargs)
-        except KeyboardInterrupt:
-            raise
-        except BaseException as exc:
-            if _interrupted(exc):
-                raise KeyboardInterrupt from None
-            raise
-
-    return wrapper
-
-
-@contextlib.contextmanager
-def atomic_output(output: Path, *, inputs: list[Path]):
-    """Yield a temporary path beside ``output``; rename it to ``output`` only on success.
-
-    On any failure (an exception, Ctrl-C, SIGTERM) the temporary file is
-    removed and a previous ``output`` stays as it was. SIGKILL leaves at most
-    a hidden ``.NAME.tmp*`` file, never a partial ``output``.
-    """
-    target = _check_output(output, inputs)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp", suffix=target.suffix, dir=target.parent)
-    os.close(fd)
-    os.unlink(tmp_name)  # Sdf wants to create the file itself
-    tmp = Path(tmp_name)
-    try:
-        with _terminate_as_exception():
-            yield tmp
-            if not tmp.is_file():
-                raise UsdArmError("", "", "was not written", file=str(output))
-            os.replace(tmp, target)
-    except _Terminated:
-        raise KeyboardInterrupt from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-# --------------------------------------------------------------------------- layer helpers
-
-
-def _relative_sublayer(output: Path, source: Path) -> str:
-    rel = os.path.relpath(Path(source).resolve(), Path(output).resolve().parent)
-    return rel.replace(os.sep, "/")
-
-
-def new_layer_over(stage: Usd.Stage, path: Path, *, final_path: Path, comment: str) -> Sdf.Layer:
-    """A new layer at ``path`` that sublayers the stage's root layer (relative to ``final_path``)."""
-    root = stage.GetRootLayer()
-    layer = Sdf.Layer.CreateNew(str(path))
-    if layer is None:
-        raise UsdArmError("", "", "cannot be created", file=str(path))
-    layer.subLayerPaths.append(_relative_sublayer(final_path, Path(root.realPath)))
-    layer.comment = comment
-    for key in ("upAxis", "metersPerUnit"):
-        if stage.HasAuthoredMetadata(key):
-            layer.pseudoRoot.SetInfo(key, stage.GetMetadata(key))
-    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
-    layer.framesPerSecond = stage.GetFramesPerSecond()
-    if stage.HasAuthoredTimeCodeRange():
-        layer.startTimeCode = stage.GetStartTimeCode()
-        layer.endTimeCode = stage.GetEndTimeCode()
-    if root.defaultPrim:
-        layer.defaultPrim = root.defaultPrim
-    data = dict(layer.customLayerData)
-    data["creator"] = f"{tokens.CREATOR} {__version__}"
-    layer.customLayerData = data
-    return layer
 
 
 def _over(layer: Sdf.Layer, path: str) -> Sdf.PrimSpec:
@@ -279,14 +135,14 @@ def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
             prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=api))
 
 
-@_terminate_as_interrupt
+@terminate_as_interrupt
 def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> None:
     """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings."""
     from . import binding
 
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
-    _check_output(output_path, inputs)  # fail before the work, not after
+    check_output(output_path, inputs)  # fail before the work, not after
     rig = Rig(stage, file=str(input_path))
     binding.bind_rig(rig, rebind=rebind)
     with atomic_output(output_path, inputs=inputs) as tmp:
@@ -517,7 +373,7 @@ def bake_rig_frames(rig: Rig, times: list[float], *, volume_mode: str | None = N
                             threads=threads))
 
 
-@_terminate_as_interrupt
+@terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
               progress: bool = True, clip_range: bool = False) -> BakeReport:
     """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
@@ -525,7 +381,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
 
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
-    _check_output(output_path, inputs)  # fail before the work, not after
+    check_output(output_path, inputs)  # fail before the work, not after
     rig = Rig(stage, file=str(input_path))
     times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
     from . import binding  # imports numba and scipy: only once the input is known to be good

@@ -179,9 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_sample(args) -> int:
-    from . import sample, bake
+    from . import files, sample
 
-    with bake.atomic_output(args.output, inputs=[]) as tmp:
+    with files.atomic_output(args.output, inputs=[]) as tmp:
         sample.write_sample(tmp)
     print(args.output)
     return EXIT_OK
@@ -308,11 +308,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="usdarm: %(message)s",
                         stream=sys.stderr)
-    from .bake import _terminate_as_interrupt
+    from .files import terminate_as_interrupt
 
     try:
         # every command, not only bake: a farm stops any job with SIGTERM -> exit 130, one line
-        return _terminate_as_interrupt(COMMANDS[args.command])(args)
+        return terminate_as_interrupt(COMMANDS[args.command])(args)
     except UsdArmError as exc:
         if args.debug:
             raise

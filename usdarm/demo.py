@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from . import bake, check, sample, sample_data, show
+from . import bake, check, files, sample, sample_data, show
 from .errors import UsdArmError
 
 log = logging.getLogger("usdarm")
@@ -24,7 +24,7 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     folder.mkdir(parents=True, exist_ok=True)
 
     rig_path = folder / "arm.usda"
-    with bake.atomic_output(rig_path, inputs=[]) as tmp:
+    with files.atomic_output(rig_path, inputs=[]) as tmp:
         sample.write_sample(tmp)
     yield rig_path
 

@@ -36,8 +36,9 @@ from pathlib import Path
 
 from pxr import Gf, Sdf, Tf, UsdUtils, Vt
 
-from . import __version__, tokens
+from . import tokens
 from .errors import UsdArmError
+from .files import Terminated, atomic_output, check_output, stamp_creator, terminate_as_exception
 
 log = logging.getLogger("usdarm")
 
@@ -232,19 +233,16 @@ def bake_chunked(input, output, *, start=None, end=None, chunk_frames: int, work
     None starts a LocalCluster of ``workers`` processes, one thread each.
     retries: extra tries per failed chunk before the bake fails.
     """
-    from .bake import _Terminated, _terminate_as_exception
-
     try:
-        with _terminate_as_exception():  # SIGTERM from a farm: clean up like Ctrl-C, then stop
+        with terminate_as_exception():  # SIGTERM from a farm: clean up like Ctrl-C, then stop
             return _bake_chunked(input, output, start=start, end=end, chunk_frames=chunk_frames, workers=workers,
                                  scheduler=scheduler, volume_mode=volume_mode, progress=progress, retries=retries)
-    except _Terminated:
+    except Terminated:
         raise KeyboardInterrupt from None
 
 
 def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler, volume_mode, progress,
                   retries) -> FarmReport:
-    from .bake import _check_output
     from .rig import Rig, layer_stack_paths, open_stage
 
     t_total = time.perf_counter()
@@ -252,7 +250,7 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
     output = Path(output)
     stage = open_stage(input)
     inputs = layer_stack_paths(stage)
-    target = _check_output(output, inputs)
+    target = check_output(output, inputs)
     folder = chunk_folder(target)
     for path in inputs:
         if folder == path or folder in path.parents:
@@ -436,7 +434,6 @@ def _stitch(chunk_paths: list[Path], output: Path, *, protected: list[Path] | No
     asset_path_of(path) -> where the chunk will live once committed (default: where it is);
     before_commit() runs once everything is written, before the side files and ``output`` are renamed into place.
     """
-    from .bake import _check_output, atomic_output
     from .rig import layer_stack_paths, open_stage
 
     if not chunk_paths:
@@ -454,7 +451,7 @@ def _stitch(chunk_paths: list[Path], output: Path, *, protected: list[Path] | No
         protected = layer_stack_paths(open_stage(first.input))
     protected = list(protected) + [c.path.resolve() for c in ordered]
     for side in (final_topology, final_manifest):
-        _check_output(side, protected)
+        check_output(side, protected)
 
     with atomic_output(output, inputs=protected) as tmp:
         tmp = Path(tmp).resolve()
@@ -488,9 +485,7 @@ def _finish_topology(topology: Sdf.Layer, first: _ChunkInfo, final_topology: Pat
     topology.comment = "usdarm stitch: the value clips' topology (every chunk's specs, no time samples)"
     topology.ClearStartTimeCode()
     topology.ClearEndTimeCode()
-    data = dict(topology.customLayerData)
-    data["creator"] = f"{tokens.CREATOR} {__version__}"
-    topology.customLayerData = data
+    stamp_creator(topology)
 
 
 def _finish_result(layer: Sdf.Layer, first: _ChunkInfo, chunks: list[Chunk], clip_path: Sdf.Path, target: Path,
@@ -524,9 +519,7 @@ def _finish_result(layer: Sdf.Layer, first: _ChunkInfo, chunks: list[Chunk], cli
     if source.defaultPrim:
         layer.defaultPrim = source.defaultPrim
     layer.comment = f"usdarm stitch: {len(chunks)} baked chunks as value clips on {clip_path}"
-    data = dict(layer.customLayerData)
-    data["creator"] = f"{tokens.CREATOR} {__version__}"
-    layer.customLayerData = data
+    stamp_creator(layer)
 
 
 __all__ = ["Chunk", "ChunkFailed", "FarmReport", "StitchReport", "bake_chunked", "chunk_folder", "split_times",

@@ -27,8 +27,6 @@ from __future__ import annotations
 import importlib.util
 import logging
 import math
-import os
-import tempfile
 import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,6 +39,7 @@ from pxr import Usd, UsdGeom, UsdSkel
 
 from . import tokens
 from .errors import UsdArmError
+from .files import atomic_path
 
 # Off-screen only, and keep VTK's own logging (e.g. "bad X server connection"
 # on a machine with no display, where it falls back to off-screen GL) out of
@@ -547,21 +546,12 @@ def _screenshot(plotter: pv.Plotter) -> np.ndarray:
 
 
 def _atomic_write(path: Path, write) -> Path:
-    """Call ``write(temporary_path)`` then rename onto ``path`` (same folder, same suffix)."""
+    """Create ``path``'s folder, call ``write(temporary_path)`` and rename the result onto ``path``
+    (files.atomic_path: a failure leaves no partial picture)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(handle)
-    try:
-        write(Path(temporary))
-        # mkstemp makes the file private (0600); a picture is as readable as any file the user writes
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temporary:
+        write(temporary)
     return path
 
 

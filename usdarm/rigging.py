@@ -1070,14 +1070,14 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
 def rig_file(input_path: Path, output_path: Path, *, joint_map: Path | None = None, side: str | None = None,
              rebind: bool = False, print_guess=None) -> RigReport:
     """``usdarm rig``: a layer over the input with the fitted muscles, roles and bindings."""
-    from .bake import _check_output, atomic_output, new_layer_over
+    from .files import atomic_output, check_output, new_layer_over
     from .rig import Rig, layer_stack_paths, open_stage
 
     if side is not None and side.upper() not in ("L", "R"):
         raise UsdArmError("", "", f"--side must be L or R, got {side!r}")
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
-    _check_output(output_path, inputs)
+    check_output(output_path, inputs)
     rig0 = Rig(stage, file=str(input_path))
     roles, side, guessed, notes = resolve_roles(rig0.joints, joint_map, side, file=str(input_path))
     if guessed and print_guess is not None:

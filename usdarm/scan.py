@@ -481,9 +481,9 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
     from . import authoring, sample_data
-    from .bake import _check_output, atomic_output
+    from .files import atomic_output, check_output, stamp_creator
 
-    _check_output(output, [Path(scan).resolve()])
+    check_output(output, [Path(scan).resolve()])
     if meters_per_unit is not None and not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise UsdArmError("", "", f"--meters-per-unit must be > 0, got {meters_per_unit}")
     marks = read_landmarks(landmarks) if landmarks is not None else None
@@ -509,11 +509,7 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up_axis.upper() == "Z" else UsdGeom.Tokens.y)
         UsdGeom.SetStageMetersPerUnit(stage, mpu)
         layer.comment = f"usdarm import-scan of {Path(scan).name}"
-        data = dict(layer.customLayerData)
-        from . import __version__, tokens
-
-        data["creator"] = f"{tokens.CREATOR} {__version__}"
-        layer.customLayerData = data
+        stamp_creator(layer)
         root_path = "/Arm" if marks else "/Scan"
         root = UsdSkel.Root.Define(stage, root_path) if marks else UsdGeom.Xform.Define(stage, root_path)
         stage.SetDefaultPrim(root.GetPrim())
