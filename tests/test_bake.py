@@ -36,7 +36,7 @@ def test_bake_round_trip_plays_the_evaluated_points(tube, tmp_path, suffix):
     assert cli.main(["bake", str(tube), "-o", str(out), "-q"]) == 0
     assert _digest(tube) == before, "the input must never change"
 
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(tube))))
+    rig = binding.bind(Rig(Usd.Stage.Open(str(tube))))
     evaluator = Evaluator(rig)
     baked = Usd.Stage.Open(str(out))
     assert baked.GetPrimAtPath("/Arm").GetTypeName() == "Xform", "SkelRoot retyped so nothing skins twice"
@@ -46,7 +46,7 @@ def test_bake_round_trip_plays_the_evaluated_points(tube, tmp_path, suffix):
     assert baked.GetRootLayer().customLayerData["creator"].startswith("usdarm")
     mesh = UsdGeom.Mesh(baked.GetPrimAtPath("/Arm/Skin"))
     assert mesh.GetSubdivisionSchemeAttr().Get() == "none"
-    for time in rig.time_codes():
+    for time in rig.rig.time_codes():
         expected = evaluator.evaluate(time)
         points = np.array(mesh.GetPointsAttr().Get(time))
         np.testing.assert_allclose(points, expected.skin_points[0], atol=1e-4)

@@ -95,28 +95,28 @@ def biceps(stage, *, origin="Shoulder", insertion="Shoulder/Elbow", path="/Arm/M
     return path
 
 
-def _bound(stage) -> Rig:
-    return binding.bind_rig(Rig(stage))
+def _bound(stage) -> binding.BoundRig:
+    return binding.bind(Rig(stage))
 
 
-def _all_frames(rig: Rig, **options) -> list:
+def _all_frames(rig: binding.BoundRig, **options) -> list:
     evaluator = Evaluator(rig, **options)
-    return [evaluator.evaluate(t) for t in rig.time_codes()]
+    return [evaluator.evaluate(t) for t in rig.rig.time_codes()]
 
 
-def _assert_finite(rig: Rig, frames) -> None:
+def _assert_finite(rig: binding.BoundRig, frames) -> None:
     for frame in frames:
         assert all(np.all(np.isfinite(p)) for p in frame.skin_points), frame.time
         assert all(np.all(np.isfinite(p)) for p in frame.muscle_points), frame.time
         assert np.all(np.isfinite(frame.muscle_volumes)), frame.time
 
 
-def _assert_weights_valid(rig: Rig) -> None:
+def _assert_weights_valid(rig: binding.BoundRig) -> None:
     for skin in rig.skins:
-        w = skin.binding.joint_weights
+        w = skin.joint_weights
         assert np.all(np.isfinite(w)) and np.all(w >= 0)
         np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-6)
-        assert skin.binding.joint_indices.min() >= 0 and skin.binding.joint_indices.max() < len(rig.joints)
+        assert skin.joint_indices.min() >= 0 and skin.joint_indices.max() < len(rig.rig.joints)
 
 
 def _bake(stage, tmp_path, name="rig.usda", *args) -> tuple[int, Usd.Stage]:
@@ -151,8 +151,8 @@ def test_a_muscle_that_binds_no_vertex_bakes_and_check_warns(tmp_path, capsys):
                                     insertion_point=(0, -40, 0), points=[(0, -10, 0), (0, -40, 0)], radii=[0.3])
     add_skin_settings(stage)
     rig = _bound(stage)
-    index = rig.skins[0].binding.muscle_index
-    deep = rig.skins[0].muscle_ids.index(rig.muscle_index("/Arm/Muscles/Deep"))
+    index = rig.skins[0].muscles.muscle_index
+    deep = rig.skins[0].skin.muscle_ids.index(rig.rig.muscle_index("/Arm/Muscles/Deep"))
     assert not np.any(index == deep) and np.any(index >= 0)
     frames = _all_frames(rig)
     _assert_finite(rig, frames)
@@ -183,7 +183,7 @@ def test_vertices_bound_to_no_muscle_follow_the_joints_only():
     biceps(stage)
     add_skin_settings(stage)
     rig = _bound(stage)
-    unbound = rig.skins[0].binding.muscle_index < 0
+    unbound = rig.skins[0].muscles.muscle_index < 0
     assert unbound.any() and not unbound.all()
     # except within the local smoothing radius of a bound vertex, which shares its displacement
     region = Evaluator(rig).skins[0].smoothing[0]
@@ -201,7 +201,7 @@ def test_a_skin_whose_muscles_bind_nothing_is_plain_skinning():
                                   insertion_point=(40, -30, 0), axes=(12, 2, 2))
     add_skin_settings(stage)
     rig = _bound(stage)
-    assert np.all(rig.skins[0].binding.muscle_index == -1)
+    assert np.all(rig.skins[0].muscles.muscle_index == -1)
     for frame, glob in zip(_all_frames(rig), _all_frames(rig, muscles=False)):
         assert np.array_equal(frame.skin_points[0], glob.skin_points[0])
 
@@ -210,7 +210,7 @@ def test_a_skin_without_arm_skin_api_beside_muscles_bakes_the_muscles_and_skins_
     stage = make_tube_rig(frames=3, muscles=False, weights=True)
     biceps(stage)
     rig = _bound(stage)
-    assert rig.skins[0].settings is None
+    assert rig.skins[0].skin.settings is None
     for frame, glob in zip(_all_frames(rig), _all_frames(rig, muscles=False)):
         assert np.array_equal(frame.skin_points[0], glob.skin_points[0])
     _, baked = _bake(stage, tmp_path)
@@ -263,11 +263,11 @@ def test_faces_at_coincident_joints_go_to_the_deeper_joint():
     stage = chain_rig(TWIST, [0.0, -25.0, -25.0, -50.0], animate={2: ((0, 1, 0), 90.0)})
     rig = _bound(stage)
     skin = rig.skins[0]
-    used = np.unique(skin.binding.joint_indices[skin.binding.joint_weights > 0])
+    used = np.unique(skin.joint_indices[skin.joint_weights > 0])
     assert 2 in used and 1 not in used
     frames = _all_frames(rig)
-    forearm = skin.points[:, 1] < -35
-    assert not np.allclose(frames[-1].skin_points[0][forearm], skin.points[forearm], atol=0.5)
+    forearm = skin.skin.points[:, 1] < -35
+    assert not np.allclose(frames[-1].skin_points[0][forearm], skin.skin.points[forearm], atol=0.5)
 
 
 def test_a_muscle_on_a_single_joint_moves_rigidly_with_it():
@@ -279,7 +279,7 @@ def test_a_muscle_on_a_single_joint_moves_rigidly_with_it():
     add_skin_settings(stage)
     rig = _bound(stage)
     frames = _all_frames(rig)
-    elbow = rig.skinning_transforms(2.0)[1]
+    elbow = rig.rig.skinning_transforms(2.0)[1]
     rest_preview = rig.muscles[0].preview_rest_points
     moved = rest_preview @ elbow[:3, :3] + elbow[3, :3]
     np.testing.assert_allclose(frames[-1].muscle_points[0], moved, atol=1e-6 * np.ptp(rest_preview))
@@ -292,7 +292,7 @@ def test_a_muscle_on_a_single_joint_moves_rigidly_with_it():
 def _assert_binds_and_holds(stage, tmp_path, name):
     add_skin_settings(stage)
     rig = _bound(stage)
-    assert np.any(rig.skins[0].binding.muscle_index == 0), "the muscle binds the skin over it"
+    assert np.any(rig.skins[0].muscles.muscle_index == 0), "the muscle binds the skin over it"
     frames = _all_frames(rig)
     _assert_finite(rig, frames)
     for frame in frames:

@@ -27,10 +27,10 @@ def _usdskel_points(stage, time):
 
 def test_without_muscles_equals_usdskel():
     stage = make_tube_rig(muscles=False, weights=True, frames=4, flex_deg=120)
-    rig = binding.bind_rig(Rig(stage))
+    rig = binding.bind(Rig(stage))
     evaluator = Evaluator(rig)
-    scale = np.abs(rig.skins[0].points).max()
-    for time in rig.time_codes():
+    scale = np.abs(rig.skins[0].skin.points).max()
+    for time in rig.rig.time_codes():
         ours = evaluator.evaluate(time).skin_points[0]
         theirs = _usdskel_points(stage, time)
         assert np.abs(ours - theirs).max() <= 1e-5 * scale, time
@@ -38,7 +38,7 @@ def test_without_muscles_equals_usdskel():
 
 def test_muscles_off_is_plain_lbs_and_muscles_on_differs():
     stage = make_tube_rig(muscles=True, weights=True, frames=3, flex_deg=120)
-    rig = binding.bind_rig(Rig(stage))
+    rig = binding.bind(Rig(stage))
     lbs = Evaluator(rig, muscles=False).evaluate(2).skin_points[0]
     np.testing.assert_allclose(lbs, _usdskel_points(stage, 2), atol=1e-5 * np.abs(lbs).max())
     full = Evaluator(rig).evaluate(2).skin_points[0]
@@ -48,9 +48,9 @@ def test_muscles_off_is_plain_lbs_and_muscles_on_differs():
 
 def test_bind_pose_reproduces_the_rest_skin():
     stage = make_tube_rig(frames=3)
-    rig = binding.bind_rig(Rig(stage))
+    rig = binding.bind(Rig(stage))
     frame = Evaluator(rig).evaluate(0)
-    rest = rig.skins[0].points
+    rest = rig.skins[0].skin.points
     diagonal = np.linalg.norm(rest.max(axis=0) - rest.min(axis=0))
     assert np.abs(frame.skin_points[0] - rest).max() <= 1e-5 * diagonal
     for m, muscle in enumerate(rig.muscles):
@@ -59,10 +59,10 @@ def test_bind_pose_reproduces_the_rest_skin():
 
 def test_every_frame_finite_and_volumes_held():
     stage = make_tube_rig(frames=5, flex_deg=130)
-    rig = binding.bind_rig(Rig(stage))
+    rig = binding.bind(Rig(stage))
     evaluator = Evaluator(rig)
     rest = np.array([m.rest_volume for m in rig.muscles])
-    for time in rig.time_codes():
+    for time in rig.rig.time_codes():
         frame = evaluator.evaluate(time)
         assert np.all(np.isfinite(frame.skin_points[0]))
         assert all(np.all(np.isfinite(p)) for p in frame.muscle_points)
@@ -98,18 +98,18 @@ def test_muscle_state_moved_from_the_origin_frame_matches_in_place_for_float_tra
     # frame and moved there must match the state computed in place to float precision, and the
     # relative pose must be recognized as recurring (the state reused) on a second frame.
     stage = make_tube_rig(frames=3, flex_deg=100)
-    rig = binding.bind_rig(Rig(stage))
+    rig = binding.bind(Rig(stage))
     turn = _float32_rotation(37.0, [0.3, 1.0, 0.2])
     assert 1e-9 < np.abs(turn[:3, :3] @ turn[:3, :3].T - np.eye(3)).max() <= krelax.RIGID_TOLERANCE
     u, _, vt = np.linalg.svd(turn[:3, :3])
     exact = np.eye(4)
     exact[:3, :3] = u @ vt  # the nearest exact rotation
-    skinning = rig.skinning_transforms(2) @ turn
+    skinning = rig.rig.skinning_transforms(2) @ turn
     evaluator = Evaluator(rig)
     for muscle in rig.muscles:
         shape, points, volume, _, _ = evaluator.muscle_state(muscle, skinning)
         _, reference, reference_volume, _, _ = Evaluator(rig).muscle_state(
-            muscle, rig.skinning_transforms(2) @ exact)
+            muscle, rig.rig.skinning_transforms(2) @ exact)
         size = np.abs(reference).max()
         assert np.abs(points - reference).max() <= 1e-5 * size, muscle.spec.path
         assert volume == pytest.approx(reference_volume, rel=1e-5)

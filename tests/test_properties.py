@@ -214,7 +214,7 @@ def _tube_rig(muscle: dict) -> Rig:
     _define(stage, muscle)
     authoring.apply_skin_settings(stage.GetPrimAtPath("/Arm/Skin"), muscles=[MUSCLE], alpha=0.15, blend_band=0.1,
                                   weight_smoothing=8)
-    return binding.bind_rig(Rig(stage))
+    return binding.bind(Rig(stage))
 
 
 def _diagonal(points: np.ndarray) -> float:
@@ -238,7 +238,7 @@ def _check_frame(rig: Rig, frame, glob: np.ndarray) -> None:
     assert np.all(np.abs(drift) <= 0.01), dict(zip([m.spec.name for m in rig.muscles], drift))
     # local deformation is a bulge within a muscle's reach, never a jump
     moved = np.linalg.norm(skin - glob, axis=1)
-    reach = 3.0 * max(_largest_section([m.rest.shape for m in rig.muscles]), _largest_section(frame.muscle_shapes))
+    reach = 3.0 * max(_largest_section([m.shape for m in rig.muscles]), _largest_section(frame.muscle_shapes))
     assert moved.max() <= reach, (moved.max(), reach)
 
 
@@ -252,11 +252,11 @@ def _assert_rest_identity(rig: Rig, frame, *, float_inputs: bool = True) -> None
     """float_inputs: the bind pose comes through float32 quaternions (the sample), so it is the rest
     pose to float precision only; the tube's bind pose is exact."""
     preview_tolerance = 1e-6 if float_inputs else 1e-9
-    for skin, points in zip(rig.skins, frame.skin_points):
+    for skin, points in zip(rig.rig.skins, frame.skin_points):
         assert np.abs(points - skin.points).max() <= 1e-5 * _diagonal(skin.points), "rest pose moves the skin"
     for m, muscle in enumerate(rig.muscles):
         size = _diagonal(muscle.preview_rest_points)
-        expected = muscle.preview_rest_points @ rig.skel_to_root[:3, :3] + rig.skel_to_root[3, :3]
+        expected = muscle.preview_rest_points @ rig.rig.skel_to_root[:3, :3] + rig.rig.skel_to_root[3, :3]
         error = np.abs(frame.muscle_points[m] - expected).max()
         assert error <= preview_tolerance * size, f"{muscle.spec.name} preview at rest: {error}"
         assert frame.muscle_volumes[m] == pytest.approx(muscle.rest_volume, rel=preview_tolerance)
@@ -271,13 +271,13 @@ def test_random_muscles_in_random_poses_are_finite_bounded_and_keep_their_volume
     def check(muscle, poses):
         rig = _tube_rig(muscle)
         for i, pose in enumerate(poses, start=1):
-            _author_pose(rig.stage, f"{SKEL}/Anim", float(i), *_tube_local(pose))
+            _author_pose(rig.rig.stage, f"{SKEL}/Anim", float(i), *_tube_local(pose))
         evaluator, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
         _assert_rest_identity(rig, evaluator.evaluate(0.0), float_inputs=False)
         # (the tube's skin has no arm:relaxIterations: a relaxation pass would move every vertex)
         # Unbound vertices farther than the local smoothing radius from every bound vertex are
         # skinning's exactly (nearer ones share their bound neighbours' displacement).
-        unbound = rig.skins[0].binding.local_weight == 0
+        unbound = rig.skins[0].muscles.local_weight == 0
         smoothing = evaluator.skins[0].smoothing
         if smoothing is not None:
             unbound[smoothing[0]] = False
@@ -305,9 +305,9 @@ def test_true_volume_measured_independently_stays_within_one_percent(kind):
     @given(muscle=strategy, pose=tube_poses())
     def check(muscle, pose):
         rig = _tube_rig(muscle)
-        _author_pose(rig.stage, f"{SKEL}/Anim", 1.0, *_tube_local(pose))
+        _author_pose(rig.rig.stage, f"{SKEL}/Anim", 1.0, *_tube_local(pose))
         shape = Evaluator(rig).evaluate(1.0).muscle_shapes[0]
-        drift = _fine_volume(shape) / _fine_volume(rig.muscles[0].rest.shape) - 1.0
+        drift = _fine_volume(shape) / _fine_volume(rig.muscles[0].shape) - 1.0
         assert abs(drift) <= 0.01, drift
 
     check()
@@ -348,9 +348,9 @@ def test_a_segment_far_from_its_rest_length_keeps_its_true_volume(case):
                   insertion_point=points[1], points=points, radii=[radius], field_function=function,
                   threshold=threshold, interpolation=interpolation, volume_mode="trueVolume")
     rig = _tube_rig(muscle)
-    _author_pose(rig.stage, f"{SKEL}/Anim", 1.0, *_tube_local(pose))
+    _author_pose(rig.rig.stage, f"{SKEL}/Anim", 1.0, *_tube_local(pose))
     shape = Evaluator(rig).evaluate(1.0).muscle_shapes[0]
-    drift = _fine_volume(shape) / _fine_volume(rig.muscles[0].rest.shape) - 1.0
+    drift = _fine_volume(shape) / _fine_volume(rig.muscles[0].shape) - 1.0
     assert abs(drift) <= 0.01, drift
 
 
@@ -365,11 +365,11 @@ def _rigid_motion_errors(muscle: dict, pose: dict, motion: np.ndarray, volume_mo
     """Largest (skin, muscle preview) distance, over the skin's bounding-box diagonal, between a
     pose with the whole skeleton moved by ``motion`` (4, 4) and the unmoved pose moved after."""
     rig = _tube_rig(muscle)
-    _author_pose(rig.stage, f"{SKEL}/Anim", 1.0, *_tube_local(pose))
-    _author_pose(rig.stage, f"{SKEL}/Anim", 2.0, *_tube_local(pose, root=motion))
+    _author_pose(rig.rig.stage, f"{SKEL}/Anim", 1.0, *_tube_local(pose))
+    _author_pose(rig.rig.stage, f"{SKEL}/Anim", 2.0, *_tube_local(pose, root=motion))
     evaluator = Evaluator(rig, volume_mode=volume_mode)
     here, there = evaluator.evaluate(1.0), evaluator.evaluate(2.0)
-    scale = _diagonal(rig.skins[0].points)
+    scale = _diagonal(rig.skins[0].skin.points)
     move = lambda p: p @ motion[:3, :3] + motion[3, :3]  # noqa: E731
     skin = np.abs(there.skin_points[0] - move(here.skin_points[0])).max() / scale
     previews = max(np.abs(b - move(a)).max() for a, b in zip(here.muscle_points, there.muscle_points)) / scale
@@ -412,7 +412,7 @@ def test_translate_attachments_move_a_sheet_rigidly_with_the_whole_skeleton():
 
 
 def test_a_time_evaluates_the_same_whatever_came_before():
-    rig = binding.bind_rig(Rig(make_tube_rig(frames=4, flex_deg=130)))
+    rig = binding.bind(Rig(make_tube_rig(frames=4, flex_deg=130)))
     fresh = [Evaluator(rig).evaluate(t) for t in (1.0, 3.0)]
     evaluator = Evaluator(rig)
     for time, expected in zip((3.0, 1.0, 3.0, 2.0, 1.0), (fresh[1], fresh[0], fresh[1], None, fresh[0])):
@@ -461,7 +461,7 @@ def sample_rig():
     sample.build_sample(stage)
     anim = UsdSkel.Animation(stage.GetPrimAtPath(sample.ANIMATION))
     anim.GetTranslationsAttr().Set(anim.GetTranslationsAttr().Get(), 0)  # time-sampled: see _tube_stage
-    return binding.bind_rig(Rig(stage))
+    return binding.bind(Rig(stage))
 
 
 def test_sample_at_rest_is_its_rest_skin_and_rest_muscles(sample_rig):
@@ -476,7 +476,7 @@ def test_sample_in_random_anatomical_poses(sample_rig):
     @given(pose=sample_poses())
     def check(pose):
         time = next(times)
-        _author_pose(sample_rig.stage, sample.ANIMATION, time, *_sample_local(pose))
+        _author_pose(sample_rig.rig.stage, sample.ANIMATION, time, *_sample_local(pose))
         frame = evaluator.evaluate(time)
         _check_frame(sample_rig, frame, lbs.evaluate(time).skin_points[0])
 

@@ -125,12 +125,12 @@ def test_rig_writes_seven_muscles_inside_the_skin(body, rigged):
     skin = rig.skins[0]
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     surface = rigging.SkinSurface(skin.bind_points, triangles)
-    binding.prepare_muscles(rig)
-    for m in rig.muscles:
-        verts, _ = kvolume.polygonize(m.rest.shape, 24)
+    bound_muscles = [binding.bind_muscle(m) for m in rig.muscles]
+    for m in bound_muscles:
+        verts, _ = kvolume.polygonize(m.shape, 24)
         assert surface.signed_distance(verts)[0].max() < 0, m.spec.name
     # on the right arm's side: muscles have x < 0 (the character's right, this body faces -Y)
-    for m in rig.muscles:
+    for m in bound_muscles:
         assert m.preview_rest_points[:, 0].mean() < 0, m.spec.name
     # the input is untouched: its layer has no muscles
     source = Usd.Stage.Open(str(body))
@@ -138,9 +138,9 @@ def test_rig_writes_seven_muscles_inside_the_skin(body, rigged):
 
 
 def test_rig_bind_pose_far_skin_and_finite(rigged):
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(rigged))))
-    skin = rig.skins[0]
-    bound = skin.binding.local_weight > 0
+    rig = binding.bind(Rig(Usd.Stage.Open(str(rigged))))
+    bound = rig.skins[0].muscles.local_weight > 0
+    skin = rig.skins[0].skin
     assert bound.sum() > 20
     # only the right arm's side binds to muscles
     assert np.all(skin.bind_points[bound, 0] < 0.05)
@@ -215,11 +215,11 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
     acts on the front of the lower upper arm at flexion it moves the skin outward of LBS."""
     from usdarm import metrics
 
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(rigged))))
-    skin = rig.skins[0]
-    roles = rig.skeleton_settings.roles
-    gh_j, uh_j, ra_j = (rig.joints.index(roles[r]) for r in ("GH", "UH", "RA"))
-    bind = rig.bind_transforms[:, 3, :3]
+    rig = binding.bind(Rig(Usd.Stage.Open(str(rigged))))
+    skin = rig.skins[0].skin
+    roles = rig.rig.skeleton_settings.roles
+    gh_j, uh_j, ra_j = (rig.rig.joints.index(roles[r]) for r in ("GH", "UH", "RA"))
+    bind = rig.rig.bind_transforms[:, 3, :3]
     gh, uh, ra = bind[gh_j], bind[uh_j], bind[ra_j]
     humerus = np.linalg.norm(uh - gh)
     x = skin.bind_points
@@ -228,7 +228,7 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
     arm_edges = edges[(d_arm[edges] < 0.6 * humerus).all(axis=1)]
     full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
     worst_ua = worst_lbs = 1.0
-    for t in rig.time_codes():
+    for t in rig.rig.time_codes():
         a, b = full.evaluate(t).skin_points[0], lbs.evaluate(t).skin_points[0]
         worst_ua = max(worst_ua, float(np.nanmax(kmeshes.edge_length_ratios(skin.points, a, arm_edges))))
         worst_lbs = max(worst_lbs, float(np.nanmax(kmeshes.edge_length_ratios(skin.points, b, arm_edges))))
@@ -238,8 +238,8 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
     # front of the lower upper arm (this body faces -Y) at full flexion: farther out than LBS
     front = metrics.front_of_upper_arm(x, gh, uh, np.array([0.0, -1.0, 0.0]), max_radius=0.08)
     assert len(front) > 10
-    t = rig.time_codes()[-1]
-    joints = rig.joint_skel_transforms(t)[:, 3, :3]
+    t = rig.rig.time_codes()[-1]
+    joints = rig.rig.joint_skel_transforms(t)[:, 3, :3]
     a, b = full.evaluate(t).skin_points[0], lbs.evaluate(t).skin_points[0]
     d_ua = metrics.point_line_distance(a[front], joints[gh_j], joints[uh_j]).mean()
     d_lbs = metrics.point_line_distance(b[front], joints[gh_j], joints[uh_j]).mean()
@@ -255,15 +255,15 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
 def test_rig_brachialis_stays_on_the_flexion_side(rigged):
     """At full flexion the brachialis' belly (its middle control point) stays in front of the
     humerus axis, on the flexion side, and its iso radii grow as it shortens."""
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(rigged))))
+    rig = binding.bind(Rig(Usd.Stage.Open(str(rigged))))
     muscle = next(m for m in rig.muscles if m.spec.name == "Brachialis")
     assert muscle.spec.interpolation == "translate"
-    roles = rig.skeleton_settings.roles
-    gh_j, uh_j = (rig.joints.index(roles[r]) for r in ("GH", "UH"))
+    roles = rig.rig.skeleton_settings.roles
+    gh_j, uh_j = (rig.rig.joints.index(roles[r]) for r in ("GH", "UH"))
     full = Evaluator(rig)
     k = rig.muscles.index(muscle)
-    for t in (rig.time_codes()[0], rig.time_codes()[-1]):
-        joints = rig.joint_skel_transforms(t)[:, 3, :3]
+    for t in (rig.rig.time_codes()[0], rig.rig.time_codes()[-1]):
+        joints = rig.rig.joint_skel_transforms(t)[:, 3, :3]
         gh, uh = joints[gh_j], joints[uh_j]
         axis = (uh - gh) / np.linalg.norm(uh - gh)
         anterior = np.array([0.0, -1.0, 0.0])  # this body faces -Y
@@ -272,5 +272,5 @@ def test_rig_brachialis_stays_on_the_flexion_side(rigged):
         shape = full.evaluate(t).muscle_shapes[k]
         rel = shape.points[1] - gh
         assert (rel - (rel @ axis) * axis) @ front > 0.02, t  # > 2 cm in front of the axis
-    rest_radii = muscle.rest.shape.radii
+    rest_radii = muscle.shape.radii
     assert np.all(shape.radii > rest_radii), (shape.radii, rest_radii)

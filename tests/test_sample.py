@@ -23,7 +23,7 @@ def sample_path(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def rig(sample_path):
-    return binding.bind_rig(Rig(Usd.Stage.Open(str(sample_path))))
+    return binding.bind(Rig(Usd.Stage.Open(str(sample_path))))
 
 
 def test_sample_in_a_fresh_python_is_a_valid_three_layer_arm(sample_path):
@@ -67,7 +67,7 @@ def test_sample_bytes_are_the_same_on_every_run(sample_path, tmp_path):
 
 
 def test_bind_pose_reproduces_the_rest_skin(rig):
-    skin = rig.skins[0]
+    skin = rig.skins[0].skin
     frame = Evaluator(rig).evaluate(sample_data.FIRST_FRAME)
     diagonal = np.linalg.norm(skin.points.max(axis=0) - skin.points.min(axis=0))
     assert np.abs(frame.skin_points[0] - skin.points).max() <= 1e-5 * diagonal
@@ -76,21 +76,21 @@ def test_bind_pose_reproduces_the_rest_skin(rig):
 def test_elbow_flexion_better_than_lbs(rig):
     """Frames 0..24 (elbow 0 -> 130 deg with pronation): finite, volume, stretch and squash bounded,
     biceps side bulges."""
-    skin = rig.skins[0]
+    skin = rig.skins[0].skin
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
-    roles = rig.skeleton_settings.roles
-    gh, uh = rig.joints.index(roles["GH"]), rig.joints.index(roles["UH"])
-    front = metrics.front_of_upper_arm(skin.points, rig.bind_transforms[gh, 3, :3], rig.bind_transforms[uh, 3, :3],
+    roles = rig.rig.skeleton_settings.roles
+    gh, uh = rig.rig.joints.index(roles["GH"]), rig.rig.joints.index(roles["UH"])
+    front = metrics.front_of_upper_arm(skin.points, rig.rig.bind_transforms[gh, 3, :3], rig.rig.bind_transforms[uh, 3, :3],
                                        np.array([0.0, 0.0, 1.0]), max_radius=8.0)
     assert len(front) > 100
-    rest_distance = metrics.point_line_distance(skin.points[front], rig.bind_transforms[gh, 3, :3],
-                                                rig.bind_transforms[uh, 3, :3]).mean()
+    rest_distance = metrics.point_line_distance(skin.points[front], rig.rig.bind_transforms[gh, 3, :3],
+                                                rig.rig.bind_transforms[uh, 3, :3]).mean()
     usdarm, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
     # every frame: the crease's squash after sliding is not monotonic in the pose (one frame
     # between two sampled ones reached 2.6x while they stayed under 2.2x)
     for time in range(sample_data.FIRST_FRAME, sample_data.FULL_FLEXION_FRAME + 1):
-        joints = rig.joint_skel_transforms(time)[:, 3, :3]
+        joints = rig.rig.joint_skel_transforms(time)[:, 3, :3]
         m = metrics.skin_frame_metrics(skin.points, usdarm.evaluate(time).skin_points[0], triangles, edges, front,
                                        joints[gh], joints[uh])
         assert m.finite
@@ -98,7 +98,7 @@ def test_elbow_flexion_better_than_lbs(rig):
         assert m.max_stretch <= 2.5, time
         assert m.max_squash <= 2.5, time  # the crease's squash is spread by skin sliding
     flex = sample_data.FULL_FLEXION_FRAME
-    joints = rig.joint_skel_transforms(flex)[:, 3, :3]
+    joints = rig.rig.joint_skel_transforms(flex)[:, 3, :3]
     ours = metrics.point_line_distance(usdarm.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
     theirs = metrics.point_line_distance(lbs.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
     assert theirs < rest_distance, "plain LBS pulls the front of the upper arm in"
@@ -111,7 +111,7 @@ def test_shoulder_abduction_within_issue_4_bounds(rig):
     """Frames 24..48 (elbow back to straight, the arm raised from the 30-degree A-pose to 103
     degrees): finite, no edge stretched or squashed past 2.5x (the armpit: 2.1x, LBS 6.3x), the
     closed volume within 3 % (+2.3 %; from a 13-degree bind the armpit's web made it +3.7 %)."""
-    skin = rig.skins[0]
+    skin = rig.skins[0].skin
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
     usdarm = Evaluator(rig)
@@ -131,7 +131,7 @@ def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
     for time in range(sample_data.FIRST_FRAME, sample_data.LAST_FRAME + 1):
         frame = evaluator.evaluate(time)
         for muscle, points in zip(rig.muscles, frame.muscle_points):
-            ratio = mesh_volume(points, muscle.preview_triangles) / muscle.rest.preview.rest_volume
+            ratio = mesh_volume(points, muscle.preview_triangles) / muscle.preview.rest_volume
             assert abs(ratio - 1.0) <= 0.01, (muscle.spec.path, time, ratio)
 
 
@@ -139,7 +139,7 @@ def test_upper_arm_hold_needs_a_humerus(rig):
     """arm:limbHold moves the flexed sample's skin; with GH and UH mapped to one joint (no
     humerus to hold about) the evaluator gives what limbHold = none gives."""
     flex = sample_data.FULL_FLEXION_FRAME
-    settings, roles = rig.skins[0].settings, rig.skeleton_settings.roles
+    settings, roles = rig.skins[0].skin.settings, rig.rig.skeleton_settings.roles
     uh = roles["UH"]
     held = Evaluator(rig).evaluate(flex).skin_points[0]
     try:

@@ -19,6 +19,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
@@ -26,6 +27,9 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 from . import tokens
 from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt
 from .rig import Rig, layer_stack_paths, open_stage
+
+if TYPE_CHECKING:
+    from .binding import BoundRig
 
 log = logging.getLogger("usdarm")
 
@@ -101,14 +105,15 @@ def _points_and_extent(points: np.ndarray) -> tuple[Vt.Vec3fArray, Vt.Vec3fArray
 # --------------------------------------------------------------------------- bind
 
 
-def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
-    """Author every skin's joint weights and muscle binding into ``layer`` (Sdf only)."""
-    for skin in rig.skins:
-        binding = skin.binding
+def write_binding(layer: Sdf.Layer, bound: BoundRig) -> None:
+    """Author the bindings that bind computed (BoundSkin.joints_computed, muscles_computed) into
+    ``layer`` (Sdf only); what the stage authors already is not written again."""
+    for binding in bound.skins:
+        skin = binding.skin
         prim = _over(layer, skin.path)
         api = list(prim.GetInfo("apiSchemas").prependedItems) if prim.HasInfo("apiSchemas") else []
         n, k = binding.joint_indices.shape
-        if not binding.joints_authored:
+        if binding.joints_computed:
             indices = _attribute(prim, "primvars:skel:jointIndices", Sdf.ValueTypeNames.IntArray, interpolation="vertex")
             indices.SetInfo("elementSize", k)
             indices.default = Vt.IntArray.FromNumpy(np.ascontiguousarray(binding.joint_indices.reshape(-1), dtype=np.int32))
@@ -119,14 +124,15 @@ def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
                 api.append("SkelBindingAPI")
             # the weights index the skin's joint order, which a recomputed binding sets to the skeleton's
             joints = _attribute(prim, "skel:joints", Sdf.ValueTypeNames.TokenArray, uniform=True)
-            joints.default = Vt.TokenArray(list(skin.joint_order))
-        if skin.settings is not None and not binding.muscles_authored:
+            joints.default = Vt.TokenArray(list(binding.joint_order))
+        if skin.settings is not None and binding.muscles_computed:
+            muscles = binding.muscles
             values = (
-                (tokens.PV_MUSCLE_INDEX, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_index)),
-                (tokens.PV_MUSCLE_ELEMENT, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_element)),
-                (tokens.PV_MUSCLE_COORDS, Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray.FromNumpy(binding.muscle_coords)),
-                (tokens.PV_REST_FIELD, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(binding.rest_field)),
-                (tokens.PV_LOCAL_WEIGHT, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(binding.local_weight)),
+                (tokens.PV_MUSCLE_INDEX, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(muscles.muscle_index)),
+                (tokens.PV_MUSCLE_ELEMENT, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(muscles.muscle_element)),
+                (tokens.PV_MUSCLE_COORDS, Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray.FromNumpy(muscles.muscle_coords)),
+                (tokens.PV_REST_FIELD, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(muscles.rest_field)),
+                (tokens.PV_LOCAL_WEIGHT, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(muscles.local_weight)),
             )
             for name, type_name, value in values:
                 spec = _attribute(prim, f"primvars:{name}", type_name, interpolation="vertex")
@@ -143,16 +149,11 @@ def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> N
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
-    rig = Rig(stage, file=str(input_path))
-    binding.bind_rig(rig, rebind=rebind)
+    bound = binding.bind(Rig(stage, file=str(input_path)), rebind=rebind)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
         with Sdf.ChangeBlock():
-            if rebind:
-                for skin in rig.skins:
-                    skin.binding.joints_authored = False
-                    skin.binding.muscles_authored = False
-            write_binding(layer, rig)
+            write_binding(layer, bound)
         layer.Save()
 
 
@@ -189,7 +190,7 @@ def _preview_path(rig: Rig, muscle_index: int) -> str:
     return f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}/{rig.muscles[muscle_index].spec.name}"
 
 
-def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = True) -> BakeReport:
+def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: bool = True) -> BakeReport:
     """Author every frame's skin points, previews and volumes into ``layer`` (Sdf only).
 
     frames: evaluate.FrameResult in time order, a list or any iterable (bake_frames streams
@@ -202,12 +203,13 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
     """
     from .evaluate import preview_topology
 
+    rig = bound.rig
     frames = iter(frames)
     first = next(frames, None)
-    with_muscles = bool(rig.muscles) and (first is None or len(first.muscle_points) == len(rig.muscles))
+    with_muscles = bool(bound.muscles) and (first is None or len(first.muscle_points) == len(bound.muscles))
     with Sdf.ChangeBlock():
         if write_binding_too:
-            write_binding(layer, rig)
+            write_binding(layer, bound)
         root = _over(layer, str(rig.skel_root.GetPath()))
         root.typeName = "Xform"  # nothing skins twice: the points below are final
         # ... and the skeleton is deactivated too: Blender's importer ignores the retype and
@@ -230,7 +232,7 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
             scope = _over(layer, f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}")
             scope.specifier = Sdf.SpecifierDef
             scope.typeName = "Scope"
-            for m, muscle in enumerate(rig.muscles):
+            for m, muscle in enumerate(bound.muscles):
                 counts, indices = preview_topology(muscle)
                 prim = _over(layer, _preview_path(rig, m))
                 prim.specifier = Sdf.SpecifierDef
@@ -276,7 +278,7 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
         times=times,
         muscle_names=[m.spec.name for m in rig.muscles] if n else [],
         volumes=np.array(volumes).reshape(len(times), n) if n else np.zeros((len(times), 0)),
-        rest_volumes=np.array([m.rest_volume for m in rig.muscles]) if n else np.zeros(0),
+        rest_volumes=np.array([m.rest_volume for m in bound.muscles]) if n else np.zeros(0),
         paper_volumes=np.array(paper_volumes).reshape(len(times), n) if n else np.zeros((len(times), 0)),
     )
 
@@ -315,11 +317,11 @@ def release_freed_memory() -> None:
     trim(0)
 
 
-def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
+def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
                 progress=None, threads: int | None = None):
     """Evaluate every time, yielding FrameResults in time order (no writes).
 
-    Frames are independent once the rig is bound, so ``threads`` of them (default bake_threads())
+    Frames are independent of each other, so ``threads`` of them (default bake_threads())
     are evaluated at once, unless the first frame took less than SERIAL_FRAME_SECONDS; the
     kernels are compiled without the GIL. Each frame's result is a function of its time alone,
     so the output is the same for any number of threads. At most 2 * threads frames are held at
@@ -327,7 +329,7 @@ def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None,
     """
     from .evaluate import Evaluator
 
-    evaluator = Evaluator(rig, muscles=muscles, volume_mode=volume_mode)
+    evaluator = Evaluator(bound, muscles=muscles, volume_mode=volume_mode)
     if muscles:  # (a global-only Evaluator prepares skinning alone: little to hand back)
         release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
@@ -366,10 +368,10 @@ def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None,
                 future.cancel()
 
 
-def bake_rig_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, progress=None,
+def bake_rig_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, progress=None,
                     muscles: bool = True, threads: int | None = None) -> list:
     """Evaluate every time (no writes), as a list; ``progress`` is called once per frame."""
-    return list(bake_frames(rig, times, volume_mode=volume_mode, muscles=muscles, progress=progress,
+    return list(bake_frames(bound, times, volume_mode=volume_mode, muscles=muscles, progress=progress,
                             threads=threads))
 
 
@@ -386,13 +388,13 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
-    binding.bind_rig(rig)
+    bound = binding.bind(rig)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
         if clip_range:  # value-clip chunks carry their own range (UsdUtils.StitchClips needs it)
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            report = write_bake(layer, rig, bake_frames(rig, times, volume_mode=volume_mode, progress=bar.advance))
+            report = write_bake(layer, bound, bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance))
         layer.Save()
     return report

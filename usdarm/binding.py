@@ -1,24 +1,31 @@
-"""Bind-time computation: muscle rest shapes and previews, skin-to-joint and skin-to-muscle bindings.
+"""Binding: a Rig in, a BoundRig out; the step between reading a stage and evaluating it.
 
-Runs once per rig, before any frame is evaluated (usdSkel's "bind" role). The
-results are stored on the rig in exactly the dtypes they are authored with
-(float32 / int32), so that baking a stage bound on the fly gives the same
-bytes as ``usdarm bind`` followed by ``usdarm bake``.
+``bind(rig)`` runs once per rig, before any frame is evaluated (usdSkel's
+"bind" role), and returns new data; the Rig itself is never changed. Its
+results are kept in exactly the dtypes they are authored with (float32 /
+int32), so that baking a stage bound in memory gives the same bytes as
+``usdarm bind`` followed by ``usdarm bake``.
 
-Skin-to-muscle binding (paper section 4.3, DESIGN.md section 4, one change):
-the paper binds a vertex to the muscle whose field exceeds alpha, the
-strongest winning. Two seams follow from that rule: where a muscle's field
-crosses alpha (bound next to unbound) and where two muscles' fields cross
-(bound to one next to bound to the other). The local weight here is a smooth
-step of ``f_best - f_second`` across the band [alpha - blendBand, alpha]:
-with no competing muscle (f_second = 0) it is exactly the design's band below
-alpha, and where two muscles tie it fades to the global motion, so the skin
-is continuous across both kinds of seam.
+- every muscle's rest state (BoundMuscle): kernel shape, attachment
+  fractions of its control points, the rest preview mesh and its volume;
+- every skin's joint binding: the stage's UsdSkel weights as authored, or
+  the paper's face-to-joint binding (section 3.2) where none is authored or
+  ``rebind`` is asked;
+- every ArmSkinAPI skin's muscle binding (paper section 4.3, docs/DESIGN.md
+  section 4, one change): the paper binds a vertex to the muscle whose field
+  exceeds alpha, the strongest winning. Two seams follow from that rule: where
+  a muscle's field crosses alpha (bound next to unbound) and where two
+  muscles' fields cross (bound to one next to bound to the other). The local
+  weight here is a smooth step of ``f_best - f_second`` across the band
+  [alpha - blendBand, alpha]: with no competing muscle (f_second = 0) it is
+  exactly the design's band below alpha, and where two muscles tie it fades
+  to the global motion, so the skin is continuous across both kinds of seam.
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +33,7 @@ from .kernels import muscles as kmuscles
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
 from .kernels.parameterize import parameterize
-from .rig import Muscle, Rig, Skin, SkinBinding
+from .rig import Muscle, MuscleBinding, Rig, Skin
 
 log = logging.getLogger("usdarm")
 
@@ -70,12 +77,13 @@ def control_fractions(muscle: Muscle, shape) -> np.ndarray | None:
 PREVIEW_MAX_RESOLUTION = 160
 #: Grid cells across the thinnest part of a muscle: fewer and a thin tendon end breaks up.
 PREVIEW_CELLS_ACROSS = 2.5
-#: The same for a sheet (ArmTriangleMuscle), whose thin part is its whole area: at 2.5 cells
-#: across its iso radius the sample's deltoid preview had 13,566 vertices and a rigged MakeHuman
-#: pectoralis 50,538 (4x that body's skin). At 1.6 the sample's sheets have 4,200-5,500, their
-#: rest previews are within 0.7 % of the true volume (0.3 % at 2.5), their moved previews keep
-#: within 0.3 % of rest over the animation, and the sample's full bake is 24 % faster (MakeHuman 39 %).
+#: The same for a sheet (ArmTriangleMuscle), whose thin part is its whole area: at 1.6 cells
+#: across its iso radius the sample's sheets have 4,200-5,500 preview vertices, within 0.7 % of
+#: the true volume at rest and 0.3 % of rest over the animation (2.5 gives a rigged MakeHuman
+#: pectoralis 4x that body's skin in vertices).
 PREVIEW_SHEET_CELLS_ACROSS = 1.6
+#: arm:weightSmoothing for a skin without ArmSkinAPI: umbrella passes over the paper's weights.
+DEFAULT_WEIGHT_SMOOTHING = 12
 
 
 def preview_resolution_for(shape) -> int:
@@ -88,26 +96,108 @@ def preview_resolution_for(shape) -> int:
     return int(np.clip(np.ceil(wanted), PREVIEW_RESOLUTION, PREVIEW_MAX_RESOLUTION))
 
 
-class MuscleRest:
-    """Rest state of one muscle for the evaluator: shape, control fractions, preview mesh."""
-
-    def __init__(self, muscle: Muscle, *, preview_resolution: int | None = None):
-        self.shape = rest_shape(muscle)
-        self.fractions = control_fractions(muscle, self.shape)
-        resolution = preview_resolution or preview_resolution_for(self.shape)
-        self.preview = kvolume.make_preview(self.shape, resolution)
+# --------------------------------------------------------------------------- bound data
 
 
-def prepare_muscles(rig: Rig, *, preview_resolution: int | None = None) -> None:
-    """Rest shapes, previews and rest volumes of every muscle of the rig (once)."""
-    for muscle in rig.muscles:
-        if muscle.rest is not None:
-            continue
-        rest = MuscleRest(muscle, preview_resolution=preview_resolution)
-        muscle.rest = rest
-        muscle.preview_rest_points = rest.preview.rest_points
-        muscle.preview_triangles = rest.preview.faces
-        muscle.rest_volume = float(rest.preview.rest_volume)
+@dataclass(frozen=True, eq=False)
+class BoundMuscle:
+    """One muscle ready to deform: the rig's muscle and its rest state, in skeleton bind space.
+
+    muscle: the Rig's Muscle (spec, origin and insertion joint indices).
+    shape: the kernel's rest shape (kmuscles.EllipsoidShape, ChainShape or TriangleMeshShape).
+    fractions: (c,) float64 attachment fraction t of each control point (0 origin, 1 insertion);
+        None for an ellipsoid.
+    preview: kvolume.PreviewMesh, the rest preview mesh (faces (t, 3), rest_points (p, 3),
+        rest_volume in stage units cubed).
+    """
+
+    muscle: Muscle
+    shape: object
+    fractions: np.ndarray | None
+    preview: object
+
+    @property
+    def spec(self):
+        return self.muscle.spec
+
+    @property
+    def origin_joint(self) -> int:
+        return self.muscle.origin_joint
+
+    @property
+    def insertion_joint(self) -> int:
+        return self.muscle.insertion_joint
+
+    @property
+    def preview_rest_points(self) -> np.ndarray:
+        """(p, 3) float64 preview points at rest, skeleton bind space."""
+        return self.preview.rest_points
+
+    @property
+    def preview_triangles(self) -> np.ndarray:
+        """(t, 3) int64 preview triangles."""
+        return self.preview.faces
+
+    @property
+    def rest_volume(self) -> float:
+        """Volume of the rest preview mesh, stage units cubed."""
+        return float(self.preview.rest_volume)
+
+
+@dataclass(frozen=True, eq=False)
+class BoundSkin:
+    """One skin's bindings, as they are (or will be) authored on the stage.
+
+    skin: the Rig's Skin (rest points, topology, settings).
+    joint_indices, joint_weights: (n, k) int32 / float32 UsdSkel influences, indices into
+        joint_order.
+    joint_order: the joints the indices name (the skin's skel:joints, or the skeleton's when
+        the weights were computed); joint_mapper (len(joint_order),) int64 the index of each in
+        the skeleton's joint order.
+    muscles: the skin-to-muscle binding; None for a skin without ArmSkinAPI.
+    joints_computed, muscles_computed: whether bind computed that part (a layer written from
+        this binding authors those parts only; the others are on the stage already).
+    """
+
+    skin: Skin
+    joint_indices: np.ndarray
+    joint_weights: np.ndarray
+    joint_order: tuple[str, ...]
+    joint_mapper: np.ndarray
+    muscles: MuscleBinding | None
+    joints_computed: bool
+    muscles_computed: bool
+
+    @property
+    def path(self) -> str:
+        return self.skin.path
+
+
+@dataclass(frozen=True, eq=False)
+class BoundRig:
+    """A Rig with every muscle's rest state and every skin's bindings: what the Evaluator needs.
+
+    rig: the read-only view of the stage (joints, time queries, prim paths).
+    skins: one BoundSkin per rig.skins, in the same order.
+    muscles: one BoundMuscle per rig.muscles, in the same order (indexed as the rig's).
+    """
+
+    rig: Rig
+    skins: tuple[BoundSkin, ...]
+    muscles: tuple[BoundMuscle, ...]
+
+
+# --------------------------------------------------------------------------- binding
+
+
+def bind_muscle(muscle: Muscle, *, preview_resolution: int | None = None) -> BoundMuscle:
+    """The rest state of one muscle: shape, control fractions, preview mesh (resolution by default
+    preview_resolution_for the shape)."""
+    shape = rest_shape(muscle)
+    fractions = control_fractions(muscle, shape)
+    resolution = preview_resolution or preview_resolution_for(shape)
+    return BoundMuscle(muscle=muscle, shape=shape, fractions=fractions,
+                       preview=kvolume.make_preview(shape, resolution))
 
 
 def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +207,7 @@ def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:
         skin.bind_points, skin.face_vertex_counts, skin.face_vertex_indices, joint_positions,
         rig.parents, rig.skeleton_settings.binding_offsets,
     )
-    smoothing = skin.settings.weight_smoothing if skin.settings is not None else 12
+    smoothing = skin.settings.weight_smoothing if skin.settings is not None else DEFAULT_WEIGHT_SMOOTHING
     indices, weights = kskinning.vertex_weights_from_faces(
         len(skin.points), skin.face_vertex_counts, skin.face_vertex_indices, face_joint, len(rig.joints),
         max_influences=MAX_INFLUENCES, smoothing_iterations=smoothing,
@@ -131,19 +221,20 @@ def smooth_step(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def muscle_binding_for(rig: Rig, skin: Skin, eligible: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) -> MuscleBinding:
     """Per-vertex muscle binding of a skin at rest (arrays in their authored dtypes).
 
+    muscles: the rig's BoundMuscles, indexed as rig.muscles (skin.muscle_ids picks the skin's).
     eligible: optional (M, n) weights in [0, 1] per arm:muscles target and vertex
     (primvars:arm:muscleEligibility, e.g. only the rigged arm's side of a full body,
-    written by `usdarm rig`); the strongest *weighed* field picks the muscle, the
-    rest field is the muscle's own field, so the skin is exact at rest.
+    written by `usdarm rig`; default skin.eligibility); the strongest *weighed* field picks
+    the muscle, the rest field is the muscle's own field, so the skin is exact at rest.
     """
     if eligible is None:
         eligible = skin.eligibility
     n = len(skin.points)
     settings = skin.settings
-    out = dict(
+    out = MuscleBinding(
         muscle_index=np.full(n, -1, dtype=np.int32),
         muscle_element=np.zeros(n, dtype=np.int32),
         muscle_coords=np.zeros((n, 3), dtype=np.float32),
@@ -153,7 +244,7 @@ def muscle_binding_for(rig: Rig, skin: Skin, eligible: np.ndarray | None = None)
     if not skin.muscle_ids:
         return out
     x = skin.bind_points
-    raw = np.stack([rig.muscles[m].rest.shape.field(x) for m in skin.muscle_ids])  # (M, n)
+    raw = np.stack([muscles[m].shape.field(x) for m in skin.muscle_ids])  # (M, n)
     fields = raw if eligible is None else raw * eligible
     order = np.argsort(-fields, axis=0, kind="stable")
     best = order[0]
@@ -170,39 +261,49 @@ def muscle_binding_for(rig: Rig, skin: Skin, eligible: np.ndarray | None = None)
         rows = np.flatnonzero(bound & (best == slot))
         if rows.size == 0:
             continue
-        element, coords = parameterize(rig.muscles[m].rest.shape, x[rows])
-        out["muscle_index"][rows] = slot
-        out["muscle_element"][rows] = element
-        out["muscle_coords"][rows] = coords
+        element, coords = parameterize(muscles[m].shape, x[rows])
+        out.muscle_index[rows] = slot
+        out.muscle_element[rows] = element
+        out.muscle_coords[rows] = coords
     raw_best = np.take_along_axis(raw, best[None], axis=0)[0]
-    out["rest_field"][bound] = raw_best[bound]
-    out["local_weight"][bound] = weight[bound]
+    out.rest_field[bound] = raw_best[bound]
+    out.local_weight[bound] = weight[bound]
     return out
 
 
-def bind_rig(rig: Rig, *, rebind: bool = False) -> Rig:
-    """Complete every skin's binding: keep what the stage authors unless ``rebind``; compute the rest.
+def bind_skin(rig: Rig, skin: Skin, muscles, *, rebind: bool = False, bind_muscles: bool = True) -> BoundSkin:
+    """One skin's bindings: what the stage authors is kept unless ``rebind``; the rest is computed.
 
-    Also prepares the muscles (rest shapes, previews, rest volumes).
+    muscles: the rig's BoundMuscles (indexed as rig.muscles). bind_muscles=False keeps the
+    skin's muscle binding as authored (None where none is), for a caller that computes it
+    itself (``usdarm rig``'s eligibility-weighed binding).
     """
-    prepare_muscles(rig)
-    for skin in rig.skins:
-        binding = skin.binding
-        if binding is None or rebind or not binding.joints_authored:
-            indices, weights = joint_weights_for(rig, skin)
-            binding = SkinBinding(joint_indices=indices, joint_weights=weights)
-            skin.joint_order = list(rig.joints)
-            skin.joint_mapper = np.arange(len(rig.joints))
-            skin.binding = binding
-        if skin.settings is not None and (rebind or not binding.muscles_authored):
-            values = muscle_binding_for(rig, skin)
-            binding.muscle_index = values["muscle_index"]
-            binding.muscle_element = values["muscle_element"]
-            binding.muscle_coords = values["muscle_coords"]
-            binding.rest_field = values["rest_field"]
-            binding.local_weight = values["local_weight"]
-            binding.muscles_authored = False
-        if skin.settings is not None:
-            bound = binding.muscle_index >= 0
-            log.debug("%s: %d of %d vertices bound to muscles", skin.path, int(bound.sum()), len(bound))
-    return rig
+    authored = skin.authored
+    if authored is None or rebind:
+        indices, weights = joint_weights_for(rig, skin)
+        joints = dict(joint_indices=indices, joint_weights=weights, joint_order=tuple(rig.joints),
+                      joint_mapper=np.arange(len(rig.joints)), joints_computed=True)
+        authored_muscles = None
+    else:
+        joints = dict(joint_indices=authored.joint_indices, joint_weights=authored.joint_weights,
+                      joint_order=tuple(skin.joint_order), joint_mapper=skin.joint_mapper, joints_computed=False)
+        authored_muscles = authored.muscles
+    muscle_binding, computed = authored_muscles, False
+    if skin.settings is not None and bind_muscles and (rebind or authored_muscles is None):
+        muscle_binding, computed = muscle_binding_for(skin, muscles), True
+    if skin.settings is not None and muscle_binding is not None:
+        log.debug("%s: %d of %d vertices bound to muscles", skin.path,
+                  int(np.count_nonzero(muscle_binding.muscle_index >= 0)), len(skin.points))
+    return BoundSkin(skin=skin, muscles=muscle_binding if skin.settings is not None else None,
+                     muscles_computed=computed, **joints)
+
+
+def bind(rig: Rig, *, rebind: bool = False, preview_resolution: int | None = None) -> BoundRig:
+    """Bind every muscle and skin of ``rig`` (see the module docstring); ``rig`` is left as it is.
+
+    rebind: replace the stage's UsdSkel weights and muscle binding with computed ones.
+    preview_resolution: one preview grid resolution for every muscle (default: per muscle).
+    """
+    muscles = tuple(bind_muscle(m, preview_resolution=preview_resolution) for m in rig.muscles)
+    skins = tuple(bind_skin(rig, skin, muscles, rebind=rebind) for skin in rig.skins)
+    return BoundRig(rig=rig, skins=skins, muscles=muscles)

@@ -4,7 +4,7 @@ Every finding reads ``SEVERITY prim-path[.attribute]: message`` (Finding.__str__
 Three kinds of stage are checked, each as far as it can be:
 
 - an unbaked rig (or a bound one, ``usdarm bind`` output): everything below,
-  then the Rig is built and bound (usdarm.binding.bind_rig) so that whatever
+  then the Rig is built and bound (usdarm.binding.bind) so that whatever
   the bake would refuse is reported too, and a muscle that binds no skin
   vertex is a WARNING;
 - a baked stage (``usdarm bake`` output, where the SkelRoot is retyped to
@@ -387,8 +387,7 @@ def _check_rigs(stage: Usd.Stage, skeletons: list[Usd.Prim], baked_roots: list[S
 
     for skeleton in wanted:
         try:
-            rig = Rig(stage, file=file, skeleton=skeleton)
-            binding.bind_rig(rig)
+            bound = binding.bind(Rig(stage, file=file, skeleton=skeleton))
         except UsdArmError as exc:
             found.error(exc.prim, exc.attribute, exc.message)
             continue
@@ -397,15 +396,17 @@ def _check_rigs(stage: Usd.Stage, skeletons: list[Usd.Prim], baked_roots: list[S
                 raise  # an internal error on a stage that looks valid: a bug to surface
             log.debug("rig of %s not built: the stage has errors already", skeleton, exc_info=True)
             continue
-        _check_muscle_binding(rig, found)
+        _check_muscle_binding(bound, found)
 
 
-def _check_muscle_binding(rig: Rig, found: _Findings) -> None:
+def _check_muscle_binding(bound_rig, found: _Findings) -> None:
+    """A WARNING for every muscle that binds no skin vertex (binding.BoundRig in)."""
+    rig = bound_rig.rig
     bound = np.zeros(len(rig.muscles), dtype=np.int64)
     listed = np.zeros(len(rig.muscles), dtype=bool)
-    for skin in rig.skins:
-        index = skin.binding.muscle_index if skin.binding is not None else None
-        for slot, m in enumerate(skin.muscle_ids):
+    for skin in bound_rig.skins:
+        index = skin.muscles.muscle_index if skin.muscles is not None else None
+        for slot, m in enumerate(skin.skin.muscle_ids):
             listed[m] = True
             if index is not None:
                 bound[m] += int(np.count_nonzero(index == slot))

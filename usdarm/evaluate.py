@@ -12,8 +12,8 @@ Per frame, in one direction:
        skin = global + local_weight * (local - global)
        -> Delta-Mush (arm:relaxIterations), then skin sliding (arm:slideIterations)
 
-The Evaluator holds the frame-independent part (prepared skinning, bound
-vertex subsets) and a rig that is already bound (usdarm.binding.bind_rig).
+The Evaluator takes a BoundRig (usdarm.binding.bind) and holds the
+frame-independent part (prepared skinning, bound vertex subsets).
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
 from .kernels.parameterize import project_to_level, reconstruct
-from .rig import Muscle, Rig, Skin
+from .binding import BoundMuscle, BoundRig, BoundSkin
+from .rig import Rig
 
 
 @dataclass
@@ -56,7 +57,7 @@ class FrameResult:
     muscle_shapes: list = field(default_factory=list)
 
 
-def preview_topology(muscle: Muscle) -> tuple[np.ndarray, np.ndarray]:
+def preview_topology(muscle: BoundMuscle) -> tuple[np.ndarray, np.ndarray]:
     """USD faceVertexCounts (t,) and faceVertexIndices (3t,) int32 of a muscle's preview mesh."""
     tris = np.asarray(muscle.preview_triangles, dtype=np.int32)
     return np.full(len(tris), 3, dtype=np.int32), np.ascontiguousarray(tris.reshape(-1))
@@ -80,11 +81,12 @@ class _LocalSubset:
 
 
 class _SkinEvaluator:
-    def __init__(self, rig: Rig, skin: Skin, *, muscles: bool):
-        binding = skin.binding
+    def __init__(self, rig: Rig, bound: BoundSkin, *, muscles: bool):
+        skin = bound.skin
+        binding = bound.muscles
         self.skin = skin
-        self.prepared = kskinning.prepare_lbs(skin.points, binding.joint_indices, binding.joint_weights, skin.geom_bind)
-        self.mapper = skin.joint_mapper
+        self.prepared = kskinning.prepare_lbs(skin.points, bound.joint_indices, bound.joint_weights, skin.geom_bind)
+        self.mapper = bound.joint_mapper
         self.identity_mapper = np.array_equal(self.mapper, np.arange(len(rig.joints)))
         self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
         self.subsets: dict[int, _LocalSubset] = {}
@@ -92,7 +94,7 @@ class _SkinEvaluator:
         self.slide = None
         self.smoothing = None
         self.hold = self.hold_smoothing = None
-        if not muscles or skin.settings is None or binding.muscle_index is None:
+        if not muscles or skin.settings is None or binding is None:
             return
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
         if skin.settings.limb_hold == "upperArm":
@@ -139,7 +141,7 @@ class _SkinEvaluator:
             self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
                                          rigid_joint=rigid, vertex_faces=vertex_faces)
 
-    def _upper_arm_hold(self, rig: Rig, skin: Skin):
+    def _upper_arm_hold(self, rig: Rig, skin):
         """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""
         roles = rig.skeleton_settings.roles
         gh, uh = roles.get("GH", ""), roles.get("UH", "")
@@ -163,7 +165,7 @@ class _SkinEvaluator:
     #: around each vertex, in the rest pose (see points()).
     LOCAL_SMOOTHING_EDGES = 2.5
 
-    def _local_smoothing(self, skin: Skin, edges: np.ndarray):
+    def _local_smoothing(self, skin, edges: np.ndarray):
         """(rows, bound rows, weights) of kskinning.displacement_smoothing over this skin's bound vertices."""
         bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
         return kskinning.displacement_smoothing(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES)
@@ -231,26 +233,28 @@ class Evaluator:
     volume_mode overrides every muscle's arm:volumeMode when given.
     """
 
-    def __init__(self, rig: Rig, *, muscles: bool = True, volume_mode: str | None = None):
-        self.rig = rig
+    def __init__(self, bound: BoundRig, *, muscles: bool = True, volume_mode: str | None = None):
+        if not isinstance(bound, BoundRig):
+            raise TypeError(f"Evaluator takes a BoundRig (usdarm.binding.bind(rig)), not {type(bound).__name__}")
+        self.bound = bound
+        self.rig = rig = bound.rig
+        self.muscles = bound.muscles
         self.use_muscles = muscles
         self.volume_mode = volume_mode
-        for m in rig.muscles:
-            if m.rest is None:
-                raise ValueError("the rig is not bound: call usdarm.binding.bind_rig(rig) first")
-        self.skins = [_SkinEvaluator(rig, skin, muscles=muscles) for skin in rig.skins]
+        self.skins = [_SkinEvaluator(rig, skin, muscles=muscles) for skin in bound.skins]
         self.skel_to_root = rig.skel_to_root
         # muscle states in their origin joint's frame, by quantized relative transform (see
         # muscle_state); a few per muscle, least recently used dropped
-        self._relative_states: dict[int, collections.OrderedDict] = {id(m): collections.OrderedDict() for m in rig.muscles}
-        self._sizes = {id(m): max(1.0, float(np.abs(m.rest.preview.rest_points).max(initial=0.0))) for m in rig.muscles}
+        self._relative_states: dict[int, collections.OrderedDict] = {
+            id(m): collections.OrderedDict() for m in bound.muscles}
+        self._sizes = {id(m): max(1.0, float(np.abs(m.preview.rest_points).max(initial=0.0))) for m in bound.muscles}
 
     #: Muscle states kept per muscle (the same relative pose recurs while a joint holds still).
     RELATIVE_STATES_KEPT = 8
     #: Relative transforms are rounded to this (translations: times the muscle's size) before a
     #: state is computed from them: 2^-40, about 1e-12.
     RELATIVE_QUANTUM = 2.0**-40
-    def muscle_state(self, muscle: Muscle, skinning: np.ndarray):
+    def muscle_state(self, muscle: BoundMuscle, skinning: np.ndarray):
         """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle.
 
         With a rigid origin transform M_o, a muscle's deformation is a function of its
@@ -264,7 +268,6 @@ class Evaluator:
         muscles while only the elbow moves, the elbow's while it holds its angle). Other
         muscles are evaluated in place.
         """
-        rest = muscle.rest
         spec = muscle.spec
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
         rotation = m_origin[:3, :3]
@@ -303,28 +306,28 @@ class Evaluator:
             volume, paper_volume, scale,
         )
 
-    def _muscle_state_at(self, muscle: Muscle, m_origin: np.ndarray, m_insertion: np.ndarray):
+    def _muscle_state_at(self, muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: np.ndarray):
         """muscle_state for given origin and insertion skinning transforms."""
-        rest = muscle.rest
         spec = muscle.spec
         paper = kmuscles.deform_muscle(
-            rest.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
-            mode=spec.interpolation, fractions=rest.fractions,
+            muscle.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
+            mode=spec.interpolation, fractions=muscle.fractions,
         )
         mode = self.volume_mode or spec.volume_mode
         if mode == "trueVolume":
-            held = kvolume.hold_volume(rest.preview, rest.shape, paper)
+            held = kvolume.hold_volume(muscle.preview, muscle.shape, paper)
             return held.shape, held.points, held.volume, held.paper_volume, held.scale
-        points, volume = kvolume.preview_volume(rest.preview, rest.shape, paper)
+        points, volume = kvolume.preview_volume(muscle.preview, muscle.shape, paper)
         return paper, points, volume, volume, 1.0
 
     def evaluate(self, time: float) -> FrameResult:
+        """The skin and muscle preview points at ``time`` (a time code); nothing is written."""
         rig = self.rig
         skinning = rig.skinning_transforms(time)
         shapes, muscle_points, volumes, paper_volumes, scales = [], [], [], [], []
-        for muscle in rig.muscles if self.use_muscles else ():  # muscles=False: global only
+        for muscle in self.muscles if self.use_muscles else ():  # muscles=False: global only
             shape_now, points, volume, paper_volume, scale = self.muscle_state(muscle, skinning)
-            shapes.append((muscle.rest.shape, shape_now))
+            shapes.append((muscle.shape, shape_now))
             muscle_points.append(_transform(points, self.skel_to_root))
             volumes.append(volume)
             paper_volumes.append(paper_volume)

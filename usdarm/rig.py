@@ -38,25 +38,35 @@ def _np_matrix(value) -> np.ndarray:
     return np.array(value, dtype=np.float64).reshape(4, 4)
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
+class MuscleBinding:
+    """Per-vertex skin-to-muscle binding of one skin, in its authored dtypes (primvars:arm:*).
+
+    muscle_index (n,) int32: slot in the skin's arm:muscles (-1: bound to no muscle);
+    muscle_element (n,) int32 and muscle_coords (n, 3) float32: the vertex's rest parameters
+    on that muscle (kernels.parameterize); rest_field (n,) float32: the muscle's field there
+    at rest; local_weight (n,) float32 in [0, 1]: how much the muscle's motion counts.
+    """
+
+    muscle_index: np.ndarray
+    muscle_element: np.ndarray
+    muscle_coords: np.ndarray
+    rest_field: np.ndarray
+    local_weight: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class SkinBinding:
-    """How one skin is bound, as stored on the stage (so a bind on the fly equals a bind on disk).
+    """How one skin is bound, as authored on the stage.
 
     joint_indices, joint_weights: (n, k) int32 / float32, UsdSkel's layout,
     indices into the skin's own joint order (see Skin.joint_mapper).
-    muscle_index (n,) int32 (-1: none), muscle_element (n,) int32,
-    muscle_coords (n, 3) float32, rest_field (n,) float32, local_weight (n,) float32.
+    muscles: the arm:* muscle binding primvars, None where they are not authored.
     """
 
     joint_indices: np.ndarray
     joint_weights: np.ndarray
-    muscle_index: np.ndarray | None = None
-    muscle_element: np.ndarray | None = None
-    muscle_coords: np.ndarray | None = None
-    rest_field: np.ndarray | None = None
-    local_weight: np.ndarray | None = None
-    joints_authored: bool = False  # jointIndices/jointWeights came from the stage
-    muscles_authored: bool = False  # the arm:* primvars came from the stage
+    muscles: MuscleBinding | None = None
 
 
 @dataclass
@@ -77,7 +87,7 @@ class Skin:
     joint_order: list[str]  # the skin's own skel:joints, or the skeleton's
     joint_mapper: np.ndarray  # (len(joint_order),) index of each skin joint in the skeleton
     settings: SkinSettings | None  # ArmSkinAPI, None for a skin with no muscles
-    binding: SkinBinding | None = None
+    authored: SkinBinding | None = None  # the bindings the stage authors (usdarm.binding completes them)
     muscle_ids: list[int] = field(default_factory=list)  # rig muscle index per arm:muscles target
     has_normals: bool = False
     normals_interpolation: str = ""
@@ -87,21 +97,19 @@ class Skin:
 
 @dataclass
 class Muscle:
-    """A muscle at rest, ready to deform: its spec, joints and kernel shape."""
+    """A muscle as authored: its spec and the skeleton indices of its two joints."""
 
     spec: MuscleSpec
     origin_joint: int  # index into the skeleton's joint order
     insertion_joint: int
-    # Made once by usdarm.binding.prepare_muscles: the kernel's rest shape and
-    # attachment fractions, the rest preview mesh and the rest volume.
-    rest: object = None
-    preview_rest_points: np.ndarray | None = None  # (p, 3) skeleton bind space
-    preview_triangles: np.ndarray | None = None  # (t, 3) int
-    rest_volume: float = float("nan")
 
 
 class Rig:
-    """Everything needed to evaluate one skeleton's arm at any time."""
+    """A read-only view of one skeleton's arm on a stage: joints, muscles, skins, time queries.
+
+    usdarm.binding.bind(rig) adds the bind-time data (rest shapes, weights, muscle binding)
+    as a new BoundRig, which usdarm.evaluate.Evaluator evaluates.
+    """
 
     def __init__(self, stage: Usd.Stage, *, file: str | None = None, skeleton: str | None = None):
         self.stage = stage
@@ -367,7 +375,7 @@ class Rig:
             normals_interpolation=str(mesh.GetNormalsInterpolation()) if has_normals else "",
             skel_to_local=skel_l2w @ np.linalg.inv(mesh_l2w),
         )
-        skin.binding = self._read_binding(prim, skin)
+        skin.authored = self._read_binding(prim, skin)
         skin.eligibility = self._read_eligibility(prim, skin)
         return skin
 
@@ -383,7 +391,7 @@ class Rig:
         return values.reshape(len(skin.points), count).T.copy()
 
     def _read_binding(self, prim: Usd.Prim, skin: Skin) -> SkinBinding | None:
-        """Bindings authored on the stage; missing parts are computed later by usdarm.binding."""
+        """The bindings the stage authors (None: no UsdSkel weights); usdarm.binding computes the rest."""
         n = len(skin.points)
         api = UsdSkel.BindingAPI(prim)
         indices_pv, weights_pv = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
@@ -403,7 +411,7 @@ class Rig:
                 raise self._error(prim, "primvars:skel:jointIndices", f"holds indices outside [0, {len(skin.joint_order)})")
             if not np.all(np.isfinite(raw_w)):
                 raise self._error(prim, "primvars:skel:jointWeights", "holds a value that is not finite")
-            binding = SkinBinding(joint_indices=raw_i.reshape(n, k), joint_weights=raw_w.reshape(n, k), joints_authored=True)
+            binding = SkinBinding(joint_indices=raw_i.reshape(n, k), joint_weights=raw_w.reshape(n, k))
         if skin.settings is None:
             return binding
         pvapi = UsdGeom.PrimvarsAPI(prim)
@@ -429,12 +437,13 @@ class Rig:
             index = arrays[tokens.PV_MUSCLE_INDEX]
             if index.max(initial=-1) >= len(skin.muscle_ids) or index.min(initial=-1) < -1:
                 raise self._error(prim, f"primvars:{tokens.PV_MUSCLE_INDEX}", f"holds indices outside [-1, {len(skin.muscle_ids)})")
-            binding.muscle_index = index
-            binding.muscle_element = arrays[tokens.PV_MUSCLE_ELEMENT]
-            binding.muscle_coords = arrays[tokens.PV_MUSCLE_COORDS]
-            binding.rest_field = arrays[tokens.PV_REST_FIELD]
-            binding.local_weight = arrays[tokens.PV_LOCAL_WEIGHT]
-            binding.muscles_authored = True
+            binding = SkinBinding(binding.joint_indices, binding.joint_weights, MuscleBinding(
+                muscle_index=index,
+                muscle_element=arrays[tokens.PV_MUSCLE_ELEMENT],
+                muscle_coords=arrays[tokens.PV_MUSCLE_COORDS],
+                rest_field=arrays[tokens.PV_REST_FIELD],
+                local_weight=arrays[tokens.PV_LOCAL_WEIGHT],
+            ))
         return binding
 
 

@@ -40,6 +40,7 @@ elementSize = muscles) beside the usual arm:* binding primvars.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -896,7 +897,8 @@ def slide_iterations_for(median_edge: float, target) -> int:
 
 
 def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray:
-    """(M, n) float32 in [0, 1]: how much each skin vertex may bind to each muscle."""
+    """(M, n) float32 in [0, 1]: how much each skin vertex (of ``skin``, a binding.BoundSkin) may
+    bind to each muscle, from the joints its weights follow."""
     parents = target.parents
     n_j = len(target.joints)
     arm_joints = np.zeros(n_j, dtype=bool)
@@ -910,9 +912,8 @@ def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray
         arm_joints[target.roles[role]] = True
     girdle_joints = np.ones(n_j, dtype=bool)
     girdle_joints[list(excluded_branches(target))] = False
-    binding = skin.binding
-    skel_index = skin.joint_mapper[binding.joint_indices]  # (n, k) skeleton joint indices
-    w = binding.joint_weights.astype(np.float64)
+    skel_index = skin.joint_mapper[skin.joint_indices]  # (n, k) skeleton joint indices
+    w = skin.joint_weights.astype(np.float64)
     total = np.maximum(w.sum(axis=1), 1e-12)
     e_arm = (w * arm_joints[skel_index]).sum(axis=1) / total
     e_girdle = (w * girdle_joints[skel_index]).sum(axis=1) / total
@@ -921,11 +922,11 @@ def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray
     return np.array(rows, dtype=np.float32)
 
 
-def muscle_binding(rig, skin, eligible: np.ndarray) -> dict[str, np.ndarray]:
+def muscle_binding(skin, muscles, eligible: np.ndarray):
     """usdarm.binding.muscle_binding_for with each muscle's field weighed by ``eligible`` (M, n)."""
     from .binding import muscle_binding_for
 
-    return muscle_binding_for(rig, skin, eligible)
+    return muscle_binding_for(skin, muscles, eligible)
 
 
 # --------------------------------------------------------------------------- the command
@@ -1030,28 +1031,18 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
 
     # bindings: read the composed result back as a rig, keep (or replace) the joint weights
     rig = Rig(over, file=file)
-    kbinding.prepare_muscles(rig)
-    recomputed = []
-    for skin in rig.skins:
-        if rebind or skin.binding is None or not skin.binding.joints_authored:
-            recomputed.append(skin.path)
-            indices, weights = kbinding.joint_weights_for(rig, skin)
-            skin.binding = kbinding.SkinBinding(joint_indices=indices, joint_weights=weights)
-            skin.joint_order = list(rig.joints)
-            skin.joint_mapper = np.arange(len(rig.joints))
-    skin = next(s for s in rig.skins if s.path == skin0.path)
-    target_for_skin = target
-    eligible = eligibility(target_for_skin, skin, muscles)
-    values = muscle_binding(rig, skin, eligible)
-    b = skin.binding
-    b.muscle_index, b.muscle_element, b.muscle_coords = values["muscle_index"], values["muscle_element"], values["muscle_coords"]
-    b.rest_field, b.local_weight = values["rest_field"], values["local_weight"]
-    b.muscles_authored = False
-    for other in rig.skins:
-        if other is not skin and other.settings is not None:
-            other.binding.muscles_authored = True  # not ours to write
+    bound_muscles = tuple(kbinding.bind_muscle(m) for m in rig.muscles)
+    # the muscle binding of the rigged skin is weighed by eligibility; other skins' are not ours to write
+    skins = [kbinding.bind_skin(rig, s, bound_muscles, rebind=rebind, bind_muscles=False) for s in rig.skins]
+    recomputed = [s.path for s in skins if s.joints_computed]
+    index = next(i for i, s in enumerate(skins) if s.path == skin0.path)
+    eligible = eligibility(target, skins[index], muscles)
+    values = muscle_binding(skins[index].skin, bound_muscles, eligible)
+    skins[index] = dataclasses.replace(skins[index], muscles=values, muscles_computed=True)
+    skin = skins[index]
+    bound = kbinding.BoundRig(rig=rig, skins=tuple(skins), muscles=bound_muscles)
     with Sdf.ChangeBlock():
-        write_binding(layer, rig)
+        write_binding(layer, bound)
         for path in recomputed:  # the new weights index the skeleton's joint order
             spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
             joints_attr = spec.attributes.get("skel:joints") or Sdf.AttributeSpec(
@@ -1064,7 +1055,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
         attr.SetInfo("elementSize", len(muscles))
         attr.default = Vt.FloatArray.FromNumpy(np.ascontiguousarray(eligible.T.reshape(-1)))
     return RigReport(roles=roles, side=side, skin=skin.path, muscles=muscles,
-                     bound_vertices=int((values["local_weight"] > 0).sum()), guessed=guessed, notes=list(notes))
+                     bound_vertices=int((values.local_weight > 0).sum()), guessed=guessed, notes=list(notes))
 
 
 def rig_file(input_path: Path, output_path: Path, *, joint_map: Path | None = None, side: str | None = None,

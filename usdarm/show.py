@@ -35,10 +35,11 @@ def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return points @ matrix[:3, :3] + matrix[3, :3]
 
 
-def scene_from_frame(rig: Rig, frame: FrameResult, *, title: str | None = None, skins=True):
-    """A RenderScene from an evaluated frame (skins in their own space, previews, bones)."""
+def scene_from_frame(bound: binding.BoundRig, frame: FrameResult, *, title: str | None = None, skins=True):
+    """A RenderScene from an evaluated frame of ``bound`` (skins in their own space, previews, bones)."""
     from . import render
 
+    rig = bound.rig
     meshes = []
     if skins:
         xform_cache = UsdGeom.XformCache(Usd.TimeCode(frame.time))
@@ -49,7 +50,7 @@ def scene_from_frame(rig: Rig, frame: FrameResult, *, title: str | None = None, 
                                           skin.face_vertex_counts, skin.face_vertex_indices, role="skin")
             )
     root_to_world = np.array(UsdGeom.XformCache(Usd.TimeCode(frame.time)).GetLocalToWorldTransform(rig.skel_root))
-    for muscle, points in zip(rig.muscles, frame.muscle_points):
+    for muscle, points in zip(bound.muscles, frame.muscle_points):
         counts, indices = preview_topology(muscle)
         meshes.append(render.SceneMesh.from_usd(muscle.spec.name, _transform(points, root_to_world), counts, indices,
                                                 role="muscle"))
@@ -82,13 +83,13 @@ def render_file(input_path: Path, output_path: Path, *, frame: float | None = No
     stage = open_stage(input_path)
     rig = evaluator = None
     if is_unbaked_rig(stage):
-        rig = binding.bind_rig(Rig(stage, file=str(input_path)))
-        evaluator = Evaluator(rig)
+        rig = Rig(stage, file=str(input_path))
+        evaluator = Evaluator(binding.bind(rig))
 
     def scene_at(time: float):
         title = f"{Path(input_path).name}  t={time:g}"
         if evaluator is not None:
-            return scene_from_frame(rig, evaluator.evaluate(time), title=title)
+            return scene_from_frame(evaluator.bound, evaluator.evaluate(time), title=title)
         return render.scene_from_stage(stage, Usd.TimeCode(time), title=title)
 
     window = (int(size), int(size))
