@@ -14,7 +14,7 @@ over by the subdivision's own stencil, then cut back to the four largest and ren
            anonymous layer
 
 each repeated (--repeat, at least 5 by default; the median is reported) after one warm-up run.
-The skin is bound once by usdarm.binding.bind_rig and its weights are authored on the in-memory
+The skin is bound once by usdarm.binding.bind and its weights are authored on the in-memory
 stage, so all three bakes deform with identical joint weights. What is timed is the bake itself:
 BakeSkinning's whole call (it reads the stage, skins, writes), and for usdarm the Evaluator, every
 frame and write_bake into the layer; reading the rig and binding it (bind-time work, done once per
@@ -149,10 +149,10 @@ def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Sta
 
 
 def bind_in_memory(stage: Usd.Stage) -> None:
-    """usdarm.binding.bind_rig, its joint weights and muscle binding authored on the stage."""
-    rig = binding.bind_rig(Rig(stage))
+    """usdarm.binding.bind, its joint weights and muscle binding authored on the stage."""
+    bound = binding.bind(Rig(stage))
     with Sdf.ChangeBlock():
-        bake.write_binding(stage.GetRootLayer(), rig)
+        bake.write_binding(stage.GetRootLayer(), bound)
 
 
 # --------------------------------------------------------------------------- Loop subdivision
@@ -231,7 +231,7 @@ def subdivided_stage(base: Usd.Stage, levels: int) -> Usd.Stage:
     """A copy of ``base`` (bound in memory) with every skin Loop-subdivided ``levels`` times.
 
     Points and float vertex primvars (joint weights, the rig's muscle eligibility) are carried by
-    the stencil; the muscle binding (arm:*) is removed so that bind_rig recomputes it on the new
+    the stencil; the muscle binding (arm:*) is removed so that bind recomputes it on the new
     vertices; other primvars and normals are blocked (they would not match the new vertices).
     """
     layer = Sdf.Layer.CreateAnonymous("subdivided.usda")
@@ -246,7 +246,7 @@ def subdivided_stage(base: Usd.Stage, levels: int) -> Usd.Stage:
             step, triangles = loop_stencil(stencil.shape[0], triangles)
             stencil = (step @ stencil).tocsr()
         points = stencil @ skin.points
-        b = skin.binding
+        b = skin.authored
         dense = np.zeros((n, len(skin.joint_order)))
         np.add.at(dense, (np.repeat(np.arange(n), b.joint_indices.shape[1]), b.joint_indices.reshape(-1)),
                   b.joint_weights.reshape(-1).astype(np.float64))
@@ -279,7 +279,7 @@ def subdivided_stage(base: Usd.Stage, levels: int) -> Usd.Stage:
         for attr in prim.GetAttributes():
             name = attr.GetName()
             if name.startswith("primvars:skel:") or name in binding_names:
-                continue  # weights: above; the muscle binding: recomputed by bind_rig
+                continue  # weights: above; the muscle binding: recomputed by bind
             if not (name.startswith("primvars:") or name == "normals"):
                 continue
             pv = UsdGeom.Primvar(attr)
@@ -332,14 +332,14 @@ class UsdArmBake:
                     skin.settings = dataclasses.replace(skin.settings, slide_iterations=slide_iterations)
         self.volume_mode = volume_mode
         t0 = time.perf_counter()
-        binding.bind_rig(self.rig)
+        self.bound = binding.bind(self.rig)
         self.bind_s = time.perf_counter() - t0
         self.times, self.muscles, self.threads = times, muscles, threads
         self.layer = None
 
     def __call__(self) -> None:
         self.layer = Sdf.Layer.CreateAnonymous("bake.usda")
-        bake.write_bake(self.layer, self.rig, bake.bake_frames(self.rig, self.times, muscles=self.muscles,
+        bake.write_bake(self.layer, self.bound, bake.bake_frames(self.bound, self.times, muscles=self.muscles,
                                                                threads=self.threads, volume_mode=self.volume_mode))
 
     def clear(self) -> None:
@@ -366,18 +366,19 @@ def time_bakes(bakes: dict, repeat: int) -> tuple[dict, dict]:
     return seconds, peaks
 
 
-def data_mb(stage: Usd.Stage, rig: Rig, frames: int) -> tuple[float, float]:
+def data_mb(stage: Usd.Stage, bound: binding.BoundRig, frames: int) -> tuple[float, float]:
     """(input, output) data in MB: skin points, topology, weights and muscle binding in; every
     frame's skin points and extents and muscle previews out (float32, as authored)."""
     inp = out = 0
-    for skin in rig.skins:
+    for bound_skin in bound.skins:
+        skin = bound_skin.skin
         n = len(skin.points)
         inp += n * 12 + skin.face_vertex_indices.size * 4 + skin.face_vertex_counts.size * 4
-        inp += skin.binding.joint_indices.size * 8
-        if skin.binding.muscle_index is not None:
+        inp += bound_skin.joint_indices.size * 8
+        if bound_skin.muscles is not None:
             inp += n * (4 + 4 + 12 + 4 + 4)
         out += frames * (n * 12 + 24)
-    for muscle in rig.muscles:
+    for muscle in bound.muscles:
         out += frames * (len(muscle.preview_rest_points) * 12 + 24 + 4)
     return inp / 2**20, out / 2**20
 
@@ -397,7 +398,7 @@ def fine_spacing(shape) -> float:
     return min(float(np.max(box[1] - box[0])) / kvolume.TRUE_VOLUME_RESOLUTION, float(np.min(sizes)) / 6.0)
 
 
-def accuracy(rig: Rig, times: list[float], threads: int | None) -> dict:
+def accuracy(bound: binding.BoundRig, times: list[float], threads: int | None) -> dict:
     """Per muscle over the animation, the worst drift from rest of: its true volume at the design
     resolution (volume.true_volume, 120 cells) and on the finer reference grid (fine_spacing), the
     volume the bake reports (the hold's lattice measure), its preview mesh's volume (against the
@@ -406,16 +407,16 @@ def accuracy(rig: Rig, times: list[float], threads: int | None) -> dict:
 
     from usdarm.kernels import volume as kvolume
 
-    frames = bake.bake_rig_frames(rig, times, threads=threads)
+    frames = bake.bake_rig_frames(bound, times, threads=threads)
     worst = lambda d: float(d[np.argmax(np.abs(d))])  # noqa: E731
     out = {}
     with ThreadPoolExecutor(max(1, bake.bake_threads())) as pool:
-        for m, muscle in enumerate(rig.muscles):
+        for m, muscle in enumerate(bound.muscles):
             shapes = [f.muscle_shapes[m] for f in frames]
-            h = fine_spacing(muscle.rest.shape)
+            h = fine_spacing(muscle.shape)
             fine = lambda shape: kvolume.mesh_volume(*kvolume.polygonize(shape, spacing=h))  # noqa: E731
-            true = np.array(list(pool.map(kvolume.true_volume, shapes))) / kvolume.true_volume(muscle.rest.shape) - 1.0
-            true_fine = np.array(list(pool.map(fine, shapes))) / fine(muscle.rest.shape) - 1.0
+            true = np.array(list(pool.map(kvolume.true_volume, shapes))) / kvolume.true_volume(muscle.shape) - 1.0
+            true_fine = np.array(list(pool.map(fine, shapes))) / fine(muscle.shape) - 1.0
             rest_mesh = kvolume.mesh_volume(muscle.preview_rest_points, muscle.preview_triangles)
             preview = np.array([kvolume.mesh_volume(f.muscle_points[m], muscle.preview_triangles) for f in frames])
             out[muscle.spec.name] = {
@@ -503,7 +504,7 @@ def main(argv=None) -> int:
         for name in med:
             if name.startswith("full_"):
                 print(f"    {name:26s} {med[name] * 1e3:8.1f} ms ({med[name] / med['usdskel']:.2f}x)", flush=True)
-        in_mb, out_mb = data_mb(stage, rig, len(times))
+        in_mb, out_mb = data_mb(stage, full_bake.bound, len(times))
         input_output = (in_mb, out_mb)
         process = bake_process(stage, times, args.threads)
         by_size.append({
@@ -556,8 +557,7 @@ def main(argv=None) -> int:
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
     }
     if args.accuracy:
-        rig = binding.bind_rig(Rig(base))
-        result["accuracy"] = accuracy(rig, times, args.threads)
+        result["accuracy"] = accuracy(binding.bind(Rig(base)), times, args.threads)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("ratio_full_vs_usdskel", "ratio_global_vs_usdskel", "scaling",
                                              "peak_rss_mb", "targets")}, indent=2))

@@ -129,14 +129,15 @@ def main(argv=None) -> int:
     stage = bench_bake.subdivided_stage(base, args.subdivide) if args.subdivide else base
     if args.subdivide:
         bench_bake.bind_in_memory(stage)
-    rig = binding.bind_rig(Rig(stage))
+    bound = binding.bind(Rig(stage))
+    rig = bound.rig
     times = rig.time_codes()[: args.frames]
     vertices = sum(len(skin.points) for skin in rig.skins)
 
     def run() -> float:
         layer = Sdf.Layer.CreateAnonymous("profile.usda")
         t0 = time.perf_counter()
-        bake.write_bake(layer, rig, bake.bake_frames(rig, times, threads=1))
+        bake.write_bake(layer, bound, bake.bake_frames(bound, times, threads=1))
         return time.perf_counter() - t0
 
     run()  # warm-up: numba's cache and USD's caches

@@ -23,11 +23,11 @@ def main(argv=None):
     parser.add_argument("--view", default="side")
     parser.add_argument("--size", type=int, default=700)
     args = parser.parse_args(argv)
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(args.rig)))
-    full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
+    bound = binding.bind(Rig(Usd.Stage.Open(args.rig)))
+    full, lbs = Evaluator(bound), Evaluator(bound, muscles=False)
     for frame in args.frames:
-        a = scene_from_frame(rig, full.evaluate(frame), title=f"usdarm t={frame:g}")
-        b = scene_from_frame(rig, lbs.evaluate(frame), title=f"LBS t={frame:g}")
+        a = scene_from_frame(bound, full.evaluate(frame), title=f"usdarm t={frame:g}")
+        b = scene_from_frame(bound, lbs.evaluate(frame), title=f"LBS t={frame:g}")
         path = f"{args.prefix}_{frame:g}.png"
         render.render_side_by_side([a, b], ["usdarm", "LBS"], path, view=args.view,
                                    window_size=(2 * args.size, args.size))

@@ -39,7 +39,8 @@ def main(argv=None) -> int:
     parser.add_argument("--muscles", action="store_true", help="draw the elbow's muscles too")
     args = parser.parse_args(argv)
     pv.OFF_SCREEN = True
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(args.rig)))
+    bound = binding.bind(Rig(Usd.Stage.Open(args.rig)))
+    rig = bound.rig
     s = next(i for i, skin in enumerate(rig.skins) if skin.settings is not None)
     skin = rig.skins[s]
     roles = rig.skeleton_settings.roles
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     skel_to_local = skin.skel_to_local
     to_skel = np.linalg.inv(skel_to_local)
     plotter = pv.Plotter(shape=(1, 2), off_screen=True, window_size=(1600, 800))
-    for column, (name, evaluator) in enumerate((("usdarm", Evaluator(rig)), ("LBS", Evaluator(rig, muscles=False)))):
+    for column, (name, evaluator) in enumerate((("usdarm", Evaluator(bound)), ("LBS", Evaluator(bound, muscles=False)))):
         frame = evaluator.evaluate(args.time)
         points = frame.skin_points[s] @ to_skel[:3, :3] + to_skel[3, :3]
         ratio = kmeshes.edge_length_ratios(skin.bind_points, points, edges)
@@ -76,7 +77,7 @@ def main(argv=None) -> int:
                          clim=(1.0, 3.0), show_edges=True, edge_color="gray", line_width=0.3)
         if args.muscles and name == "usdarm":
             to_root = np.linalg.inv(rig.skel_to_root)
-            for muscle, preview in zip(rig.muscles, frame.muscle_points):
+            for muscle, preview in zip(bound.muscles, frame.muscle_points):
                 if muscle.spec.name in ELBOW_MUSCLES:
                     skel = preview @ to_root[:3, :3] + to_root[3, :3]
                     tris = np.asarray(muscle.preview_triangles)

@@ -20,9 +20,9 @@ def main(argv=None):
     parser.add_argument("--view", default="side")
     parser.add_argument("--size", type=int, default=600)
     args = parser.parse_args(argv)
-    rig = binding.bind_rig(Rig(Usd.Stage.Open(args.rig)))
-    evaluator = Evaluator(rig)
-    scenes = [scene_from_frame(rig, evaluator.evaluate(f), title=f"t={f:g}", skins=False) for f in args.frames]
+    bound = binding.bind(Rig(Usd.Stage.Open(args.rig)))
+    evaluator = Evaluator(bound)
+    scenes = [scene_from_frame(bound, evaluator.evaluate(f), title=f"t={f:g}", skins=False) for f in args.frames]
     render.render_side_by_side(scenes, [f"t={f:g}" for f in args.frames], args.out, view=args.view,
                                window_size=(args.size * len(scenes), args.size))
     print(args.out)

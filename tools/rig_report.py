@@ -36,7 +36,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     stage = Usd.Stage.Open(args.rig)
     mpu = UsdGeom.GetStageMetersPerUnit(stage)
-    rig = binding.bind_rig(Rig(stage))
+    bound = binding.bind(Rig(stage))
+    rig = bound.rig
     s = next(i for i, sk in enumerate(rig.skins) if sk.settings is not None)
     skin = rig.skins[s]
     roles = rig.skeleton_settings.roles
@@ -47,7 +48,7 @@ def main(argv=None):
     x = skin.bind_points
     d_arm = np.minimum(rigging._segment_distance(x, gh, uh), rigging._segment_distance(x, uh, ra))
     d_muscle = np.full(len(x), np.inf)
-    for m in rig.muscles:
+    for m in bound.muscles:
         verts = m.preview_rest_points
         from scipy.spatial import cKDTree
 
@@ -65,7 +66,7 @@ def main(argv=None):
     times = rig.time_codes()[:: args.every]
     if args.flex_frame not in times:
         times = sorted(set(times) | {args.flex_frame})
-    full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
+    full, lbs = Evaluator(bound), Evaluator(bound, muscles=False)
     skel_to_local = skin.skel_to_local
     rest_local = skin.points
     worst = dict(bind=0.0, far=0.0, far_count=0, stretch_ua=1.0, stretch_lbs=1.0, frames_over=0, finite=True)
@@ -93,7 +94,7 @@ def main(argv=None):
             for name, pts in (("usdarm", pa), ("LBS", pb)):
                 flex[name] = float(metrics.point_line_distance(pts[front], g, u).mean())
     rest_d = float(metrics.point_line_distance(rest_local[front], to_local(gh[None])[0], to_local(uh[None])[0]).mean())
-    n_bound = int((skin.binding.local_weight > 0).sum())
+    n_bound = int((bound.skins[s].muscles.local_weight > 0).sum())
     print(f"{args.rig}: {len(x)} skin vertices, {n_bound} bound to muscles, {int(far.sum())} far from the arm, "
           f"{len(arm_edges)} arm edges, {len(front)} front-of-upper-arm vertices, {len(times)} frames; "
           f"metersPerUnit {mpu:g}")

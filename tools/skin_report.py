@@ -61,7 +61,7 @@ def main(argv=None):
         skin.settings.alpha = args.alpha
     if args.band is not None:
         skin.settings.blend_band = args.band
-    binding.bind_rig(rig)
+    bound = binding.bind(rig)
     roles = rig.skeleton_settings.roles
     gh, uh = rig.joints.index(roles["GH"]), rig.joints.index(roles["UH"])
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
@@ -72,7 +72,7 @@ def main(argv=None):
     if args.flex_frame not in times:
         times = sorted(set(times) | {args.flex_frame})
     print(f"{len(front_rows := front)} front-of-upper-arm points; {len(times)} frames")
-    for name, ev in (("usdarm", Evaluator(rig)), ("LBS", Evaluator(rig, muscles=False))):
+    for name, ev in (("usdarm", Evaluator(bound)), ("LBS", Evaluator(bound, muscles=False))):
         frames = [] if args.per_frame else None
         worst, rest_d, flex = report(rig, ev, times, front_rows, gh, uh, triangles, edges, args.flex_frame, frames)
         for t, volume, stretch, squash in frames or ():

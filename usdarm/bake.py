@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, Vt
+from pxr import Sdf, Vt
 
 from . import tokens
 from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt

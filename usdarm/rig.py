@@ -22,7 +22,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from . import authoring, tokens
 from .authoring import MuscleSpec, SkinSettings
-from .errors import ERROR, Finding, UsdArmError
+from .errors import ERROR, UsdArmError
 
 
 def _np_matrices(values) -> np.ndarray:
