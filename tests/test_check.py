@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -18,16 +17,6 @@ from usdarm.errors import ERROR, WARNING
 
 SKIN, SKEL, ANIM = "/Arm/Skin", "/Arm/Skel", "/Arm/Skel/Anim"
 BICEPS, CHAIN = "/Arm/Muscles/Biceps", "/Arm/Muscles/Chain"
-
-
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
 
 
 def _usdarm(*args) -> subprocess.CompletedProcess:

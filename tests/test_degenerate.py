@@ -9,7 +9,6 @@ bakes with exit code 0 into finite points, and ``usdarm check`` reports what des
 
 from __future__ import annotations
 
-import logging
 
 import numpy as np
 import pytest
@@ -25,16 +24,6 @@ SKEL = "/Arm/Skel"
 SKIN = "/Arm/Skin"
 ARM = ["Shoulder", "Shoulder/Elbow", "Shoulder/Elbow/Wrist"]
 TWIST = ["Shoulder", "Shoulder/Elbow", "Shoulder/Elbow/Twist", "Shoulder/Elbow/Twist/Wrist"]
-
-
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
 
 
 def _translate(y: float) -> Gf.Matrix4d:

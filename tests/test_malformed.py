@@ -9,7 +9,6 @@ usdarm.cli.main for most cases and as a subprocess for a handful.
 
 from __future__ import annotations
 
-import logging
 import os
 import subprocess
 import sys
@@ -34,16 +33,6 @@ class Ran:
     out: Path
     bake: subprocess.CompletedProcess
     check: subprocess.CompletedProcess | None = None
-
-
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
 
 
 def _usdarm(*args: str) -> subprocess.CompletedProcess:

@@ -12,7 +12,7 @@ import pytest
 import pyvista as pv
 from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt
 
-from usdarm import render, tokens
+from usdarm import render, show, tokens
 from usdarm.errors import UsdArmError
 
 PANEL = (256, 256)
@@ -334,7 +334,7 @@ def _stage_with_arm():
 def test_scene_from_stage_reads_points_at_the_time_in_world_space():
     stage = _stage_with_arm()
     for time, z in ((1.0, 0.0), (2.0, 2.0), (1.5, 1.0)):
-        scene = render.scene_from_stage(stage, time)
+        scene = show.scene_from_stage(stage, time)
         skin = next(mesh for mesh in scene.meshes if mesh.name == "Skin")
         assert skin.role == "skin"
         np.testing.assert_allclose(skin.points, [(10, 0, z), (11, 0, z), (10, 1, z)], atol=1e-6)
@@ -343,7 +343,7 @@ def test_scene_from_stage_reads_points_at_the_time_in_world_space():
 
 
 def test_scene_from_stage_roles_names_visibility_and_purpose():
-    scene = render.scene_from_stage(_stage_with_arm(), 1.0, skin_roles={"/Arm/Skin": "other"})
+    scene = show.scene_from_stage(_stage_with_arm(), 1.0, skin_roles={"/Arm/Skin": "other"})
     by_name = {mesh.name: mesh for mesh in scene.meshes}
     assert set(by_name) == {"Skin", "biceps"}  # hidden and guide meshes are left out
     assert by_name["biceps"].role == "muscle"  # named after the muscle it previews
@@ -354,17 +354,17 @@ def test_scene_from_stage_roles_names_visibility_and_purpose():
 def test_scene_from_stage_draws_the_skeleton_at_the_time():
     stage = _stage_with_arm()
     for time, shoulder_z in ((1.0, 0.0), (2.0, 1.0)):
-        scene = render.scene_from_stage(stage, time)
+        scene = show.scene_from_stage(stage, time)
         np.testing.assert_allclose(scene.joints, [(10, 0, shoulder_z), (10, 0, shoulder_z - 3)], atol=1e-6)
         assert len(scene.bones) == 1
         np.testing.assert_allclose(scene.bones[0][0], scene.joints[0])
         np.testing.assert_allclose(scene.bones[0][1], scene.joints[1])
-    assert render.scene_from_stage(stage, 1.0, include_skeletons=False).joints.shape == (0, 3)
+    assert show.scene_from_stage(stage, 1.0, include_skeletons=False).joints.shape == (0, 3)
 
 
 def test_scene_from_stage_renders(tmp_path):
     stage = _stage_with_arm()
-    path = render.render_png(render.scene_from_stage(stage, 2.0), tmp_path / "stage.png", window_size=PANEL)
+    path = render.render_png(show.scene_from_stage(stage, 2.0), tmp_path / "stage.png", window_size=PANEL)
     assert (~_background_mask(iio.imread(path))).mean() > 0.02
 
 

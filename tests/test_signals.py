@@ -20,7 +20,6 @@ name. The input's bytes never change.
 from __future__ import annotations
 
 import hashlib
-import logging
 import os
 import re
 import select
@@ -35,7 +34,7 @@ from pathlib import Path
 import pytest
 from pxr import Sdf
 
-from usdarm import bake, cli, files
+from usdarm import cli, files
 
 from small_rigs import make_tube_rig
 
@@ -171,16 +170,6 @@ def _stop(scenario: Scenario, rig: Path, driver: Path, root: Path) -> Stopped:
         process.stdout.close()
         os.close(master)
     return Stopped(scenario, returncode, terminal.decode(errors="replace"), stdout, folder, reached)
-
-
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
 
 
 @pytest.fixture(scope="module")

@@ -2,8 +2,8 @@
 
 The only module of usdarm that imports pyvista. It works on plain arrays (a
 :class:`RenderScene` of meshes, bone segments and joint positions), so any part
-of the pipeline can draw what it has; :func:`scene_from_stage` builds such a
-scene from a baked or plain USD stage at one time.
+of the pipeline can draw what it has; usdarm.show builds such scenes from a
+stage (show.scene_from_stage) or an evaluated frame (show.scene_from_frame).
 
 Looks (fixed, so pictures of one rig compare across runs):
 
@@ -35,7 +35,6 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pyvista as pv
-from pxr import Usd, UsdGeom, UsdSkel
 
 from . import tokens
 from .errors import UsdArmError
@@ -794,103 +793,3 @@ def plot_volumes(
     finally:
         plotter.close()
     return _write_png(path, image)
-
-
-# ----------------------------------------------------------------------------- stage reader
-
-
-def _world_points(points: np.ndarray, local_to_world) -> np.ndarray:
-    matrix = np.array(local_to_world, dtype=np.float64).reshape(4, 4)  # row vectors: p' = [p, 1] @ M
-    return points @ matrix[:3, :3] + matrix[3, :3]
-
-
-def scene_from_stage(
-    stage: Usd.Stage,
-    time=Usd.TimeCode.Default(),
-    *,
-    skin_roles: Mapping[str, str] | None = None,
-    include_skeletons: bool = True,
-    title: str | None = None,
-) -> RenderScene:
-    """The RenderScene of a plain or baked stage at ``time``.
-
-    Meshes: every visible UsdGeom.Mesh (computed visibility at ``time``, purpose
-    not "guide"), points and topology read at ``time`` and moved to world space
-    with UsdGeom.XformCache(time). Points are read as authored, so skinning is
-    seen only on baked stages. A mesh with ArmMusclePreviewAPI is a "muscle"
-    named after the muscle its ``arm:muscle`` relationship targets (else the prim
-    name); any other mesh takes its role from ``skin_roles`` (keyed on prim path,
-    then prim name: e.g. ``{"/Arm/Humerus": "bone"}``), default "skin", and is
-    named by its prim name.
-
-    Bones: for every UsdSkel.Skeleton (also under a baked stage's SkelRoot that
-    was retyped to Xform), the joints' world positions at ``time`` and a segment
-    from each joint to its parent.
-    """
-    time = time if isinstance(time, Usd.TimeCode) else Usd.TimeCode(float(time))
-    skin_roles = dict(skin_roles or {})
-    for key, role in skin_roles.items():
-        if role not in ROLES:
-            raise UsdArmError(key, "", f"role must be one of {ROLES}, got {role!r}")
-    xform_cache = UsdGeom.XformCache(time)
-    skel_cache = UsdSkel.Cache()
-    meshes: list[SceneMesh] = []
-    bones: list[tuple[np.ndarray, np.ndarray]] = []
-    joints: list[np.ndarray] = []
-    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
-        if prim.IsA(UsdGeom.Mesh):
-            mesh = _scene_mesh(prim, time, xform_cache, skin_roles)
-            if mesh is not None:
-                meshes.append(mesh)
-        elif include_skeletons and prim.IsA(UsdSkel.Skeleton):
-            skeleton_query = skel_cache.GetSkelQuery(UsdSkel.Skeleton(prim))
-            if not skeleton_query:
-                continue
-            world = skeleton_query.ComputeJointWorldTransforms(xform_cache)
-            if not len(world):
-                logger.warning("%s: no joint transforms at time %s; skeleton not drawn", prim.GetPath(), time)
-                continue
-            positions = np.array([np.array(matrix)[3, :3] for matrix in world], dtype=np.float64)
-            parents = list(skeleton_query.GetTopology().GetParentIndices())
-            joints.append(positions)
-            bones.extend((positions[parent], positions[child]) for child, parent in enumerate(parents) if parent >= 0)
-    up_axis = str(UsdGeom.GetStageUpAxis(stage))
-    return RenderScene(
-        meshes=meshes,
-        bones=bones,
-        joints=np.concatenate(joints) if joints else np.zeros((0, 3)),
-        up_axis=up_axis,
-        title=title,
-    )
-
-
-def _scene_mesh(prim: Usd.Prim, time: Usd.TimeCode, xform_cache, skin_roles: Mapping[str, str]) -> SceneMesh | None:
-    imageable = UsdGeom.Imageable(prim)
-    if imageable.ComputeVisibility(time) == UsdGeom.Tokens.invisible:
-        return None
-    if imageable.ComputePurpose() == UsdGeom.Tokens.guide:
-        return None
-    usd_mesh = UsdGeom.Mesh(prim)
-    points = usd_mesh.GetPointsAttr().Get(time)
-    counts = usd_mesh.GetFaceVertexCountsAttr().Get(time)
-    indices = usd_mesh.GetFaceVertexIndicesAttr().Get(time)
-    path = str(prim.GetPath())
-    if points is None or counts is None or indices is None or not len(points) or not len(counts):
-        logger.debug("%s: no points or faces at time %s; not drawn", path, time)
-        return None
-    points = np.array(points, dtype=np.float64).reshape(-1, 3)
-    points = _world_points(points, xform_cache.GetLocalToWorldTransform(prim))
-    name = prim.GetName()
-    if tokens.MUSCLE_PREVIEW_API in prim.GetAppliedSchemas():
-        role = "muscle"
-        relationship = prim.GetRelationship(tokens.PREVIEW_MUSCLE)
-        targets = relationship.GetForwardedTargets() if relationship else []
-        if targets:
-            name = targets[0].name
-    else:
-        role = skin_roles.get(path, skin_roles.get(name, "skin"))
-    try:
-        faces = faces_from_usd(counts, indices)
-        return SceneMesh(name=name, points=points, faces=faces, role=role)
-    except UsdArmError as error:
-        raise UsdArmError(path, error.attribute, error.message) from None

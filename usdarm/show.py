@@ -1,22 +1,31 @@
 """What to show: a stage (baked or not) at a time -> render scenes; the `usdarm render` command.
 
 render.py knows how to draw arrays; this module knows where the arrays come
-from. A baked stage is read as stored (its points are final). An unbaked rig
+from (scene_from_stage: the stage's meshes and skeletons as stored;
+scene_from_frame: an evaluated frame of a bound rig). A baked stage is read as stored (its points are final). An unbaked rig
 is bound and evaluated here (nothing is written), so `usdarm render` shows the
 same picture before and after a bake.
 """
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
-from . import binding
+from . import binding, tokens
 from .errors import UsdArmError
 from .evaluate import Evaluator, FrameResult, preview_topology
 from .rig import Rig, open_stage
+
+if TYPE_CHECKING:  # render imports pyvista: only when something is drawn
+    from . import render
+
+log = logging.getLogger("usdarm")
 
 IMAGE_SUFFIXES = (".png",)
 ANIMATION_SUFFIXES = (".gif", ".mp4")
@@ -60,6 +69,102 @@ def scene_from_frame(bound: binding.BoundRig, frame: FrameResult, *, title: str 
     return render.RenderScene(meshes=meshes, bones=bones, joints=joints, up_axis=_up_axis(rig.stage), title=title)
 
 
+def scene_from_stage(
+    stage: Usd.Stage,
+    time=Usd.TimeCode.Default(),
+    *,
+    skin_roles: Mapping[str, str] | None = None,
+    include_skeletons: bool = True,
+    title: str | None = None,
+) -> render.RenderScene:
+    """The RenderScene of a plain or baked stage at ``time``.
+
+    Meshes: every visible UsdGeom.Mesh (computed visibility at ``time``, purpose
+    not "guide"), points and topology read at ``time`` and moved to world space
+    with UsdGeom.XformCache(time). Points are read as authored, so skinning is
+    seen only on baked stages. A mesh with ArmMusclePreviewAPI is a "muscle"
+    named after the muscle its ``arm:muscle`` relationship targets (else the prim
+    name); any other mesh takes its role from ``skin_roles`` (keyed on prim path,
+    then prim name: e.g. ``{"/Arm/Humerus": "bone"}``), default "skin", and is
+    named by its prim name.
+
+    Bones: for every UsdSkel.Skeleton (also under a baked stage's SkelRoot that
+    was retyped to Xform), the joints' world positions at ``time`` and a segment
+    from each joint to its parent.
+    """
+    from . import render
+
+    time = time if isinstance(time, Usd.TimeCode) else Usd.TimeCode(float(time))
+    skin_roles = dict(skin_roles or {})
+    for key, role in skin_roles.items():
+        if role not in render.ROLES:
+            raise UsdArmError(key, "", f"role must be one of {render.ROLES}, got {role!r}")
+    xform_cache = UsdGeom.XformCache(time)
+    skel_cache = UsdSkel.Cache()
+    meshes: list[render.SceneMesh] = []
+    bones: list[tuple[np.ndarray, np.ndarray]] = []
+    joints: list[np.ndarray] = []
+    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
+        if prim.IsA(UsdGeom.Mesh):
+            mesh = _scene_mesh(prim, time, xform_cache, skin_roles)
+            if mesh is not None:
+                meshes.append(mesh)
+        elif include_skeletons and prim.IsA(UsdSkel.Skeleton):
+            skeleton_query = skel_cache.GetSkelQuery(UsdSkel.Skeleton(prim))
+            if not skeleton_query:
+                continue
+            world = skeleton_query.ComputeJointWorldTransforms(xform_cache)
+            if not len(world):
+                log.warning("%s: no joint transforms at time %s; skeleton not drawn", prim.GetPath(), time)
+                continue
+            positions = np.array([np.array(matrix)[3, :3] for matrix in world], dtype=np.float64)
+            parents = list(skeleton_query.GetTopology().GetParentIndices())
+            joints.append(positions)
+            bones.extend((positions[parent], positions[child]) for child, parent in enumerate(parents) if parent >= 0)
+    up_axis = str(UsdGeom.GetStageUpAxis(stage))
+    return render.RenderScene(
+        meshes=meshes,
+        bones=bones,
+        joints=np.concatenate(joints) if joints else np.zeros((0, 3)),
+        up_axis=up_axis,
+        title=title,
+    )
+
+
+def _scene_mesh(prim: Usd.Prim, time: Usd.TimeCode, xform_cache, skin_roles: Mapping[str, str]) -> render.SceneMesh | None:
+    imageable = UsdGeom.Imageable(prim)
+    if imageable.ComputeVisibility(time) == UsdGeom.Tokens.invisible:
+        return None
+    if imageable.ComputePurpose() == UsdGeom.Tokens.guide:
+        return None
+    usd_mesh = UsdGeom.Mesh(prim)
+    points = usd_mesh.GetPointsAttr().Get(time)
+    counts = usd_mesh.GetFaceVertexCountsAttr().Get(time)
+    indices = usd_mesh.GetFaceVertexIndicesAttr().Get(time)
+    path = str(prim.GetPath())
+    if points is None or counts is None or indices is None or not len(points) or not len(counts):
+        log.debug("%s: no points or faces at time %s; not drawn", path, time)
+        return None
+    points = np.array(points, dtype=np.float64).reshape(-1, 3)
+    points = _transform(points, np.array(xform_cache.GetLocalToWorldTransform(prim), dtype=np.float64).reshape(4, 4))
+    name = prim.GetName()
+    if tokens.MUSCLE_PREVIEW_API in prim.GetAppliedSchemas():
+        role = "muscle"
+        relationship = prim.GetRelationship(tokens.PREVIEW_MUSCLE)
+        targets = relationship.GetForwardedTargets() if relationship else []
+        if targets:
+            name = targets[0].name
+    else:
+        role = skin_roles.get(path, skin_roles.get(name, "skin"))
+    from . import render
+
+    try:
+        faces = render.faces_from_usd(counts, indices)
+        return render.SceneMesh(name=name, points=points, faces=faces, role=role)
+    except UsdArmError as error:
+        raise UsdArmError(path, error.attribute, error.message) from None
+
+
 def _times(stage: Usd.Stage, rig: Rig | None) -> list[float]:
     if rig is not None:
         return rig.time_codes()
@@ -90,7 +195,7 @@ def render_file(input_path: Path, output_path: Path, *, frame: float | None = No
         title = f"{Path(input_path).name}  t={time:g}"
         if evaluator is not None:
             return scene_from_frame(evaluator.bound, evaluator.evaluate(time), title=title)
-        return render.scene_from_stage(stage, Usd.TimeCode(time), title=title)
+        return scene_from_stage(stage, Usd.TimeCode(time), title=title)
 
     window = (int(size), int(size))
     if suffix in IMAGE_SUFFIXES:
