@@ -1,13 +1,22 @@
-"""The command line: --help with an example everywhere, one-line errors with exit code 2."""
+"""The command line: --help with an example for every subcommand, a real run of each where it is
+quick, and bad input as one line with exit code 2 and nothing written."""
 
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from usdarm import cli
 
-SUBCOMMANDS = ["sample", "bind", "bake", "stitch", "check", "render", "demo", "schema-path"]
+from small_rigs import make_tube_rig, tube_mesh
+
+SUBCOMMANDS = ["sample", "bind", "bake", "stitch", "check", "render", "demo", "rig", "import-scan", "schema-path"]
+
+
+def test_the_list_is_every_subcommand():
+    assert sorted(SUBCOMMANDS) == sorted(cli.COMMANDS)
 
 
 @pytest.mark.parametrize("command", SUBCOMMANDS)
@@ -40,8 +49,101 @@ def test_missing_input_is_one_line_and_no_traceback(tmp_path):
     assert not out.exists()
 
 
+def _one_error_line(capsys, *words) -> None:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("usdarm: error:"), err
+    for word in words:
+        assert word in err[0], (word, err[0])
+
+
+@pytest.fixture
+def tube(tmp_path) -> Path:
+    path = tmp_path / "tube.usda"
+    make_tube_rig(path, frames=2)
+    return path
+
+
+@pytest.mark.parametrize("command", ["bind", "bake", "check", "rig"])
+def test_input_commands_refuse_a_missing_input(command, tmp_path, capsys):
+    args = [command, str(tmp_path / "nope.usda")] + ([] if command == "check" else ["-o", str(tmp_path / "o.usda")])
+    assert cli.main(args + ["-q"]) == 2
+    _one_error_line(capsys, "nope.usda", "does not exist")
+    assert not (tmp_path / "o.usda").exists()
+
+
+def test_bind_writes_a_layer_and_refuses_to_overwrite_its_input(tube, tmp_path, capsys):
+    out = tmp_path / "bound.usda"
+    assert cli.main(["bind", str(tube), "-o", str(out), "-q"]) == 0
+    assert out.is_file() and capsys.readouterr().out.strip() == str(out)
+    before = tube.read_bytes()
+    assert cli.main(["bind", str(tube), "-o", str(tube), "-q"]) == 2
+    _one_error_line(capsys, "never writes over its input")
+    assert tube.read_bytes() == before
+
+
+def test_bake_and_check_run_and_stitch_refuses_what_is_not_a_bake(tube, tmp_path, capsys):
+    baked = tmp_path / "baked.usda"
+    assert cli.main(["bake", str(tube), "-o", str(baked), "-q"]) == 0
+    assert cli.main(["check", str(baked)]) == 0
+    capsys.readouterr()
+    assert cli.main(["stitch", str(tube), "-o", str(tmp_path / "shot.usda"), "-q"]) == 2
+    _one_error_line(capsys, "tube.usda", "not a usdarm bake")
+    assert not (tmp_path / "shot.usda").exists()
+
+
+def test_sample_writes_the_sample_rig(tmp_path, capsys):
+    out = tmp_path / "arm.usda"
+    assert cli.main(["sample", "-o", str(out), "-q"]) == 0
+    assert out.is_file() and "ArmPointMuscle" in out.read_text()
+    assert cli.main(["sample", "-o", str(tmp_path / "arm.txt"), "-q"]) == 2
+    _one_error_line(capsys, "arm.txt", "extension")
+
+
+def test_render_refuses_an_unknown_picture_format(tube, tmp_path, capsys):
+    assert cli.main(["render", str(tube), "-o", str(tmp_path / "arm.jpg"), "-q"]) == 2
+    _one_error_line(capsys, "arm.jpg", ".png")
+    assert not (tmp_path / "arm.jpg").exists()
+
+
+def test_demo_refuses_a_file_as_its_folder(tmp_path, capsys):
+    file = tmp_path / "demo"
+    file.write_text("not a folder")
+    assert cli.main(["demo", "-o", str(file), "-q"]) == 2
+    _one_error_line(capsys, "not a folder")
+    assert file.read_text() == "not a folder"
+
+
+def test_rig_says_when_it_cannot_guess_the_joint_roles(tube, tmp_path, capsys):
+    out = tmp_path / "rigged.usda"
+    assert cli.main(["rig", str(tube), "-o", str(out), "-q"]) == 2
+    _one_error_line(capsys, "cannot guess the joint roles", "--joint-map")
+    assert not out.exists()
+    bad_map = tmp_path / "map.json"
+    bad_map.write_text("{not json")
+    assert cli.main(["rig", str(tube), "-o", str(out), "--joint-map", str(bad_map), "-q"]) == 2
+    _one_error_line(capsys, "map.json")
+    assert not out.exists()
+
+
+def test_import_scan_makes_a_closed_skin_from_a_mesh(tmp_path, capsys):
+    points, triangles = tube_mesh(length=20.0, radius=3.0, sections=16, spacing=2.0, cap_rings=4)
+    obj = tmp_path / "scan.obj"
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in points)
+                   + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in triangles))
+    out = tmp_path / "skin.usda"
+    assert cli.main(["import-scan", str(obj), "-o", str(out), "--meters-per-unit", "0.01", "-q"]) == 0
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(out))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Scan/Skin"))
+    assert len(mesh.GetPointsAttr().Get()) == len(points)
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 0.01
+    assert np.all(np.array(mesh.GetFaceVertexCountsAttr().Get()) == 3)
+    assert cli.main(["import-scan", str(tmp_path / "scan.abc"), "-o", str(tmp_path / "x.usda"), "-q"]) == 2
+    _one_error_line(capsys, "scan.abc")
+    assert not (tmp_path / "x.usda").exists()
+
+
 def test_schema_path_prints_the_plugin_folder(capsys):
     assert cli.main(["schema-path"]) == 0
-    from pathlib import Path
-
     assert (Path(capsys.readouterr().out.strip()) / "plugInfo.json").is_file()
