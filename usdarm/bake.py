@@ -1,14 +1,15 @@
 """The only writer: output layers over the input, time samples, extents.
 
-Everything is read and computed first (rig.py, evaluate.py), then written
-through the Sdf API inside one Sdf.ChangeBlock (the Usd API is unsafe inside a
-change block), into a temporary file beside the output that is renamed into
-place only when complete. The input layers are never opened for writing, and
-an output that is one of the input's layers is refused.
+Everything is read and computed first (rig.py, binding.py, evaluate.py), then
+written through the Sdf API inside Sdf.ChangeBlocks (the Usd API is unsafe
+inside a change block), into a temporary file beside the output that is
+renamed into place only when complete (files.atomic_output). The input layers
+are never opened for writing, and an output that is one of the input's layers
+is refused.
 
-Output layers sublayer the input (by a path relative to the output), copy its
-upAxis, metersPerUnit and time-code metadata, stamp customLayerData creator,
-and (for bakes) retype the SkelRoot to Xform so that no client skins twice.
+Output layers sublayer the input (files.new_layer_over: a path relative to the
+output, its upAxis, metersPerUnit and time-code metadata, the creator stamp),
+and bakes retype the SkelRoot to Xform so that no client skins twice.
 """
 
 from __future__ import annotations
@@ -57,9 +58,9 @@ def _vec3f(points: np.ndarray) -> Vt.Vec3fArray:
 def _vec3f_of32(p: np.ndarray) -> Vt.Vec3fArray:
     """A Vt.Vec3fArray holding the float32 points p (n, 3), C-contiguous.
 
-    Vt.Vec3fArray.FromNumpy converts element by element under the GIL (1.5 GB/s: 0.24 ms for
-    the sample's 29,670 points, 3.7 ms at 16x, a third of a frame's global bake); a new array
-    of n elements is filled by one memmove instead (12x faster). The array is new and held
+    Vt.Vec3fArray.FromNumpy converts element by element under the GIL (a third of a frame's
+    global bake at 16x the sample); a new array of n elements is filled by one memmove
+    instead (12x faster). The array is new and held
     only here, so its buffer is its own (VtArray copies on write only when shared). The first
     fill in a process is compared with FromNumpy, and FromNumpy is used from then on if they
     differ or the buffer is not the plain float32 (n, 3) block it should be.
@@ -214,7 +215,7 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
         root.typeName = "Xform"  # nothing skins twice: the points below are final
         # ... and the skeleton is deactivated too: Blender's importer ignores the retype and
         # binds any mesh with UsdSkelBindingAPI to an armature built from the Skeleton, which
-        # skinned the baked points a second time (tools/check_blender.py measured it).
+        # would skin the baked points a second time (tools/check_blender.py checks this).
         _over(layer, str(rig.skeleton.GetPath())).active = False
 
         skin_paths = []
@@ -296,8 +297,8 @@ def bake_threads() -> int:
 
 
 #: A frame evaluated faster than this (a bake without muscles) is not worth a thread: the
-#: frames are then evaluated in the calling thread, which measured faster than handing them
-#: out (the GIL is passed back and forth more than it is released).
+#: frames are then evaluated in the calling thread, which is faster than handing them out
+#: (the GIL is passed back and forth more than it is released).
 SERIAL_FRAME_SECONDS = 0.005
 
 

@@ -45,6 +45,7 @@ class FrameResult:
     muscle_volumes: (M,) true volume of each muscle (preview mesh volume).
     paper_volumes: (M,) the volume the paper's rule alone would give.
     muscle_scales: (M,) radius scale applied on top of the paper's rule (1: none).
+    muscle_shapes: per rig muscle, its deformed kernel shape (skeleton space).
     """
 
     time: float
@@ -149,7 +150,7 @@ class _SkinEvaluator:
             return None, -1
         g, u = rig.joints.index(gh), rig.joints.index(uh)
         bind = rig.bind_transforms[:, 3, :3]
-        if not np.linalg.norm(bind[u] - bind[g]) > 1e-9 * max(1.0, float(np.abs(bind).max())):
+        if not np.linalg.norm(bind[u] - bind[g]) > self.SAME_JOINT_DISTANCE * max(1.0, float(np.abs(bind).max())):
             return None, -1  # one joint for both roles: no humerus to hold the skin about
         # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand), which
         # UsdSkel's joint paths name as GH's path and the paths under it.
@@ -159,6 +160,8 @@ class _SkinEvaluator:
         hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
         return (hold, g) if hold.rows.size else (None, -1)
 
+    #: GH and UH closer than this (relative to the skeleton's size) are one joint: no humerus.
+    SAME_JOINT_DISTANCE = 1e-9
     #: The upper arm's hold (arm:limbHold) is averaged over this many median skin edge lengths.
     HOLD_SMOOTHING_EDGES = 2.5
     #: The local (muscle) displacement is averaged over this many median skin edge lengths
@@ -178,8 +181,8 @@ class _SkinEvaluator:
             # Before the muscles: they add their bulge to the upper arm's held shape. The hold's
             # move is averaged over a rest-space neighbourhood like the muscles' (below): each
             # vertex's weight follows its own depth, and two ends of a short edge sunk to
-            # different depths would otherwise be held by very different amounts (the coarse
-            # humanoid: 4.3x stretch where LBS has 2.0x; averaged 2.03x).
+            # different depths would otherwise be held by very different amounts (on a coarse
+            # humanoid, a 4.3x edge stretch where LBS has 2.0x).
             held = self.hold.apply(points, skinning[self.hold_joint])
             if held is not points:  # (points is skinning's fresh array: changed in place here and below)
                 region, rows, weights = self.hold_smoothing
@@ -271,10 +274,9 @@ class Evaluator:
         spec = muscle.spec
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
         rotation = m_origin[:3, :3]
-        # rigid as Delta-Mush's restriction takes it (krelax.RIGID_TOLERANCE, 1e-6: joint
-        # transforms authored in float, every third-party asset's, are orthonormal to ~1e-7, and
-        # with 1e-12 no state of MakeHuman's rig was ever reused; moving a state by such a
-        # transform changes its lengths by 3e-5 cm on a 30 cm muscle, below the float32 points
+        # rigid as Delta-Mush's restriction takes it (krelax.rigid_transforms: orthonormal to
+        # 1e-6, which joint transforms authored in float, ~1e-7, pass; moving a state by such a
+        # transform changes a 30 cm muscle's lengths by 3e-5 cm, below the float32 points
         # written), with the projective column exactly (0, 0, 0, 1): the state is moved by the
         # rotation and translation alone
         rigid_origin = (

@@ -29,8 +29,8 @@ def _np_matrices(values) -> np.ndarray:
     """Vt.Matrix4dArray -> (J, 4, 4) float64 (row-vector convention, as stored)."""
     if values is None or len(values) == 0:
         return np.zeros((0, 4, 4))
-    # Vt arrays expose their buffer: one copy instead of one small array per matrix (163
-    # joints: 0.15 ms -> 1 us a frame, the same numbers)
+    # Vt arrays expose their buffer: one copy instead of one small array per matrix (the
+    # same numbers, ~100x faster for a 163-joint skeleton)
     return np.array(values, dtype=np.float64).reshape(-1, 4, 4)
 
 
