@@ -20,7 +20,6 @@ name. The input's bytes never change.
 from __future__ import annotations
 
 import hashlib
-import logging
 import os
 import re
 import select
@@ -35,7 +34,7 @@ from pathlib import Path
 import pytest
 from pxr import Sdf
 
-from usdarm import bake, cli
+from usdarm import cli, files
 
 from small_rigs import make_tube_rig
 
@@ -173,16 +172,6 @@ def _stop(scenario: Scenario, rig: Path, driver: Path, root: Path) -> Stopped:
     return Stopped(scenario, returncode, terminal.decode(errors="replace"), stdout, folder, reached)
 
 
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
-
-
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory) -> tuple[Path, str]:
     path = tmp_path_factory.mktemp("rig") / "tube.usda"
@@ -243,14 +232,14 @@ def _raise_wrapped(inner: BaseException):
         raise SystemError("CPUDispatcher(<function kernel>) returned a result with an exception set") from exc
 
 
-@pytest.mark.parametrize("inner", [KeyboardInterrupt(), bake._Terminated()], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("inner", [KeyboardInterrupt(), files.Terminated()], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_wrapped_by_a_compiled_kernel_is_still_an_interrupt(inner):
     """The deterministic stand-in for a race the subprocesses above hit about once in fifteen runs:
     without it the command reported an internal error and exited 1 instead of 130."""
     with pytest.raises(KeyboardInterrupt):
-        bake._terminate_as_interrupt(_raise_wrapped)(inner)
+        files.terminate_as_interrupt(_raise_wrapped)(inner)
     with pytest.raises(SystemError):  # a real SystemError stays one
-        bake._terminate_as_interrupt(_raise_wrapped)(ValueError("not a signal"))
+        files.terminate_as_interrupt(_raise_wrapped)(ValueError("not a signal"))
 
 
 # --------------------------------------------------------------------------- -o never names an input

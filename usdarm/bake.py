@@ -1,179 +1,40 @@
 """The only writer: output layers over the input, time samples, extents.
 
-Everything is read and computed first (rig.py, evaluate.py), then written
-through the Sdf API inside one Sdf.ChangeBlock (the Usd API is unsafe inside a
-change block), into a temporary file beside the output that is renamed into
-place only when complete. The input layers are never opened for writing, and
-an output that is one of the input's layers is refused.
+Everything is read and computed first (rig.py, binding.py, evaluate.py), then
+written through the Sdf API inside Sdf.ChangeBlocks (the Usd API is unsafe
+inside a change block), into a temporary file beside the output that is
+renamed into place only when complete (files.atomic_output). The input layers
+are never opened for writing, and an output that is one of the input's layers
+is refused.
 
-Output layers sublayer the input (by a path relative to the output), copy its
-upAxis, metersPerUnit and time-code metadata, stamp customLayerData creator,
-and (for bakes) retype the SkelRoot to Xform so that no client skins twice.
+Output layers sublayer the input (files.new_layer_over: a path relative to the
+output, its upAxis, metersPerUnit and time-code metadata, the creator stamp),
+and bakes retype the SkelRoot to Xform so that no client skins twice.
 """
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import functools
 import logging
 import os
-import signal
-import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, Vt
+from pxr import Sdf, Vt
 
-from . import __version__, tokens
-from .errors import UsdArmError
+from . import tokens
+from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt
 from .rig import Rig, layer_stack_paths, open_stage
+
+if TYPE_CHECKING:
+    from .binding import BoundRig
 
 log = logging.getLogger("usdarm")
 
-SUFFIXES = (".usda", ".usdc", ".usd")
 PREVIEW_SCOPE = "MusclePreviews"
-
-
-# --------------------------------------------------------------------------- atomic files
-
-
-def _check_output(output: Path, inputs: list[Path]) -> Path:
-    output = Path(output)
-    if output.suffix.lower() not in SUFFIXES:
-        raise UsdArmError("", "", f"has extension {output.suffix or '(none)'!r}; use .usda or .usdc", file=str(output))
-    if output.is_dir():
-        raise UsdArmError("", "", "is a directory; give a file name", file=str(output))
-    resolved = output.resolve()
-    for path in inputs:
-        if resolved == Path(path).resolve():
-            raise UsdArmError("", "", "is a layer of the input; usdarm never writes over its input", file=str(output))
-    if not resolved.parent.is_dir():
-        raise UsdArmError("", "", f"cannot be written: folder {resolved.parent} does not exist", file=str(output))
-    return resolved
-
-
-class _Terminated(BaseException):
-    """SIGTERM arrived. A BaseException, as KeyboardInterrupt is, so that no ``except Exception``
-    on the way (ours or a library's) mistakes it for an error and carries on or reports it."""
-
-
-@contextlib.contextmanager
-def _terminate_as_exception():
-    """Turn SIGTERM into an exception so temporary files are removed on the way out."""
-    if sys.platform == "win32" or signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, None):
-        yield
-        return
-
-    def handler(signum, frame):
-        raise _Terminated()
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread (a Dask worker): no signal handling there
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def _interrupted(exc: BaseException) -> bool:
-    """Whether ``exc`` is Ctrl-C or SIGTERM, possibly wrapped by compiled code.
-
-    A signal's exception raised while a numba kernel calls back into Python
-    comes out as ``SystemError: CPUDispatcher(...) returned a result with an
-    exception set``, caused (``__cause__``) by the KeyboardInterrupt.
-    """
-    while isinstance(exc, SystemError) and exc.__cause__ is not None:
-        exc = exc.__cause__
-    return isinstance(exc, (KeyboardInterrupt, _Terminated))
-
-
-def _terminate_as_interrupt(function):
-    """Decorator: SIGTERM during ``function`` raises KeyboardInterrupt, as Ctrl-C does.
-
-    A farm stops a job with SIGTERM at any time, mostly while frames are being
-    computed (before atomic_output's own handler is installed): the command then
-    exits 130 like an interrupted one instead of dying by the signal, and a
-    signal that a numba kernel wrapped in a SystemError is still an interrupt.
-    """
-
-    @functools.wraps(function)
-    def wrapper(*args, **kwargs):
-        try:
-            with _terminate_as_exception():
-                return function(*args, **kwargs)
-        except KeyboardInterrupt:
-            raise
-        except BaseException as exc:
-            if _interrupted(exc):
-                raise KeyboardInterrupt from None
-            raise
-
-    return wrapper
-
-
-@contextlib.contextmanager
-def atomic_output(output: Path, *, inputs: list[Path]):
-    """Yield a temporary path beside ``output``; rename it to ``output`` only on success.
-
-    On any failure (an exception, Ctrl-C, SIGTERM) the temporary file is
-    removed and a previous ``output`` stays as it was. SIGKILL leaves at most
-    a hidden ``.NAME.tmp*`` file, never a partial ``output``.
-    """
-    target = _check_output(output, inputs)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp", suffix=target.suffix, dir=target.parent)
-    os.close(fd)
-    os.unlink(tmp_name)  # Sdf wants to create the file itself
-    tmp = Path(tmp_name)
-    try:
-        with _terminate_as_exception():
-            yield tmp
-            if not tmp.is_file():
-                raise UsdArmError("", "", "was not written", file=str(output))
-            os.replace(tmp, target)
-    except _Terminated:
-        raise KeyboardInterrupt from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-# --------------------------------------------------------------------------- layer helpers
-
-
-def _relative_sublayer(output: Path, source: Path) -> str:
-    rel = os.path.relpath(Path(source).resolve(), Path(output).resolve().parent)
-    return rel.replace(os.sep, "/")
-
-
-def new_layer_over(stage: Usd.Stage, path: Path, *, final_path: Path, comment: str) -> Sdf.Layer:
-    """A new layer at ``path`` that sublayers the stage's root layer (relative to ``final_path``)."""
-    root = stage.GetRootLayer()
-    layer = Sdf.Layer.CreateNew(str(path))
-    if layer is None:
-        raise UsdArmError("", "", "cannot be created", file=str(path))
-    layer.subLayerPaths.append(_relative_sublayer(final_path, Path(root.realPath)))
-    layer.comment = comment
-    for key in ("upAxis", "metersPerUnit"):
-        if stage.HasAuthoredMetadata(key):
-            layer.pseudoRoot.SetInfo(key, stage.GetMetadata(key))
-    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
-    layer.framesPerSecond = stage.GetFramesPerSecond()
-    if stage.HasAuthoredTimeCodeRange():
-        layer.startTimeCode = stage.GetStartTimeCode()
-        layer.endTimeCode = stage.GetEndTimeCode()
-    if root.defaultPrim:
-        layer.defaultPrim = root.defaultPrim
-    data = dict(layer.customLayerData)
-    data["creator"] = f"{tokens.CREATOR} {__version__}"
-    layer.customLayerData = data
-    return layer
 
 
 def _over(layer: Sdf.Layer, path: str) -> Sdf.PrimSpec:
@@ -197,9 +58,9 @@ def _vec3f(points: np.ndarray) -> Vt.Vec3fArray:
 def _vec3f_of32(p: np.ndarray) -> Vt.Vec3fArray:
     """A Vt.Vec3fArray holding the float32 points p (n, 3), C-contiguous.
 
-    Vt.Vec3fArray.FromNumpy converts element by element under the GIL (1.5 GB/s: 0.24 ms for
-    the sample's 29,670 points, 3.7 ms at 16x, a third of a frame's global bake); a new array
-    of n elements is filled by one memmove instead (12x faster). The array is new and held
+    Vt.Vec3fArray.FromNumpy converts element by element under the GIL (a third of a frame's
+    global bake at 16x the sample); a new array of n elements is filled by one memmove
+    instead (12x faster). The array is new and held
     only here, so its buffer is its own (VtArray copies on write only when shared). The first
     fill in a process is compared with FromNumpy, and FromNumpy is used from then on if they
     differ or the buffer is not the plain float32 (n, 3) block it should be.
@@ -245,14 +106,15 @@ def _points_and_extent(points: np.ndarray) -> tuple[Vt.Vec3fArray, Vt.Vec3fArray
 # --------------------------------------------------------------------------- bind
 
 
-def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
-    """Author every skin's joint weights and muscle binding into ``layer`` (Sdf only)."""
-    for skin in rig.skins:
-        binding = skin.binding
+def write_binding(layer: Sdf.Layer, bound: BoundRig) -> None:
+    """Author the bindings that bind computed (BoundSkin.joints_computed, muscles_computed) into
+    ``layer`` (Sdf only); what the stage authors already is not written again."""
+    for binding in bound.skins:
+        skin = binding.skin
         prim = _over(layer, skin.path)
         api = list(prim.GetInfo("apiSchemas").prependedItems) if prim.HasInfo("apiSchemas") else []
         n, k = binding.joint_indices.shape
-        if not binding.joints_authored:
+        if binding.joints_computed:
             indices = _attribute(prim, "primvars:skel:jointIndices", Sdf.ValueTypeNames.IntArray, interpolation="vertex")
             indices.SetInfo("elementSize", k)
             indices.default = Vt.IntArray.FromNumpy(np.ascontiguousarray(binding.joint_indices.reshape(-1), dtype=np.int32))
@@ -263,14 +125,15 @@ def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
                 api.append("SkelBindingAPI")
             # the weights index the skin's joint order, which a recomputed binding sets to the skeleton's
             joints = _attribute(prim, "skel:joints", Sdf.ValueTypeNames.TokenArray, uniform=True)
-            joints.default = Vt.TokenArray(list(skin.joint_order))
-        if skin.settings is not None and not binding.muscles_authored:
+            joints.default = Vt.TokenArray(list(binding.joint_order))
+        if skin.settings is not None and binding.muscles_computed:
+            muscles = binding.muscles
             values = (
-                (tokens.PV_MUSCLE_INDEX, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_index)),
-                (tokens.PV_MUSCLE_ELEMENT, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(binding.muscle_element)),
-                (tokens.PV_MUSCLE_COORDS, Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray.FromNumpy(binding.muscle_coords)),
-                (tokens.PV_REST_FIELD, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(binding.rest_field)),
-                (tokens.PV_LOCAL_WEIGHT, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(binding.local_weight)),
+                (tokens.PV_MUSCLE_INDEX, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(muscles.muscle_index)),
+                (tokens.PV_MUSCLE_ELEMENT, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(muscles.muscle_element)),
+                (tokens.PV_MUSCLE_COORDS, Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray.FromNumpy(muscles.muscle_coords)),
+                (tokens.PV_REST_FIELD, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(muscles.rest_field)),
+                (tokens.PV_LOCAL_WEIGHT, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(muscles.local_weight)),
             )
             for name, type_name, value in values:
                 spec = _attribute(prim, f"primvars:{name}", type_name, interpolation="vertex")
@@ -279,24 +142,19 @@ def write_binding(layer: Sdf.Layer, rig: Rig) -> None:
             prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=api))
 
 
-@_terminate_as_interrupt
+@terminate_as_interrupt
 def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> None:
     """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings."""
     from . import binding
 
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
-    _check_output(output_path, inputs)  # fail before the work, not after
-    rig = Rig(stage, file=str(input_path))
-    binding.bind_rig(rig, rebind=rebind)
+    check_output(output_path, inputs)  # fail before the work, not after
+    bound = binding.bind(Rig(stage, file=str(input_path)), rebind=rebind)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
         with Sdf.ChangeBlock():
-            if rebind:
-                for skin in rig.skins:
-                    skin.binding.joints_authored = False
-                    skin.binding.muscles_authored = False
-            write_binding(layer, rig)
+            write_binding(layer, bound)
         layer.Save()
 
 
@@ -333,7 +191,7 @@ def _preview_path(rig: Rig, muscle_index: int) -> str:
     return f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}/{rig.muscles[muscle_index].spec.name}"
 
 
-def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = True) -> BakeReport:
+def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: bool = True) -> BakeReport:
     """Author every frame's skin points, previews and volumes into ``layer`` (Sdf only).
 
     frames: evaluate.FrameResult in time order, a list or any iterable (bake_frames streams
@@ -346,17 +204,18 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
     """
     from .evaluate import preview_topology
 
+    rig = bound.rig
     frames = iter(frames)
     first = next(frames, None)
-    with_muscles = bool(rig.muscles) and (first is None or len(first.muscle_points) == len(rig.muscles))
+    with_muscles = bool(bound.muscles) and (first is None or len(first.muscle_points) == len(bound.muscles))
     with Sdf.ChangeBlock():
         if write_binding_too:
-            write_binding(layer, rig)
+            write_binding(layer, bound)
         root = _over(layer, str(rig.skel_root.GetPath()))
         root.typeName = "Xform"  # nothing skins twice: the points below are final
         # ... and the skeleton is deactivated too: Blender's importer ignores the retype and
         # binds any mesh with UsdSkelBindingAPI to an armature built from the Skeleton, which
-        # skinned the baked points a second time (tools/check_blender.py measured it).
+        # would skin the baked points a second time (tools/check_blender.py checks this).
         _over(layer, str(rig.skeleton.GetPath())).active = False
 
         skin_paths = []
@@ -374,7 +233,7 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
             scope = _over(layer, f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}")
             scope.specifier = Sdf.SpecifierDef
             scope.typeName = "Scope"
-            for m, muscle in enumerate(rig.muscles):
+            for m, muscle in enumerate(bound.muscles):
                 counts, indices = preview_topology(muscle)
                 prim = _over(layer, _preview_path(rig, m))
                 prim.specifier = Sdf.SpecifierDef
@@ -420,7 +279,7 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
         times=times,
         muscle_names=[m.spec.name for m in rig.muscles] if n else [],
         volumes=np.array(volumes).reshape(len(times), n) if n else np.zeros((len(times), 0)),
-        rest_volumes=np.array([m.rest_volume for m in rig.muscles]) if n else np.zeros(0),
+        rest_volumes=np.array([m.rest_volume for m in bound.muscles]) if n else np.zeros(0),
         paper_volumes=np.array(paper_volumes).reshape(len(times), n) if n else np.zeros((len(times), 0)),
     )
 
@@ -438,8 +297,8 @@ def bake_threads() -> int:
 
 
 #: A frame evaluated faster than this (a bake without muscles) is not worth a thread: the
-#: frames are then evaluated in the calling thread, which measured faster than handing them
-#: out (the GIL is passed back and forth more than it is released).
+#: frames are then evaluated in the calling thread, which is faster than handing them out
+#: (the GIL is passed back and forth more than it is released).
 SERIAL_FRAME_SECONDS = 0.005
 
 
@@ -459,11 +318,11 @@ def release_freed_memory() -> None:
     trim(0)
 
 
-def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
+def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
                 progress=None, threads: int | None = None):
     """Evaluate every time, yielding FrameResults in time order (no writes).
 
-    Frames are independent once the rig is bound, so ``threads`` of them (default bake_threads())
+    Frames are independent of each other, so ``threads`` of them (default bake_threads())
     are evaluated at once, unless the first frame took less than SERIAL_FRAME_SECONDS; the
     kernels are compiled without the GIL. Each frame's result is a function of its time alone,
     so the output is the same for any number of threads. At most 2 * threads frames are held at
@@ -471,7 +330,7 @@ def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None,
     """
     from .evaluate import Evaluator
 
-    evaluator = Evaluator(rig, muscles=muscles, volume_mode=volume_mode)
+    evaluator = Evaluator(bound, muscles=muscles, volume_mode=volume_mode)
     if muscles:  # (a global-only Evaluator prepares skinning alone: little to hand back)
         release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
@@ -510,14 +369,14 @@ def bake_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None,
                 future.cancel()
 
 
-def bake_rig_frames(rig: Rig, times: list[float], *, volume_mode: str | None = None, progress=None,
+def bake_rig_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, progress=None,
                     muscles: bool = True, threads: int | None = None) -> list:
     """Evaluate every time (no writes), as a list; ``progress`` is called once per frame."""
-    return list(bake_frames(rig, times, volume_mode=volume_mode, muscles=muscles, progress=progress,
+    return list(bake_frames(bound, times, volume_mode=volume_mode, muscles=muscles, progress=progress,
                             threads=threads))
 
 
-@_terminate_as_interrupt
+@terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
               progress: bool = True, clip_range: bool = False) -> BakeReport:
     """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
@@ -525,18 +384,18 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
 
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
-    _check_output(output_path, inputs)  # fail before the work, not after
+    check_output(output_path, inputs)  # fail before the work, not after
     rig = Rig(stage, file=str(input_path))
     times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
-    binding.bind_rig(rig)
+    bound = binding.bind(rig)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
         if clip_range:  # value-clip chunks carry their own range (UsdUtils.StitchClips needs it)
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            report = write_bake(layer, rig, bake_frames(rig, times, volume_mode=volume_mode, progress=bar.advance))
+            report = write_bake(layer, bound, bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance))
         layer.Save()
     return report
