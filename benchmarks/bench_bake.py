@@ -387,24 +387,25 @@ def data_mb(stage: Usd.Stage, rig: Rig, frames: int) -> tuple[float, float]:
 
 def fine_spacing(shape) -> float:
     """A reference grid for a muscle's true volume: 120 cells along its longest side (the design
-    resolution of volume.true_volume), or 6 cells across its thinnest radius where finer (at 120
+    resolution of polygonize.true_volume), or 6 cells across its thinnest radius where finer (at 120
     the brachioradialis' 0.4 cm tendon end has 1.4 cells across, and its rest volume is off by
     -2.1 %; at 6 per radius by -0.07 %)."""
-    from usdarm.kernels import volume as kvolume
+    from usdarm.kernels import muscles as kmuscles
+    from usdarm.kernels import polygonize as kpolygonize
 
     box = shape.bounds(shape.threshold)
-    sizes = shape.axes[1:] if isinstance(shape, kvolume.EllipsoidShape) else shape.radii
-    return min(float(np.max(box[1] - box[0])) / kvolume.TRUE_VOLUME_RESOLUTION, float(np.min(sizes)) / 6.0)
+    sizes = shape.axes[1:] if isinstance(shape, kmuscles.EllipsoidShape) else shape.radii
+    return min(float(np.max(box[1] - box[0])) / kpolygonize.TRUE_VOLUME_RESOLUTION, float(np.min(sizes)) / 6.0)
 
 
 def accuracy(rig: Rig, times: list[float], threads: int | None) -> dict:
     """Per muscle over the animation, the worst drift from rest of: its true volume at the design
-    resolution (volume.true_volume, 120 cells) and on the finer reference grid (fine_spacing), the
+    resolution (polygonize.true_volume, 120 cells) and on the finer reference grid (fine_spacing), the
     volume the bake reports (the hold's lattice measure), its preview mesh's volume (against the
     rest preview's) and the paper's rule alone."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from usdarm.kernels import volume as kvolume
+    from usdarm.kernels import polygonize as kpolygonize
 
     frames = bake.bake_rig_frames(rig, times, threads=threads)
     worst = lambda d: float(d[np.argmax(np.abs(d))])  # noqa: E731
@@ -413,11 +414,11 @@ def accuracy(rig: Rig, times: list[float], threads: int | None) -> dict:
         for m, muscle in enumerate(rig.muscles):
             shapes = [f.muscle_shapes[m] for f in frames]
             h = fine_spacing(muscle.rest.shape)
-            fine = lambda shape: kvolume.mesh_volume(*kvolume.polygonize(shape, spacing=h))  # noqa: E731
-            true = np.array(list(pool.map(kvolume.true_volume, shapes))) / kvolume.true_volume(muscle.rest.shape) - 1.0
+            fine = lambda shape: kmeshes.closed_mesh_volume(*kpolygonize.polygonize(shape, spacing=h))  # noqa: E731
+            true = np.array(list(pool.map(kpolygonize.true_volume, shapes))) / kpolygonize.true_volume(muscle.rest.shape) - 1.0
             true_fine = np.array(list(pool.map(fine, shapes))) / fine(muscle.rest.shape) - 1.0
-            rest_mesh = kvolume.mesh_volume(muscle.preview_rest_points, muscle.preview_triangles)
-            preview = np.array([kvolume.mesh_volume(f.muscle_points[m], muscle.preview_triangles) for f in frames])
+            rest_mesh = kmeshes.closed_mesh_volume(muscle.preview_rest_points, muscle.preview_triangles)
+            preview = np.array([kmeshes.closed_mesh_volume(f.muscle_points[m], muscle.preview_triangles) for f in frames])
             out[muscle.spec.name] = {
                 "true_volume_120_drift_max": worst(true),
                 "true_volume_fine_drift_max": worst(true_fine), "fine_spacing": h,

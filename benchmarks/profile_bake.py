@@ -12,18 +12,18 @@ rest, bake_frames' and the Evaluator's own bookkeeping, is "other").
 
     skeleton             Rig.skinning_transforms (UsdSkel's skeleton query)
     muscle paper rule    kmuscles.deform_muscle: attachments, the paper's volume rule
-    muscle volume hold   kvolume.hold_volume's own work (the secant on the radius scale)
-    lattice build        kvolume.LatticeVolume(): the lattice points near the shape
+    muscle volume hold   volume_hold.hold_volume's own work (the secant on the radius scale)
+    lattice build        lattice_volume.LatticeVolume(): the lattice points near the shape
     lattice volume       LatticeVolume.volume(s): one volume measure
-    preview move         kvolume.move_preview's own work
+    preview move         preview.move_preview's own work
     preview reconstruct  parameterize.reconstruct for the previews
     preview project      parameterize.project_to_level for the previews
-    preview fold relax   surface_relax.FoldRelax.apply
+    preview fold relax   fold_relax.FoldRelax.apply
     skin LBS             kskinning.skin_prepared_lbs
     skin upper-arm hold  LimbHold.apply
     skin reconstruct     parameterize.reconstruct for the skin's bound vertices
     skin project         parameterize.project_to_level for them
-    skin Delta-Mush      relax.DeltaMush.apply
+    skin Delta-Mush      delta_mush.DeltaMush.apply
     skin sliding         skin_slide.SkinSlide.apply
     skin normals         kmeshes.vertex_normals (only for skins that author normals)
     evaluator prep.      Evaluator(): the bake's frame-independent preparation
@@ -49,7 +49,9 @@ from pxr import Sdf  # noqa: E402
 
 from usdarm import bake, binding, evaluate  # noqa: E402
 from usdarm import rig as rig_module  # noqa: E402
-from usdarm.kernels import limb_hold, muscles, relax, skin_slide, skinning, surface_relax, volume  # noqa: E402
+from usdarm.kernels import (  # noqa: E402
+    delta_mush, fold_relax, lattice_volume, limb_hold, muscles, polygonize, preview, skin_slide, skinning, volume_hold,
+)
 from usdarm.kernels import meshes as kmeshes  # noqa: E402
 from usdarm.rig import Rig  # noqa: E402
 
@@ -98,17 +100,19 @@ def instrument(timer: PassTimer) -> None:
     timer.wrap(evaluate.Evaluator, "evaluate", "evaluator (own)")
     timer.wrap(rig_module.Rig, "skinning_transforms", "skeleton")
     timer.wrap(muscles, "deform_muscle", "muscle paper rule")
-    timer.wrap(volume, "hold_volume", "muscle volume hold")
-    timer.wrap(volume.LatticeVolume, "__init__", "lattice build")
-    timer.wrap(volume.LatticeVolume, "volume", "lattice volume")
-    timer.wrap(volume, "move_preview", "preview move")
-    timer.wrap(surface_relax.FoldRelax, "apply", "preview fold relax")
-    for module in (volume, evaluate):  # both import these by name
+    timer.wrap(volume_hold, "hold_volume", "muscle volume hold")
+    timer.wrap(lattice_volume.LatticeVolume, "__init__", "lattice build")
+    timer.wrap(lattice_volume.LatticeVolume, "volume", "lattice volume")
+    for module in (preview, volume_hold):  # both call it by name
+        timer.wrap(module, "move_preview", "preview move")
+    timer.wrap(fold_relax.FoldRelax, "apply", "preview fold relax")
+    for module in (preview, evaluate):  # each imports these by name
         timer.wrap(module, "reconstruct", _by_caller("preview reconstruct", "skin reconstruct"))
+    for module in (preview, polygonize, evaluate):
         timer.wrap(module, "project_to_level", _by_caller("preview project", "skin project"))
     timer.wrap(skinning, "skin_prepared_lbs", "skin LBS")
     timer.wrap(limb_hold.LimbHold, "apply", "skin upper-arm hold")
-    timer.wrap(relax.DeltaMush, "apply", "skin Delta-Mush")
+    timer.wrap(delta_mush.DeltaMush, "apply", "skin Delta-Mush")
     timer.wrap(skin_slide.SkinSlide, "apply", "skin sliding")
     timer.wrap(kmeshes, "vertex_normals", "skin normals")
 

@@ -6,7 +6,7 @@ from pxr import Usd, UsdGeom, UsdSkel, Vt
 
 from usdarm import binding
 from usdarm.evaluate import Evaluator
-from usdarm.kernels import relax as krelax
+from usdarm.kernels import delta_mush as kdelta_mush
 from usdarm.rig import Rig
 
 from small_rigs import make_tube_rig
@@ -100,7 +100,7 @@ def test_muscle_state_moved_from_the_origin_frame_matches_in_place_for_float_tra
     stage = make_tube_rig(frames=3, flex_deg=100)
     rig = binding.bind_rig(Rig(stage))
     turn = _float32_rotation(37.0, [0.3, 1.0, 0.2])
-    assert 1e-9 < np.abs(turn[:3, :3] @ turn[:3, :3].T - np.eye(3)).max() <= krelax.RIGID_TOLERANCE
+    assert 1e-9 < np.abs(turn[:3, :3] @ turn[:3, :3].T - np.eye(3)).max() <= kdelta_mush.RIGID_TOLERANCE
     u, _, vt = np.linalg.svd(turn[:3, :3])
     exact = np.eye(4)
     exact[:3, :3] = u @ vt  # the nearest exact rotation

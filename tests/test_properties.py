@@ -36,7 +36,8 @@ from pxr import Gf, Usd, UsdSkel, Vt
 
 from usdarm import authoring, binding, sample, sample_data, tokens
 from usdarm.evaluate import Evaluator
-from usdarm.kernels import volume as kvolume
+from usdarm.kernels import meshes as kmeshes
+from usdarm.kernels import polygonize as kpolygonize
 from usdarm.rig import Rig
 
 from small_rigs import JOINTS, make_tube_rig
@@ -294,7 +295,7 @@ def _fine_volume(shape) -> float:
     the preview's grid that the bake's own measure uses (this one is within about 0.2 % of the
     converged value in ratios of volumes)."""
     size = float(np.min(shape.axes)) if hasattr(shape, "axes") else float(np.max(shape.radii))
-    return kvolume.mesh_volume(*kvolume.polygonize(shape, spacing=2.0 * size / 16.0))
+    return kmeshes.closed_mesh_volume(*kpolygonize.polygonize(shape, spacing=2.0 * size / 16.0))
 
 
 @pytest.mark.parametrize("kind", ["point", "segment", "triangle"])

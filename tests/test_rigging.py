@@ -15,7 +15,7 @@ from pxr import Usd, UsdGeom
 from usdarm import binding, cli, rigging, tokens
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
-from usdarm.kernels import volume as kvolume
+from usdarm.kernels import polygonize as kpolygonize
 from usdarm.rig import Rig
 
 sys.path.insert(0, str(Path(__file__).parent / "assets"))
@@ -127,7 +127,7 @@ def test_rig_writes_seven_muscles_inside_the_skin(body, rigged):
     surface = rigging.SkinSurface(skin.bind_points, triangles)
     binding.prepare_muscles(rig)
     for m in rig.muscles:
-        verts, _ = kvolume.polygonize(m.rest.shape, 24)
+        verts, _ = kpolygonize.polygonize(m.rest.shape, 24)
         assert surface.signed_distance(verts)[0].max() < 0, m.spec.name
     # on the right arm's side: muscles have x < 0 (the character's right, this body faces -Y)
     for m in rig.muscles:

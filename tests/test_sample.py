@@ -10,7 +10,7 @@ from pxr import Usd
 from usdarm import binding, metrics, sample, sample_data
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
-from usdarm.kernels.volume import mesh_volume
+from usdarm.kernels.meshes import closed_mesh_volume
 from usdarm.rig import Rig
 
 
@@ -131,7 +131,7 @@ def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
     for time in range(sample_data.FIRST_FRAME, sample_data.LAST_FRAME + 1):
         frame = evaluator.evaluate(time)
         for muscle, points in zip(rig.muscles, frame.muscle_points):
-            ratio = mesh_volume(points, muscle.preview_triangles) / muscle.rest.preview.rest_volume
+            ratio = closed_mesh_volume(points, muscle.preview_triangles) / muscle.rest.preview.rest_volume
             assert abs(ratio - 1.0) <= 0.01, (muscle.spec.path, time, ratio)
 
 

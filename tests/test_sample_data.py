@@ -443,7 +443,7 @@ def test_sheet_normals_face_the_skin(skin_trimesh):
 
 def test_muscle_volumes_are_adult():
     from usdarm.kernels import muscles as km
-    from usdarm.kernels import volume as kv
+    from usdarm.kernels import polygonize as kpolygonize
 
     true = {}
     for m in sd.MUSCLES:
@@ -458,7 +458,7 @@ def test_muscle_volumes_are_adult():
             v = np.sum(np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1) * m["radii"])
             shape = km.TriangleMeshShape(points=m["points"], triangles=m["triangles"], radii=m["radii"])
         assert v == pytest.approx(m["approx_volume"])  # the paper's formula, as documented
-        true[m["name"]] = kv.true_volume(shape, 64)
+        true[m["name"]] = kpolygonize.true_volume(shape, 64)
         lo, hi = EXPECTED_VOLUMES[m["name"]]
         assert lo <= true[m["name"]] <= hi, (m["name"], true[m["name"]])
     assert 0.13 <= true["deltoid"] / sum(true.values()) <= 0.17

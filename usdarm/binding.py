@@ -24,14 +24,14 @@ import numpy as np
 
 from .kernels import muscles as kmuscles
 from .kernels import skinning as kskinning
-from .kernels import volume as kvolume
+from .kernels import preview as kpreview
 from .kernels.parameterize import parameterize
 from .rig import Muscle, Rig, Skin, SkinBinding
 
 log = logging.getLogger("usdarm")
 
 #: Marching-cubes resolution of the muscle preview meshes (cells along the longest side).
-PREVIEW_RESOLUTION = kvolume.PREVIEW_RESOLUTION
+PREVIEW_RESOLUTION = kpreview.PREVIEW_RESOLUTION
 #: Influences per vertex written by the paper's binding.
 MAX_INFLUENCES = 4
 
@@ -95,7 +95,7 @@ class MuscleRest:
         self.shape = rest_shape(muscle)
         self.fractions = control_fractions(muscle, self.shape)
         resolution = preview_resolution or preview_resolution_for(self.shape)
-        self.preview = kvolume.make_preview(self.shape, resolution)
+        self.preview = kpreview.make_preview(self.shape, resolution)
 
 
 def prepare_muscles(rig: Rig, *, preview_resolution: int | None = None) -> None:

@@ -26,10 +26,11 @@ import numpy as np
 from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
 from .kernels import muscles as kmuscles
-from .kernels import relax as krelax
+from .kernels import delta_mush as kdelta_mush
 from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
-from .kernels import volume as kvolume
+from .kernels import preview as kpreview
+from .kernels import volume_hold as khold
 from .kernels.parameterize import project_to_level, reconstruct
 from .rig import Muscle, Rig, Skin
 
@@ -136,7 +137,7 @@ class _SkinEvaluator:
             for moved in (self.smoothing, self.hold_smoothing):
                 if moved is not None:
                     rigid[moved[0]] = -1
-            self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
+            self.mush = kdelta_mush.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
                                          rigid_joint=rigid, vertex_faces=vertex_faces)
 
     def _upper_arm_hold(self, rig: Rig, skin: Skin):
@@ -268,7 +269,7 @@ class Evaluator:
         spec = muscle.spec
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
         rotation = m_origin[:3, :3]
-        # rigid as Delta-Mush's restriction takes it (krelax.RIGID_TOLERANCE, 1e-6: joint
+        # rigid as Delta-Mush's restriction takes it (kdelta_mush.RIGID_TOLERANCE, 1e-6: joint
         # transforms authored in float, every third-party asset's, are orthonormal to ~1e-7, and
         # with 1e-12 no state of MakeHuman's rig was ever reused; moving a state by such a
         # transform changes its lengths by 3e-5 cm on a 30 cm muscle, below the float32 points
@@ -277,7 +278,7 @@ class Evaluator:
         rigid_origin = (
             spec.interpolation in ("rigidBlend", "translate")
             and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and m_origin[3, 3] == 1.0
-            and bool(krelax.rigid_transforms(m_origin)[0])
+            and bool(kdelta_mush.rigid_transforms(m_origin)[0])
         )
         if not rigid_origin:
             return self._muscle_state_at(muscle, m_origin, m_insertion)
@@ -299,7 +300,7 @@ class Evaluator:
             states.move_to_end(key.tobytes())
         shape, points, volume, paper_volume, scale = state
         return (
-            kvolume.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
+            kmuscles.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
             volume, paper_volume, scale,
         )
 
@@ -313,9 +314,9 @@ class Evaluator:
         )
         mode = self.volume_mode or spec.volume_mode
         if mode == "trueVolume":
-            held = kvolume.hold_volume(rest.preview, rest.shape, paper)
+            held = khold.hold_volume(rest.preview, rest.shape, paper)
             return held.shape, held.points, held.volume, held.paper_volume, held.scale
-        points, volume = kvolume.preview_volume(rest.preview, rest.shape, paper)
+        points, volume = kpreview.preview_volume(rest.preview, rest.shape, paper)
         return paper, points, volume, volume, 1.0
 
     def evaluate(self, time: float) -> FrameResult:

@@ -786,7 +786,7 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
     its surface and made the fit shrink sheets that were inside.
     """
     from .binding import preview_resolution_for
-    from .kernels import volume as kvolume
+    from .kernels import polygonize as kpolygonize
 
     if clearance is None:
         clearance = CLEARANCE * target.frames.humerus
@@ -794,7 +794,7 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
         moved = 0.0
         grid = resolution or min(preview_resolution_for(fm.shape()), FIT_MAX_RESOLUTION)
         for round_ in range(max_rounds + 1):
-            verts, _ = kvolume.polygonize(fm.shape(), grid, snap=False)
+            verts, _ = kpolygonize.polygonize(fm.shape(), grid, snap=False)
             sd, closest, normal = target.surface.signed_distance(verts)
             fm.clearance = float(-sd.max())
             over = sd + clearance

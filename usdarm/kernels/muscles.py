@@ -49,7 +49,9 @@ __all__ = [
     "deform_muscle",
     "follow_attachments",
     "mesh_fractions",
+    "moved_shape",
     "segment_directions",
+    "with_sizes_of",
 ]
 
 
@@ -561,6 +563,22 @@ def deform_muscle(
         )
         return deform_mesh(rest, moved)
     raise TypeError(f"not a muscle shape: {type(rest).__name__}")
+
+
+def moved_shape(shape: MuscleShape, matrix: np.ndarray) -> MuscleShape:
+    """A copy of ``shape`` carried by the rigid (4, 4) transform ``matrix`` (row vectors):
+    points, centre, frames and theta references move, sizes stay."""
+    rotation, offset = matrix[:3, :3], matrix[3, :3]
+    if isinstance(shape, EllipsoidShape):
+        return replace(shape, center=shape.center @ rotation + offset, frame=shape.frame @ rotation)
+    if isinstance(shape, ChainShape):
+        references = shape.theta_references
+        return replace(
+            shape, points=shape.points @ rotation + offset,
+            theta_references=None if references is None else references @ rotation,
+        )
+    return replace(shape, points=shape.points @ rotation + offset)
+
 
 
 def with_sizes_of(shape: MuscleShape, sizes_from: MuscleShape) -> MuscleShape:

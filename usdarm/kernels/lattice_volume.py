@@ -1,46 +1,23 @@
-"""True volumes of muscles, preview meshes and volume holding (DESIGN.md §3).
+"""V(s): the volume inside f = T of a chain or sheet muscle with its radii scaled by s,
+measured on the world lattice without building a mesh (docs/DESIGN.md §3).
 
-The volume of a muscle is the volume inside its iso-surface f = T. The paper's rules
-(muscles.deform_*) keep only the paper's approximate volumes; for summed fields of chains and
-meshes the true volume drifts (blends between primitives change with shape). Here:
-
-``polygonize``   closed manifold triangle mesh of f = T (marching cubes on the world lattice,
-                 vertices snapped onto the exact surface by Newton steps).
-``mesh_volume``  signed divergence-theorem volume of a closed mesh.
-``true_volume``  polygonize + mesh_volume on a fine grid, for measurement.
-``LatticeVolume`` V(s) of a shape with its radii scaled by s, by marching tetrahedra on the
-                 world lattice without building a mesh: distances found once, each V(s) a re-sum
-                 (hold_volume's default measure, 20x cheaper per evaluation than polygonize).
-``make_preview`` / ``move_preview``  a constant-topology preview mesh: rest vertices are
-                 parameterized once on the rest shape, then reconstructed on each deformed shape
-                 and projected onto f = T.
-``hold_volume``  per muscle and frame, the scale s of the radii (ellipsoid: b and c) that keeps
-                 the rest volume; s = 1 is the paper's rule.
-``moved_shape``  a shape carried by a rigid transform (the evaluator computes a muscle in its
-                 origin joint's frame and moves the result).
-
-Accuracy of polygonize + mesh_volume on the analytic ellipsoid (a, b, c) = (2, 1, 0.7), rotated,
-Wyvill, T = 0.5 (tests/test_kernels_volume.py): -0.63 % at resolution 32, -0.28 % at 48,
--0.16 % at 64, -0.044 % at 120. A polyhedron with its vertices on a convex surface lies inside
-it, so this chord error, O(h^2), is an underestimate; without the vertex snap, marching cubes'
-linear interpolation of the nonlinear field adds about as much again (-0.87 % at 32).
-Volume RATIOS at one spacing (what hold_volume uses) are better still: the design's ellipsoid
-under the paper's rule measures within 0.07 % of exact at 120.
+``LatticeVolume``    built once per shape: the lattice points near each primitive with their
+                     squared normalized distances; each V(s) is then a re-sum of the field
+                     function and a cut of the cells at the surface (marching tetrahedra), about
+                     20x cheaper per evaluation than polygonize. volume_hold's default measure.
+``lattice_spacing``  the cell size of that measure for a rest shape.
 """
 
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, replace
 
-import numpy as np
 import numba
-from skimage.measure import marching_cubes
+import numpy as np
 
 from .fields import field_function, field_of_squared
-from .meshes import closed_mesh_volume
-from .muscles import ChainShape, EllipsoidShape, MuscleShape, TriangleMeshShape
-from .parameterize import parameterize, project_to_level, reconstruct
+from .muscles import ChainShape, EllipsoidShape, MuscleShape
+from .polygonize import PAD_CELLS
 from .primitives import (
     PACKED_SEGMENTS,
     PACKED_TRIANGLES,
@@ -50,124 +27,39 @@ from .primitives import (
     pack_triangles,
     specialized,
 )
-from .surface_relax import FoldRelax
-from .tolerances import MERGE_REL, VOLUME_MAX_EVALUATIONS, VOLUME_RTOL
 
 __all__ = [
-    "POLYGONIZE_RESOLUTION",
-    "PREVIEW_RESOLUTION",
-    "TRUE_VOLUME_RESOLUTION",
-    "PreviewMesh",
-    "VolumeHold",
-    "HOLD_METHODS",
-    "hold_volume",
-    "make_preview",
-    "mesh_volume",
-    "move_preview",
-    "moved_shape",
-    "grid_spacing",
-    "polygonize",
-    "preview_volume",
-    "true_volume",
+    "LATTICE_CELLS_ACROSS",
+    "LATTICE_MAX_RESOLUTION",
+    "LATTICE_MIN_RESOLUTION",
+    "LATTICE_REACH",
+    "LatticeVolume",
+    "lattice_spacing",
 ]
 
-#: Grid cells along the longest side of the solid's bounding box, per use.
-POLYGONIZE_RESOLUTION = 64
-TRUE_VOLUME_RESOLUTION = 120
-PREVIEW_RESOLUTION = 40
+#: A LatticeVolume is built for scales up to this (then rebuilt for a larger one): the paper's
+#: rule leaves the sample's muscles within a few per cent of their volume.
+LATTICE_REACH = 1.15
+#: Cells across the thinnest radius of a muscle, and the coarsest and finest lattices (cells
+#: along the solid's longest side; the finest binds for a 0.4 cm tendon end on a 34 cm chain).
+#: At these spacings the sample's volume ratios agree with a 10-cells-per-radius reference
+#: within 0.41 % (brachioradialis; the sheets 0.02 to 0.31 %).
+LATTICE_CELLS_ACROSS = 1.7
+LATTICE_MIN_RESOLUTION = 27
+LATTICE_MAX_RESOLUTION = 110
 
-#: Empty grid cells around the solid's bounding box, so the field is below T on the grid's
-#: border and marching cubes closes every surface.
-_PAD_CELLS = 2
 
-#: Newton iterations that snap marching-cubes vertices onto f = T (they start within a cell).
-_SNAP_ITERATIONS = 6
-
-
-def grid_spacing(shape: MuscleShape, resolution: int = POLYGONIZE_RESOLUTION) -> float:
-    """Cell size (stage units) that puts ``resolution`` cells along the longest side of the box
-    holding the solid f >= T (shape.bounds(T))."""
+def lattice_spacing(shape: MuscleShape) -> float:
+    """Cell size (stage units) of the lattice measure for a (rest) shape: LATTICE_CELLS_ACROSS
+    cells across its thinnest radius, between LATTICE_MIN_RESOLUTION and
+    LATTICE_MAX_RESOLUTION cells along the solid's longest side."""
     box = shape.bounds(shape.threshold)
-    return float(np.max(box[1] - box[0])) / int(resolution)
+    longest = float(np.max(box[1] - box[0]))
+    sizes = shape.axes[1:] if isinstance(shape, EllipsoidShape) else shape.radii
+    wanted = float(np.min(sizes)) / LATTICE_CELLS_ACROSS
+    return float(np.clip(wanted, longest / LATTICE_MAX_RESOLUTION, longest / LATTICE_MIN_RESOLUTION))
 
 
-def polygonize(
-    shape: MuscleShape,
-    resolution: int = POLYGONIZE_RESOLUTION,
-    *,
-    spacing: float | None = None,
-    snap: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Closed, manifold, outward-oriented triangle mesh of the iso-surface f = T.
-
-    The grid has cubic cells of size ``spacing`` (default grid_spacing(shape, resolution)) on the
-    world lattice (integer multiples of the spacing), covering shape.bounds(T) (a box guaranteed
-    to hold the solid) plus _PAD_CELLS on every side. On a fixed lattice the mesh, and its
-    volume, change continuously with the shape, which hold_volume's root finding relies on.
-    Marching cubes (Lewiner, skimage) gives the surface; duplicate vertices are merged and the
-    degenerate faces this leaves are dropped, so every edge is shared by exactly two faces. With
-    ``snap`` the vertices are then moved onto the exact surface by Newton steps
-    (project_to_level).
-
-    Returns
-    -------
-    verts : (v, 3) float64 stage units.   faces : (f, 3) int64, counter-clockwise seen from
-    outside (positive mesh_volume). Empty arrays when the solid is empty.
-    """
-    threshold = shape.threshold
-    box = shape.bounds(threshold)
-    h = grid_spacing(shape, resolution) if spacing is None else float(spacing)
-    if not h > 0.0:
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
-    first = np.floor(box[0] / h) - _PAD_CELLS
-    counts = (np.ceil(box[1] / h) + _PAD_CELLS - first).astype(int) + 1
-    start = first * h
-    axes = [start[i] + h * np.arange(counts[i]) for i in range(3)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    values = shape.field(grid).reshape(counts)
-    if values.max() <= threshold:
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
-    verts, faces, _, _ = marching_cubes(
-        values, level=threshold, spacing=(h, h, h), gradient_direction="descent"
-    )
-    # skimage winds "descent" faces clockwise seen from the low side: reverse them to face out
-    faces = faces[:, ::-1].astype(np.int64)
-    verts, faces = _weld(verts.astype(np.float64) + start, faces, MERGE_REL * h)
-    if snap:
-        verts = project_to_level(shape, verts, threshold, _SNAP_ITERATIONS)
-    return verts, faces
-
-
-def _weld(verts, faces, tolerance):
-    """Merge vertices closer than ``tolerance`` (on a lattice), drop faces that collapse and
-    vertices no face uses; marching cubes emits duplicates where the field equals T on a grid
-    point."""
-    keys = np.round(verts / tolerance).astype(np.int64)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    faces = inverse.reshape(-1)[faces]
-    verts = verts[first]
-    a, b, c = faces.T
-    faces = faces[(a != b) & (b != c) & (a != c)]
-    used, faces = np.unique(faces, return_inverse=True)
-    return verts[used], faces.reshape(-1, 3)
-
-
-def mesh_volume(verts: np.ndarray, faces: np.ndarray) -> float:
-    """Signed volume of a closed triangle mesh (divergence theorem), stage units cubed.
-
-    verts (v, 3), faces (f, 3) int; positive for outward (counter-clockwise) orientation; 0 for
-    no faces. The same computation as meshes.closed_mesh_volume, which it calls.
-    """
-    return closed_mesh_volume(verts, faces)
-
-
-def true_volume(shape: MuscleShape, resolution: int = TRUE_VOLUME_RESOLUTION) -> float:
-    """Volume inside f = T: mesh_volume of polygonize at ``resolution`` (stage units cubed;
-    -0.044 % on the test ellipsoid at 120, module doc)."""
-    return mesh_volume(*polygonize(shape, resolution))
-
-
-# --------------------------------------------------------------------------------------------
 # lattice volume: marching tetrahedra on the world lattice, vertices on the surface
 #
 # The cube of every lattice cell is cut into the six tetrahedra of its Kuhn (Freudenthal)
@@ -589,8 +481,8 @@ class LatticeVolume:
         self.threshold = float(shape.threshold)
         self.code = field_function(shape.field_function).code
         box = shape.scaled(self.reach).bounds(self.threshold)
-        first = (np.floor(box[0] / h) - _PAD_CELLS).astype(np.int64)
-        counts = (np.ceil(box[1] / h) + _PAD_CELLS - first).astype(np.int64) + 1
+        first = (np.floor(box[0] / h) - PAD_CELLS).astype(np.int64)
+        counts = (np.ceil(box[1] / h) + PAD_CELLS - first).astype(np.int64) + 1
         if isinstance(shape, ChainShape):
             kind, geometry, support, _, _ = pack_segments(shape.points[:-1], shape.points[1:], shape.support)
             ends = [geometry[:, 0:3], geometry[:, 0:3] + geometry[:, 3:6]]
@@ -637,287 +529,3 @@ class LatticeVolume:
             _CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES,
         )
         return cells * self.spacing**3
-
-
-# --------------------------------------------------------------------------------------------
-# preview meshes
-
-
-@dataclass(eq=False)
-class PreviewMesh:
-    """A muscle's constant-topology preview mesh, parameterized on its rest shape.
-
-    faces : (f, 3) int64.   rest_points : (v, 3) on the rest iso-surface.
-    element : (v,) int64 and coords : (v, 3), from parameterize(rest_shape, rest_points).
-    spacing : the grid cell size it was polygonized with (stage units).
-    rest_volume : mesh_volume(rest_points, faces), which is also the polygonized rest volume
-        at that spacing.
-    lattice_spacing, lattice_volume : the "lattice" measure's cell size (lattice_spacing())
-        and its rest volume (chains and meshes; nan for an ellipsoid).
-    volume_exponent : d log V / d log s of that measure at rest (the radii scaled by s).
-    relax : the surface_relax.FoldRelax that untangles the moved mesh where it folds (None: off).
-    """
-
-    faces: np.ndarray
-    rest_points: np.ndarray
-    element: np.ndarray
-    coords: np.ndarray
-    spacing: float
-    rest_volume: float
-    lattice_spacing: float = float("nan")
-    lattice_volume: float = float("nan")
-    volume_exponent: float = float("nan")
-    relax: FoldRelax | None = None
-
-
-def lattice_spacing(shape: MuscleShape) -> float:
-    """Cell size of hold_volume's "lattice" measure for a (rest) shape: LATTICE_CELLS_ACROSS
-    cells across its thinnest radius, between LATTICE_MIN_RESOLUTION and
-    LATTICE_MAX_RESOLUTION cells along the solid's longest side."""
-    box = shape.bounds(shape.threshold)
-    longest = float(np.max(box[1] - box[0]))
-    sizes = shape.axes[1:] if isinstance(shape, EllipsoidShape) else shape.radii
-    wanted = float(np.min(sizes)) / LATTICE_CELLS_ACROSS
-    return float(np.clip(wanted, longest / LATTICE_MAX_RESOLUTION, longest / LATTICE_MIN_RESOLUTION))
-
-
-def make_preview(rest_shape: MuscleShape, resolution: int = PREVIEW_RESOLUTION) -> PreviewMesh:
-    """Polygonize the rest shape at ``resolution`` and parameterize its vertices on it; measure
-    its rest volume for the "lattice" hold (chains and meshes)."""
-    spacing = grid_spacing(rest_shape, resolution)
-    points, faces = polygonize(rest_shape, spacing=spacing)
-    element, coords = parameterize(rest_shape, points)
-    h = lattice_spacing(rest_shape)
-    rest_lattice, exponent = float("nan"), float("nan")
-    if not isinstance(rest_shape, EllipsoidShape):
-        lattice = LatticeVolume(rest_shape, h, LATTICE_REACH)
-        rest_lattice = lattice.volume(1.0)
-        # d log V / d log s at rest: hold_volume's first step
-        exponent = np.log(lattice.volume(1.05) / lattice.volume(1.0 / 1.05)) / (2.0 * np.log(1.05))
-    return PreviewMesh(
-        faces, points, element, coords, spacing, mesh_volume(points, faces), h, rest_lattice,
-        float(exponent), FoldRelax(points, faces),
-    )
-
-
-def moved_shape(shape: MuscleShape, matrix: np.ndarray) -> MuscleShape:
-    """A copy of ``shape`` carried by the rigid (4, 4) transform ``matrix`` (row vectors):
-    points, centre, frames and theta references move, sizes stay."""
-    rotation, offset = matrix[:3, :3], matrix[3, :3]
-    if isinstance(shape, EllipsoidShape):
-        return replace(shape, center=shape.center @ rotation + offset, frame=shape.frame @ rotation)
-    if isinstance(shape, ChainShape):
-        references = shape.theta_references
-        return replace(
-            shape, points=shape.points @ rotation + offset,
-            theta_references=None if references is None else references @ rotation,
-        )
-    return replace(shape, points=shape.points @ rotation + offset)
-
-
-def move_preview(
-    preview: PreviewMesh, rest_shape: MuscleShape, shape_now: MuscleShape
-) -> np.ndarray:
-    """Preview vertices (v, 3) on a deformed shape: reconstructed, projected onto f = T, and
-    relaxed over f = T where that folded the mesh (preview.relax; the rest pose is untouched)."""
-    points = reconstruct(rest_shape, shape_now, preview.element, preview.coords)
-    points = project_to_level(shape_now, points, shape_now.threshold)
-    if preview.relax is not None:
-        points = preview.relax.apply(shape_now, points)
-    return points
-
-
-def preview_volume(
-    preview: PreviewMesh, rest_shape: MuscleShape, shape_now: MuscleShape
-) -> tuple[np.ndarray, float]:
-    """(moved preview vertices (v, 3), their mesh volume) on shape_now."""
-    points = move_preview(preview, rest_shape, shape_now)
-    return points, mesh_volume(points, preview.faces)
-
-
-@dataclass(eq=False)
-class VolumeHold:
-    """Result of hold_volume.
-
-    shape : the corrected shape, shape_now.scaled(scale).   points : (v, 3) the preview moved
-    onto it.   volume : its volume as measured by ``method``.   scale : s (1 = the paper's rule).
-    paper_volume : that measure under the paper's rule alone (s = 1).   evaluations : volumes
-    measured.   converged : |volume / preview.rest_volume - 1| <= rtol.   method : the measure.
-    """
-
-    shape: MuscleShape
-    points: np.ndarray
-    volume: float
-    scale: float
-    paper_volume: float
-    evaluations: int
-    converged: bool
-    method: str
-
-
-#: Volume ~ s^p under a scale s of the radii, for the first secant step: a chain's
-#: cross-section ~ r^2; a sheet's thickness ~ r.
-_VOLUME_EXPONENT = {ChainShape: 2.0, TriangleMeshShape: 1.0}
-
-#: Volume measures of hold_volume.
-HOLD_METHODS = ("lattice", "polygonize", "preview")
-
-#: The "lattice" measure is built for scales up to this (then rebuilt for a larger one):
-#: the paper's rule leaves the sample's muscles within a few per cent of their volume.
-LATTICE_REACH = 1.15
-#: Cells across the thinnest radius of a muscle in the lattice measure, and the coarsest and
-#: finest lattices (cells along the solid's longest side; the finest binds for a 0.4 cm
-#: tendon end on a 34 cm chain). At these spacings the sample's volume ratios agree with a
-#: 10-cells-per-radius reference within 0.41 % (brachioradialis; the sheets 0.02 to 0.31 %).
-LATTICE_CELLS_ACROSS = 1.7
-LATTICE_MIN_RESOLUTION = 27
-LATTICE_MAX_RESOLUTION = 110
-
-
-def hold_volume(
-    preview: PreviewMesh,
-    rest_shape: MuscleShape,
-    shape_now: MuscleShape,
-    *,
-    method: str = "lattice",
-    rtol: float = VOLUME_RTOL,
-    max_evaluations: int = VOLUME_MAX_EVALUATIONS,
-) -> VolumeHold:
-    """Scale the sizes of shape_now (the paper's rule) so the muscle keeps its rest volume.
-
-    Solves V(s) = V_rest for the scale s of the radii (ellipsoid: b and c), V the volume of
-    shape_now.scaled(s) measured by ``method``, V_rest the same measure of the rest shape:
-
-    ``"lattice"`` (default)
-        LatticeVolume at preview.lattice_spacing (lattice_spacing(): 1.7 cells across the
-        thinnest radius): the polyhedron through the surface's crossings of the world
-        lattice's edges (marching tetrahedra). Built once per call, so each V(s) costs a re-sum
-        of the field over cached distances and a cut of the cells at the surface: 1 to 3 ms on
-        the sample's muscles, where one polygonize costs 10 to 20 ms. Its volume RATIOS agree
-        with a 10-cells-per-radius reference within 0.41 % on the sample's chains and sheets
-        (poses over the animation, radii scaled 0.93 to 1.07); held by it, every muscle's true
-        volume (polygonized at 6 cells per radius) stays within 0.3 % of rest over the
-        sample animation.
-    ``"polygonize"``
-        mesh_volume(polygonize(shape, spacing=preview.spacing)): the true volume at the
-        preview's grid spacing, on the world lattice so V(s) is continuous. Robust to any pose:
-        bending the design's chain 30 to 130 degrees, it holds the true volume (measured at
-        120) within 0.05 %, where "preview" is off by up to 2.8 %.
-    ``"preview"``
-        mesh_volume of the preview moved onto the shape (move_preview). About 2x cheaper than
-        polygonize, and good for stretch (true volume within 0.25 % from 0.7x to 1.3x), but its
-        constant topology folds on the inside of a bend and spans the outside with long chords.
-
-    Reported volumes (``volume``, ``paper_volume``) are preview.rest_volume times the measured
-    ratio V / V_rest, so every method reports on one scale (the rest preview's volume) and the
-    bind pose reports exactly the rest volume.
-
-    An ellipsoid's iso-surface is exactly the ellipsoid, so its scale is analytic,
-    s = sqrt((a b c)_rest / (a b c)_now) (1 after the paper's rule); "lattice" reports its
-    analytic volume ratio, the other methods measure it once for the report (measuring it would
-    only add the measure's own error).
-
-    For chains and meshes the root is found by the secant method on x = log s,
-    g(x) = log V - log V_rest, starting at s = 1 (the paper's rule) with a first step from
-    V ~ s^p (p = _VOLUME_EXPONENT). V grows with s (every term of the field does), so the signs
-    of g seen so far bracket the root, and a step leaving the bracket is replaced by its
-    midpoint. Stops when |V / V_rest - 1| <= rtol, or
-    after ``max_evaluations`` measures (then returns the best s seen, with converged False).
-
-    Parameters
-    ----------
-    preview : make_preview(rest_shape).   rest_shape : the rest shape.
-    shape_now : the deformed shape from the paper's rule (muscles.deform_*).
-    """
-    if method not in HOLD_METHODS:
-        raise ValueError(f"unknown volume method {method!r}; expected one of {HOLD_METHODS}")
-    if max_evaluations < 1:
-        raise ValueError(f"max_evaluations must be >= 1, got {max_evaluations}")
-    tolerance = np.log1p(rtol)
-
-    if isinstance(shape_now, EllipsoidShape):
-        x = 0.5 * np.log(np.prod(rest_shape.axes) / np.prod(shape_now.axes))
-        if abs(x) <= tolerance:
-            x = 0.0  # the paper's rule already holds it (up to rounding)
-        shape = shape_now.scaled(float(np.exp(x)))
-        points = move_preview(preview, rest_shape, shape)
-        if method == "lattice":
-            rest_abc = float(np.prod(rest_shape.axes))
-            volume = preview.rest_volume * float(np.prod(shape.axes)) / rest_abc
-            paper_volume = preview.rest_volume * float(np.prod(shape_now.axes)) / rest_abc
-            return VolumeHold(
-                shape, points, volume, float(np.exp(x)), paper_volume, 0, True, method
-            )
-        volume = preview.rest_volume * _measure(method, preview, rest_shape, shape)[1]
-        paper_volume = volume
-        if x != 0.0:
-            paper_volume = preview.rest_volume * _measure(method, preview, rest_shape, shape_now)[1]
-        evaluations = 1 if x == 0.0 else 2
-        return VolumeHold(
-            shape, points, volume, float(np.exp(x)), paper_volume, evaluations, True, method
-        )
-
-    lattice = None
-
-    def evaluate(x):
-        nonlocal lattice
-        s = float(np.exp(x))
-        if method == "lattice":
-            if lattice is None or s > lattice.reach:
-                lattice = LatticeVolume(
-                    shape_now, preview.lattice_spacing, max(LATTICE_REACH, LATTICE_REACH * s)
-                )
-            ratio = lattice.volume(s) / preview.lattice_volume
-            return None, None, ratio
-        shape = shape_now.scaled(s)
-        points, ratio = _measure(method, preview, rest_shape, shape)
-        return shape, points, ratio
-
-    exponent = preview.volume_exponent if method == "lattice" else np.nan
-    if not np.isfinite(exponent) or exponent <= 0.0:
-        exponent = _VOLUME_EXPONENT[type(shape_now)]
-
-    low, high = -np.inf, np.inf  # g < 0 at low, g > 0 at high
-    x_prev = g_prev = None
-    x = 0.0
-    best = None
-    for evaluations in range(1, max_evaluations + 1):
-        shape, points, ratio = evaluate(x)
-        g = np.log(ratio) if ratio > 0.0 else -np.inf  # empty: s far too small
-        if evaluations == 1:
-            paper_ratio = ratio
-        if best is None or abs(g) < abs(best[4]):
-            best = (shape, points, ratio, x, g)
-        if abs(g) <= tolerance:
-            break
-        if g < 0.0:
-            low = max(low, x)
-        else:
-            high = min(high, x)
-        if not np.isfinite(g):
-            step = np.log(2.0)
-        elif x_prev is not None and np.isfinite(g_prev) and (g - g_prev) / (x - x_prev) > 0.0:
-            step = -g * (x - x_prev) / (g - g_prev)
-        else:
-            step = -g / exponent
-        x_prev, g_prev, x = x, g, x + step
-        if not low < x < high and np.isfinite(low) and np.isfinite(high):
-            x = 0.5 * (low + high)
-    shape, points, ratio, x, g = best
-    if shape is None:
-        shape = shape_now.scaled(float(np.exp(x))) if x != 0.0 else shape_now
-    if points is None:
-        points = move_preview(preview, rest_shape, shape)
-    return VolumeHold(
-        shape, points, preview.rest_volume * ratio, float(np.exp(x)),
-        preview.rest_volume * paper_ratio, evaluations, bool(abs(g) <= tolerance), method,
-    )
-
-
-def _measure(method, preview, rest_shape, shape):
-    """(moved preview points or None, volume / rest volume) of ``shape`` by a mesh method;
-    preview.rest_volume is also the polygonized rest volume at the preview's spacing."""
-    if method == "preview":
-        points, volume = preview_volume(preview, rest_shape, shape)
-        return points, volume / preview.rest_volume
-    return None, mesh_volume(*polygonize(shape, spacing=preview.spacing)) / preview.rest_volume

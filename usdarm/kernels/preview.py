@@ -1,0 +1,101 @@
+"""A muscle's preview mesh: polygonized once at rest, carried onto each deformed shape.
+
+``make_preview``   polygonize the rest shape, parameterize the vertices on it, and measure the
+                   rest volumes volume_hold compares against.
+``move_preview``   the preview's vertices on a deformed shape: reconstructed from their rest
+                   coordinates, projected onto f = T, and relaxed where that folded the mesh
+                   (fold_relax.FoldRelax). The topology never changes, so a viewer can play it.
+``preview_volume`` the moved vertices and their closed mesh volume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fold_relax import FoldRelax
+from .lattice_volume import LATTICE_REACH, LatticeVolume, lattice_spacing
+from .meshes import closed_mesh_volume
+from .muscles import EllipsoidShape, MuscleShape
+from .parameterize import parameterize, project_to_level, reconstruct
+from .polygonize import grid_spacing, polygonize
+
+__all__ = [
+    "PREVIEW_RESOLUTION",
+    "PreviewMesh",
+    "make_preview",
+    "move_preview",
+    "preview_volume",
+]
+
+#: Grid cells along the longest side of the rest solid's bounding box (make_preview's default).
+PREVIEW_RESOLUTION = 40
+
+
+@dataclass(eq=False)
+class PreviewMesh:
+    """A muscle's constant-topology preview mesh, parameterized on its rest shape.
+
+    faces : (f, 3) int64.   rest_points : (v, 3) on the rest iso-surface.
+    element : (v,) int64 and coords : (v, 3), from parameterize(rest_shape, rest_points).
+    spacing : the grid cell size it was polygonized with (stage units).
+    rest_volume : meshes.closed_mesh_volume(rest_points, faces) (stage units cubed), which is
+        also the polygonized rest volume at that spacing.
+    lattice_spacing, lattice_volume : the "lattice" hold measure's cell size
+        (lattice_volume.lattice_spacing) and its rest volume (chains and meshes; nan for an
+        ellipsoid).
+    volume_exponent : d log V / d log s of that measure at rest (the radii scaled by s), the
+        first secant step of volume_hold.hold_volume.
+    relax : the fold_relax.FoldRelax that untangles the moved mesh where it folds (None: off).
+    """
+
+    faces: np.ndarray
+    rest_points: np.ndarray
+    element: np.ndarray
+    coords: np.ndarray
+    spacing: float
+    rest_volume: float
+    lattice_spacing: float = float("nan")
+    lattice_volume: float = float("nan")
+    volume_exponent: float = float("nan")
+    relax: FoldRelax | None = None
+
+
+def make_preview(rest_shape: MuscleShape, resolution: int = PREVIEW_RESOLUTION) -> PreviewMesh:
+    """Polygonize the rest shape at ``resolution`` and parameterize its vertices on it; measure
+    its rest volume for the "lattice" hold (chains and meshes) and build its FoldRelax."""
+    spacing = grid_spacing(rest_shape, resolution)
+    points, faces = polygonize(rest_shape, spacing=spacing)
+    element, coords = parameterize(rest_shape, points)
+    h = lattice_spacing(rest_shape)
+    rest_lattice, exponent = float("nan"), float("nan")
+    if not isinstance(rest_shape, EllipsoidShape):
+        lattice = LatticeVolume(rest_shape, h, LATTICE_REACH)
+        rest_lattice = lattice.volume(1.0)
+        # d log V / d log s at rest: hold_volume's first step
+        exponent = np.log(lattice.volume(1.05) / lattice.volume(1.0 / 1.05)) / (2.0 * np.log(1.05))
+    return PreviewMesh(
+        faces, points, element, coords, spacing, closed_mesh_volume(points, faces), h, rest_lattice,
+        float(exponent), FoldRelax(points, faces),
+    )
+
+
+def move_preview(
+    preview: PreviewMesh, rest_shape: MuscleShape, shape_now: MuscleShape
+) -> np.ndarray:
+    """Preview vertices (v, 3) on a deformed shape: reconstructed, projected onto f = T, and
+    relaxed over f = T where that folded the mesh (preview.relax; the rest pose is untouched)."""
+    points = reconstruct(rest_shape, shape_now, preview.element, preview.coords)
+    points = project_to_level(shape_now, points, shape_now.threshold)
+    if preview.relax is not None:
+        points = preview.relax.apply(shape_now, points)
+    return points
+
+
+def preview_volume(
+    preview: PreviewMesh, rest_shape: MuscleShape, shape_now: MuscleShape
+) -> tuple[np.ndarray, float]:
+    """(moved preview vertices (v, 3), their mesh volume) on shape_now."""
+    points = move_preview(preview, rest_shape, shape_now)
+    return points, closed_mesh_volume(points, preview.faces)
