@@ -16,7 +16,14 @@ import numba
 import numpy as np
 import scipy.sparse
 
-from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_normals, vertex_triangles
+from .meshes import (
+    checked_indices,
+    corner_row_starts,
+    sort_csr_rows,
+    vertex_normal_at,
+    vertex_normals,
+    vertex_triangles,
+)
 
 
 def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -> scipy.sparse.csr_matrix:
@@ -52,12 +59,7 @@ def _umbrella_csr(triangles, n, step):
     where the vertex is its own neighbour; entries equal to 0 left out (as scipy's sum drops
     them)."""
     t = triangles.shape[0]
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for f in range(t):
-        for c in range(3):
-            ptr[triangles[f, c] + 1] += 2
-    for v in range(n):
-        ptr[v + 1] += ptr[v]
+    ptr = corner_row_starts(triangles, n, 2)  # two neighbours per corner
     fill = ptr[:n].copy()
     raw = np.empty(6 * t, dtype=np.int32)
     for f in range(t):

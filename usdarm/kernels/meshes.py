@@ -353,16 +353,24 @@ def vertex_triangles(triangles, n_points: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True, nogil=True)
-def _vertex_triangles(triangles, n):
-    """vertex_triangles by a counting sort: a stable argsort of the corners gave the same
-    arrays with two (3t,) int64 temporaries (a 979k-triangle skin: 47 MB)."""
-    t = triangles.shape[0]
+def corner_row_starts(triangles, n, per_corner):
+    """Row starts (n + 1,) int64 of a per-vertex CSR table holding ``per_corner`` entries for
+    each triangle corner at the vertex: the counting pass of a counting sort of the corners."""
     ptr = np.zeros(n + 1, dtype=np.int64)
-    for f in range(t):
+    for f in range(triangles.shape[0]):
         for c in range(3):
-            ptr[triangles[f, c] + 1] += 1
+            ptr[triangles[f, c] + 1] += per_corner
     for v in range(n):
         ptr[v + 1] += ptr[v]
+    return ptr
+
+
+@numba.njit(cache=True, nogil=True)
+def _vertex_triangles(triangles, n):
+    """vertex_triangles by a counting sort (no (3t,) int64 argsort temporaries: 47 MB on a
+    979k-triangle skin)."""
+    t = triangles.shape[0]
+    ptr = corner_row_starts(triangles, n, 1)
     fill = ptr[:n].copy()
     around = np.empty(3 * t, dtype=np.int32)
     for f in range(t):

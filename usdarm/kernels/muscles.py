@@ -20,7 +20,7 @@ corrects the true one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Union
 
 import numpy as np
@@ -65,11 +65,16 @@ def _check_sizes(sizes: np.ndarray, what: str) -> None:
         raise ValueError(f"{what} must be positive and finite, got {sizes}")
 
 
+@dataclass(eq=False)
 class _SoftObject:
-    """Shared behaviour of the shapes: field function lookup and the level s_T."""
+    """What every shape has: its field function token and threshold T (keyword-only, after each
+    shape's own arrays), the level s_T and the kept values of its arrays."""
 
-    field_function: str
-    threshold: float
+    field_function: str = field(default=DEFAULT_FIELD_FUNCTION, kw_only=True)
+    threshold: float = field(default=DEFAULT_THRESHOLD, kw_only=True)
+
+    def __post_init__(self):
+        field_function(self.field_function)  # validate the token early
 
     @property
     def level(self) -> float:
@@ -134,15 +139,13 @@ class EllipsoidShape(_SoftObject):
     center: np.ndarray
     frame: np.ndarray
     axes: np.ndarray
-    field_function: str = DEFAULT_FIELD_FUNCTION
-    threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self):
         self.center = _f64(self.center).reshape(3)
         self.frame = _f64(self.frame).reshape(3, 3)
         self.axes = _f64(self.axes).reshape(3)
         _check_sizes(self.axes, "ellipsoid axes")
-        field_function(self.field_function)  # validate the token early
+        super().__post_init__()
 
     @property
     def support(self) -> np.ndarray:
@@ -179,8 +182,6 @@ class ChainShape(_SoftObject):
 
     points: np.ndarray
     radii: np.ndarray
-    field_function: str = DEFAULT_FIELD_FUNCTION
-    threshold: float = DEFAULT_THRESHOLD
     theta_references: np.ndarray | None = None
 
     def __post_init__(self):
@@ -194,7 +195,7 @@ class ChainShape(_SoftObject):
         _check_sizes(self.radii, "chain radii")
         if self.theta_references is not None:
             self.theta_references = _f64(self.theta_references).reshape(len(self.radii), 3)
-        field_function(self.field_function)
+        super().__post_init__()
 
     def theta_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per-segment unit direction d, angle-0 direction e1 and e2 = d x e1, each (n, 3).
@@ -252,8 +253,6 @@ class TriangleMeshShape(_SoftObject):
     points: np.ndarray
     triangles: np.ndarray
     radii: np.ndarray
-    field_function: str = DEFAULT_FIELD_FUNCTION
-    threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self):
         self.points = _f64(self.points).reshape(-1, 3)
@@ -268,7 +267,7 @@ class TriangleMeshShape(_SoftObject):
         ):
             raise ValueError("triangle indices out of range of the points")
         _check_sizes(self.radii, "triangle radii")
-        field_function(self.field_function)
+        super().__post_init__()
 
     @property
     def support(self) -> np.ndarray:

@@ -296,14 +296,8 @@ def _chain_coords_on(shape: ChainShape, j, x):
 
 
 def _chain_reconstruct_on(rest: ChainShape, now: ChainShape, j, coords):
-    if now.theta_references is not None:
-        d_now, e1_now, e2_now = now.theta_frames()
-    else:
-        # a chain built without references: rest frames carried by the minimal rotation
-        d_rest, e1_rest, _ = rest.theta_frames()
-        d_now, _ = segment_directions(now.points)
-        e1_now = normalized(rotate_minimal(e1_rest, d_rest, d_now))
-        e2_now = np.cross(d_now, e1_now)
+    """Points (n, 3) rebuilt from cylindrical coords (n, 3) on segments j (n,) of ``now``."""
+    d_now, e1_now, e2_now = _chain_now_frames(rest, now)
     axial, r, theta = coords.T
     # the part of the axial coordinate on the segment follows its stretch; the overshoot beyond
     # a segment end is a length, like r: both scale with the segment's radius (see module doc)

@@ -552,9 +552,10 @@ def ellipsoid_at(xi, yi, zi, g, support, centers, reach2, code, want_gradient):
     )
 
 
-@numba.njit(cache=True, nogil=True)
-def segments_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
-    """(f, df/dx, df/dy, df/dz) of packed segments at one point (culled by spheres)."""
+def _packed_sum_impl(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
+    """(f, df/dx, df/dy, df/dz) of a packed segment or triangle set at one point: the sum of
+    C over the primitives whose bounding sphere holds it. ``nearest`` is the kind's
+    (d^2, x - nearest) = nearest(x, y, z, geometry, j, R^2), bound by _with_globals."""
     fi = gx = gy = gz = 0.0
     for j in range(geometry.shape[0]):
         if (
@@ -563,7 +564,7 @@ def segments_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradi
         ):
             continue
         r2 = support[j] * support[j]
-        d2, rx, ry, rz = _packed_segment(xi, yi, zi, geometry, j)
+        d2, rx, ry, rz = nearest(xi, yi, zi, geometry, j, r2)  # noqa: F821  (bound by _with_globals)
         if d2 >= r2:
             continue
         inv_r2 = 1.0 / r2
@@ -578,29 +579,20 @@ def segments_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradi
     return fi, gx, gy, gz
 
 
-@numba.njit(cache=True, nogil=True)
-def triangles_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
-    """(f, df/dx, df/dy, df/dz) of packed triangles at one point (culled by spheres)."""
-    fi = gx = gy = gz = 0.0
-    for k in range(geometry.shape[0]):
-        if (
-            (xi - centers[k, 0]) ** 2 + (yi - centers[k, 1]) ** 2 + (zi - centers[k, 2]) ** 2
-            >= reach2[k]
-        ):
-            continue
-        r2 = support[k] * support[k]
-        d2, rx, ry, rz = _packed_triangle(xi, yi, zi, geometry, k, r2)
-        if d2 >= r2:
-            continue
-        inv_r2 = 1.0 / r2
-        value, slope = field_of_squared(code, d2 * inv_r2)
-        fi += value
-        if want_gradient and slope != 0.0:
-            c = 2.0 * slope * inv_r2
-            gx += c * rx
-            gy += c * ry
-            gz += c * rz
-    return fi, gx, gy, gz
+def _with_globals(impl, name: str, **names):
+    """``impl`` compiled (numba, cached on disk) under ``name``, with the global names in
+    ``names`` bound to those compiled functions. The copy keeps impl's code and file, so
+    numba's cache keeps one entry per name."""
+    function = types.FunctionType(impl.__code__, {**impl.__globals__, **names}, name, impl.__defaults__)
+    function.__qualname__ = name
+    function.__module__ = impl.__module__
+    function.__doc__ = impl.__doc__
+    return numba.njit(cache=True, nogil=True)(function)
+
+
+#: (f, df/dx, df/dy, df/dz) of packed segments / triangles at one point (_packed_sum_impl).
+segments_at = _with_globals(_packed_sum_impl, "segments_at", nearest=_packed_segment_to)
+triangles_at = _with_globals(_packed_sum_impl, "triangles_at", nearest=_packed_triangle)
 
 
 #: Per-point field of each packed kind: f(x, y, z, geometry, support, centers, reach2, code,
@@ -624,12 +616,7 @@ def specialized(impl, kind: int, **bound):
     kernel = _SPECIALIZED.get(key)
     if kernel is None:
         name = f"{impl.__name__}_{_KIND_NAMES[kind]}"
-        names = {**impl.__globals__, "field_at": FIELD_AT[kind], **bound}
-        function = types.FunctionType(impl.__code__, names, name, impl.__defaults__)
-        function.__qualname__ = name
-        function.__module__ = impl.__module__
-        function.__doc__ = impl.__doc__
-        kernel = _SPECIALIZED[key] = numba.njit(cache=True, nogil=True)(function)
+        kernel = _SPECIALIZED[key] = _with_globals(impl, name, field_at=FIELD_AT[kind], **bound)
     return kernel
 
 

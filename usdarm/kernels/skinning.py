@@ -210,50 +210,36 @@ def _blend_numpy(prepared: PreparedLbs, affine: np.ndarray) -> np.ndarray:
 
 if numba is not None:
 
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _blend_point(i, bind_points, joint_indices, joint_weights, affine):
+        """Skinned point i, sum_c w_c [p, 1] @ A_j (stage units): one pass over its influences,
+        like UsdSkel's inner loop, zero weights skipped."""
+        x = bind_points[i, 0]
+        y = bind_points[i, 1]
+        z = bind_points[i, 2]
+        ox = 0.0
+        oy = 0.0
+        oz = 0.0
+        for c in range(joint_indices.shape[1]):
+            w = joint_weights[i, c]
+            if w != 0.0:
+                j = joint_indices[i, c]
+                ox += w * (x * affine[j, 0, 0] + y * affine[j, 1, 0] + z * affine[j, 2, 0] + affine[j, 3, 0])
+                oy += w * (x * affine[j, 0, 1] + y * affine[j, 1, 1] + z * affine[j, 2, 1] + affine[j, 3, 1])
+                oz += w * (x * affine[j, 0, 2] + y * affine[j, 1, 2] + z * affine[j, 2, 2] + affine[j, 3, 2])
+        return ox, oy, oz
+
     @numba.njit(cache=True, nogil=True)
     def _blend_numba_kernel(bind_points, joint_indices, joint_weights, affine, out):
-        # One pass per point, like UsdSkel's inner loop (zero weights skipped).
-        n, k = joint_indices.shape
-        for i in range(n):
-            x = bind_points[i, 0]
-            y = bind_points[i, 1]
-            z = bind_points[i, 2]
-            ox = 0.0
-            oy = 0.0
-            oz = 0.0
-            for c in range(k):
-                w = joint_weights[i, c]
-                if w != 0.0:
-                    m = affine[joint_indices[i, c]]
-                    ox += w * (x * m[0, 0] + y * m[1, 0] + z * m[2, 0] + m[3, 0])
-                    oy += w * (x * m[0, 1] + y * m[1, 1] + z * m[2, 1] + m[3, 1])
-                    oz += w * (x * m[0, 2] + y * m[1, 2] + z * m[2, 2] + m[3, 2])
-            out[i, 0] = ox
-            out[i, 1] = oy
-            out[i, 2] = oz
-
+        """out (n, 3) = _blend_point of every point, one thread."""
+        for i in range(joint_indices.shape[0]):
+            out[i, 0], out[i, 1], out[i, 2] = _blend_point(i, bind_points, joint_indices, joint_weights, affine)
 
     @numba.njit(cache=True, nogil=True, parallel=True)
     def _blend_numba_parallel(bind_points, joint_indices, joint_weights, affine, out):
-        # _blend_numba_kernel over the points in parallel: each point's sum is the same
-        n, k = joint_indices.shape
-        for i in numba.prange(n):
-            x = bind_points[i, 0]
-            y = bind_points[i, 1]
-            z = bind_points[i, 2]
-            ox = 0.0
-            oy = 0.0
-            oz = 0.0
-            for c in range(k):
-                w = joint_weights[i, c]
-                if w != 0.0:
-                    j = joint_indices[i, c]
-                    ox += w * (x * affine[j, 0, 0] + y * affine[j, 1, 0] + z * affine[j, 2, 0] + affine[j, 3, 0])
-                    oy += w * (x * affine[j, 0, 1] + y * affine[j, 1, 1] + z * affine[j, 2, 1] + affine[j, 3, 1])
-                    oz += w * (x * affine[j, 0, 2] + y * affine[j, 1, 2] + z * affine[j, 2, 2] + affine[j, 3, 2])
-            out[i, 0] = ox
-            out[i, 1] = oy
-            out[i, 2] = oz
+        """_blend_numba_kernel with the points spread over the cores (each point's sum is the same)."""
+        for i in numba.prange(joint_indices.shape[0]):
+            out[i, 0], out[i, 1], out[i, 2] = _blend_point(i, bind_points, joint_indices, joint_weights, affine)
 
 
 #: From this many points on, the numba backend skins them on all cores (1.6x on the sample's
