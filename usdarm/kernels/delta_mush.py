@@ -24,6 +24,7 @@ from .meshes import (
     vertex_normals,
     vertex_triangles,
 )
+from .tolerances import RIGID_TOLERANCE
 
 
 def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -> scipy.sparse.csr_matrix:
@@ -113,14 +114,6 @@ def _umbrella_csr(triangles, n, step):
                     w += 1
             indptr[v + 1] = w
     return indptr, indices, diagonal, offs
-
-
-#: A 4x4 skinning transform counts as rigid for DeltaMush's restriction when its 3x3 part is
-#: orthonormal to this (|R R^T - I| entrywise) with a positive determinant and its last column
-#: is (0, 0, 0, 1): Delta-Mush of a region it moves is then the region moved, to about this
-#: times the rest detail's size. Skinning transforms from float32 animation data (UsdSkel's
-#: quaternions) are orthonormal to ~3e-8 only; the bake writes float32 points (2^-24 relative).
-RIGID_TOLERANCE = 1e-6
 
 
 def rigid_transforms(xforms: np.ndarray) -> np.ndarray:

@@ -44,7 +44,7 @@ from .fields import field_function
 from .meshes import triangle_cross, unique_edges, vertex_normals
 from .parameterize import packed_field, point_projector, project_to_level
 from .primitives import specialized
-from .tolerances import GRADIENT_EPS, PROJECT_HALVINGS, PROJECT_MAX_STEP, PROJECT_RESIDUAL
+from .tolerances import AREA_FLOOR, GRADIENT_EPS, PROJECT_HALVINGS, PROJECT_MAX_STEP, PROJECT_RESIDUAL
 
 #: Iterations (each SUBSTEPS tangential umbrella steps and one projection), the step size, rings the weight spreads over
 #: (each ring keeps RING_DECAY of the weight), and Newton steps back onto f = T per iteration.
@@ -243,7 +243,7 @@ class FoldRelax:
         face_shape = _face_shape if compiled else _face_shape_reference
         cosine, area = face_shape(np.ascontiguousarray(points, dtype=np.float64), self.faces)
         turned = _smooth01((self.rest_cosine - cosine - COSINE_ALLOWANCE) / COSINE_RAMP)
-        ratio = np.abs(np.log(np.maximum(area, 1e-300) / np.maximum(self.rest_area, 1e-300)))
+        ratio = np.abs(np.log(np.maximum(area, AREA_FLOOR) / np.maximum(self.rest_area, AREA_FLOOR)))
         resized = _smooth01((ratio - np.log(AREA_ALLOWANCE)) / np.log(2.0))
         distortion = np.where(self.judged, np.maximum(turned, resized), 0.0)
         if compiled:

@@ -18,6 +18,7 @@ import numpy as np
 from .fields import field_function, field_of_squared
 from .muscles import ChainShape, EllipsoidShape, MuscleShape
 from .polygonize import PAD_CELLS
+from .tolerances import PLANE_SLOPE_EPS, SCALE_SLACK_REL
 from .primitives import (
     PACKED_SEGMENTS,
     PACKED_TRIANGLES,
@@ -210,7 +211,7 @@ def _tet_inside(above, te, tet, edge_of):
 def _slab(nx, ny, nz, c, r, lo, hi):
     """Index range [first, last] of k in [lo, hi] with |c + nz * k| < r, for a plane term
     c + nz * k (first > last: none)."""
-    if nz > 1e-12 or nz < -1e-12:
+    if nz > PLANE_SLOPE_EPS or nz < -PLANE_SLOPE_EPS:
         k0 = (-r - c) / nz
         k1 = (r - c) / nz
         if k0 > k1:
@@ -516,7 +517,7 @@ class LatticeVolume:
     def volume(self, s: float = 1.0) -> float:
         """Volume (stage units cubed) inside f = T of shape.scaled(s), 0 < s <= reach."""
         s = float(s)
-        if not 0.0 < s <= self.reach * (1.0 + 1e-12):
+        if not 0.0 < s <= self.reach * (1.0 + SCALE_SLACK_REL):
             raise ValueError(f"scale {s} outside (0, {self.reach}] of this lattice")
         # per-evaluation work arrays, the thread's (each evaluation sets what it reads)
         count = self.points

@@ -34,6 +34,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .rotations import any_perpendicular
+from .tolerances import LIMB_BARYCENTRIC_SLACK, LIMB_PARALLEL_DET, LIMB_REST_SLACK, LIMB_SAMPLE_SLACK
+
 #: The height field's samples along the bone (s in [0, S_MAX]) and around it.
 S_SAMPLES = 61
 THETA_SAMPLES = 48
@@ -53,9 +56,6 @@ WINDOW_MARGIN = 0.1
 SURFACE_TOLERANCE = 1.15
 #: ... and at most this many times the limb's median radius from the axis.
 MAX_RADIUS = 1.6
-#: Depths (fractions of the local radius) below this count as none: round-off of the inverse
-#: transform at rest and under rigid motion, so that those give back the input exactly.
-REST_SLACK = 1e-9
 #: The move toward rest reaches its full weight this fraction of the rest distance closer to the
 #: axis (see LimbHold.apply). On the test tube flexed in quarter degrees: 0.1 / 0.2 / 0.3 / 0.5
 #: move the fastest held vertex 1.6 / 1.0 / 1.0 / 1.5 x as fast as skinning's fastest; the
@@ -66,13 +66,6 @@ DEPTH_BAND = 0.3
 def _smoothstep(u: np.ndarray) -> np.ndarray:
     u = np.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
-
-
-def _perpendicular(axis: np.ndarray) -> np.ndarray:
-    """A unit vector perpendicular to a unit axis (deterministic)."""
-    helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
-    v = helper - (helper @ axis) * axis
-    return v / np.linalg.norm(v)
 
 
 def _first_hits(cylindrical, triangles, points, origins, directions, s_samples, theta_samples):
@@ -91,10 +84,10 @@ def _first_hits(cylindrical, triangles, points, origins, directions, s_samples, 
     p0, p1, p2 = (points[triangles[:, k]] for k in range(3))
     ds = s_samples[1] - s_samples[0]
     dt = 2.0 * np.pi / theta_samples.size
-    i0 = np.maximum(np.ceil(ts.min(axis=1) / ds - 1e-9), 0).astype(np.int64)
-    i1 = np.minimum(np.floor(ts.max(axis=1) / ds + 1e-9), s_samples.size - 1).astype(np.int64)
-    j0 = np.ceil((tt.min(axis=1) + np.pi) / dt - 1e-9).astype(np.int64)
-    j1 = np.floor((tt.max(axis=1) + np.pi) / dt + 1e-9).astype(np.int64)
+    i0 = np.maximum(np.ceil(ts.min(axis=1) / ds - LIMB_SAMPLE_SLACK), 0).astype(np.int64)
+    i1 = np.minimum(np.floor(ts.max(axis=1) / ds + LIMB_SAMPLE_SLACK), s_samples.size - 1).astype(np.int64)
+    j0 = np.ceil((tt.min(axis=1) + np.pi) / dt - LIMB_SAMPLE_SLACK).astype(np.int64)
+    j1 = np.floor((tt.max(axis=1) + np.pi) / dt + LIMB_SAMPLE_SLACK).astype(np.int64)
     surrounds = (tt.max(axis=1) - tt.min(axis=1)) >= np.pi  # (conservatively) every angle
     j0 = np.where(surrounds, 0, j0)
     j1 = np.where(surrounds, theta_samples.size - 1, j1)
@@ -110,14 +103,14 @@ def _first_hits(cylindrical, triangles, points, origins, directions, s_samples, 
     e1, e2 = p1[tri] - p0[tri], p2[tri] - p0[tri]
     pv = np.cross(d, e2)
     det = np.einsum("ij,ij->i", e1, pv)
-    ok = np.abs(det) > 1e-300
+    ok = np.abs(det) > LIMB_PARALLEL_DET
     inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
     tv = o - p0[tri]
     bu = np.einsum("ij,ij->i", tv, pv) * inv
     qv = np.cross(tv, e1)
     bv = np.einsum("ij,ij->i", d, qv) * inv
     t = np.einsum("ij,ij->i", e2, qv) * inv
-    eps = 1e-9
+    eps = LIMB_BARYCENTRIC_SLACK
     hit = ok & (bu >= -eps) & (bv >= -eps) & (bu + bv <= 1.0 + eps) & (t > 0.0)
     radius = np.full(origins.shape[0], np.nan)
     np.fmin.at(radius, ray[hit], t[hit])
@@ -152,7 +145,7 @@ class LimbHeightField:
         self.length = float(np.linalg.norm(axis))
         self.start = start
         self.axis = axis / self.length
-        self.u = _perpendicular(self.axis)
+        self.u = any_perpendicular(self.axis)[0]
         self.v = np.cross(self.axis, self.u)
         self.s_samples = s = np.linspace(0.0, S_MAX, S_SAMPLES)
         theta = np.linspace(-np.pi, np.pi, THETA_SAMPLES, endpoint=False)
@@ -252,7 +245,7 @@ class LimbHold:
         inverse = np.linalg.inv(bone_transform)
         local = points[self.rows] @ inverse[:3, :3] + inverse[3, :3]
         depth = self.depth(local)
-        moving = np.flatnonzero(depth > REST_SLACK)
+        moving = np.flatnonzero(depth > LIMB_REST_SLACK)
         if moving.size == 0:
             return points
         fade = self.fade[moving]

@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_triangles
+from .tolerances import SLIDE_SQUARED_MARGIN, SLIDE_TINY_SQUARE
 
 #: Edges within [rest / BAND, rest * BAND] exert no force.
 BAND = 1.3
@@ -64,11 +65,6 @@ ANCHOR_WALK = 64
 ANCHOR_FACING = 0.7
 
 
-#: Margins of _surely_in_band's squared test: far above its few roundings (about 1e-15
-#: relative), far below any length that matters.
-_SQUARED_MARGIN = 1e-9
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
     """True when an edge of squared length ``squared`` is certainly within [rest / BAND,
@@ -79,7 +75,7 @@ def _surely_in_band(squared, rest, band_lo_sq, band_hi_sq):
     the result is bit for bit the same). Tiny or huge rest lengths (r^2 not a normal
     float) are left to the exact test."""
     r2 = rest * rest
-    return 1e-280 < r2 < 1e280 and squared <= r2 * band_hi_sq and squared >= r2 * band_lo_sq
+    return SLIDE_TINY_SQUARE < r2 < 1.0 / SLIDE_TINY_SQUARE and squared <= r2 * band_hi_sq and squared >= r2 * band_lo_sq
 
 
 # not inlined: numba keeps (atomic) reference counts of an inlined call's array arguments at
@@ -352,8 +348,8 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     n = points.shape[0]
     if iterations <= 0:
         return points
-    band_lo_sq = (1.0 / band) ** 2 * (1.0 + _SQUARED_MARGIN)
-    band_hi_sq = band * band * (1.0 - _SQUARED_MARGIN)
+    band_lo_sq = (1.0 / band) ** 2 * (1.0 + SLIDE_SQUARED_MARGIN)
+    band_hi_sq = band * band * (1.0 - SLIDE_SQUARED_MARGIN)
     slot_of, count, lo, hi, most_edges = _off_band_vertices(points, indptr, neighbours, rest_length, band_lo_sq,
                                                             band_hi_sq, band)
     if count == 0:

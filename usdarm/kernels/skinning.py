@@ -24,6 +24,7 @@ import scipy.sparse
 from scipy.spatial import cKDTree
 
 from .meshes import as_topology, face_centroids, unique_edges, vertex_adjacency
+from .tolerances import NORMAL_MIN_LENGTH
 
 try:  # numba is optional: the numpy path gives the same numbers, just slower.
     import numba
@@ -47,9 +48,6 @@ __all__ = [
 # Rows of faces per block in face/joint distance matrices: bounds memory at
 # roughly 16k x J x 8 bytes per temporary whatever the skin's size.
 _FACE_BLOCK = 16384
-
-# GfVec3f::GetNormalized divides by max(length, this), so a zero normal stays zero.
-_MIN_VECTOR_LENGTH = 1e-10
 
 
 # --------------------------------------------------------------------------- LBS
@@ -347,7 +345,7 @@ def skin_normals_lbs(
         normals, joint_indices, joint_weights, normal_xforms, normal_bind, backend=backend
     )
     length = np.linalg.norm(blended, axis=1, keepdims=True)
-    return blended / np.maximum(length, _MIN_VECTOR_LENGTH)
+    return blended / np.maximum(length, NORMAL_MIN_LENGTH)
 
 
 # ------------------------------------------------------------------ face binding
