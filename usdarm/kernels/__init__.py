@@ -1,10 +1,20 @@
 """Pure array kernels of usdarm: numpy (and numba) in, numpy out; no ``pxr`` import here.
 
-Topic modules:
-    fields        field functions C(s) of soft objects and their iso-levels
-    primitives    nearest points and summed fields of ellipsoids, segment chains, triangles
-    muscles       muscle shapes, following the skeleton, the paper's volume rules
-    parameterize  skin / preview-mesh coordinates on a muscle, reconstruction, projection
-    volume        polygonization, mesh and true volumes, preview meshes, volume holding
-    tolerances    every numerical tolerance of the kernels, in one place
+Modules, one line each (data flows roughly top to bottom):
+    tolerances      every numerical tolerance of the kernels, in one place
+    rotations       minimal and nearest rotations, perpendiculars, normalizing (row vectors)
+    meshes          USD-style polygon topology: edges, triangulation, normals, volume, CSR tables
+    skinning        linear blend skinning as UsdSkel computes it, the paper's face-to-joint binding
+    fields          field functions C(s) of soft objects and their iso-levels
+    primitives      nearest points and summed fields of ellipsoids, segment chains, triangles
+    muscles         muscle shapes, following the skeleton, the paper's volume rules
+    parameterize    skin / preview-mesh coordinates on a muscle, reconstruction, projection
+    polygonize      marching-cubes mesh of a muscle's iso-surface and the true volume inside it
+    lattice_volume  V(s) of a chain or sheet with scaled radii, on the world lattice, no mesh
+    fold_relax      untangles a moved preview mesh over f = T where its deformation folded it
+    preview         a muscle's constant-topology preview mesh: made at rest, moved per frame
+    volume_hold     the radius scale that gives a deformed muscle its rest volume back
+    limb_hold       keeps the upper arm's skin outside the arm's rest volume at deep flexion
+    delta_mush      Delta-Mush smoothing of the deformed skin (rest detail in smoothed frames)
+    skin_slide      slides the skin over its deformed surface to spread stretch and squash
 """

@@ -1,6 +1,6 @@
 """Delta-Mush smoothing of a deformed skin mesh.
 
-(Relaxing muscle preview meshes over their iso-surface lives in surface_relax.py.)
+(Relaxing muscle preview meshes over their iso-surface is fold_relax.py.)
 
 ``DeltaMush``  (Mancewicz et al. 2014) smooths a deformed mesh and adds back
     each vertex's rest detail in a frame of the smoothed mesh. It is exact at
@@ -269,8 +269,8 @@ class DeltaMush:
 @numba.njit(cache=True, nogil=True)
 def _frame_neighbours(triangles, n):
     """(n,) int32: the neighbour that gives each vertex's frame its tangent: the next corner of
-    its triangle at corner 0, else at corner 1, else 2; within a pass the last triangle's (as
-    the numpy assignment this replaces wrote it); the vertex itself where none."""
+    its triangle at corner 0, else at corner 1, else 2; within a pass the last triangle's (what
+    a numpy fancy assignment of the pass writes); the vertex itself where none."""
     first = np.full(n, -1, dtype=np.int32)
     unset = np.empty(n, dtype=np.bool_)
     for a in range(3):

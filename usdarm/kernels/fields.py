@@ -1,4 +1,4 @@
-"""Field functions of soft objects (Min et al. 2000 §4.1; DESIGN.md §3).
+"""Field functions of soft objects (Min et al. 2000 §4.1; docs/DESIGN.md §3).
 
 A field function C(s) maps a normalized distance s >= 0 to [0, 1] with C(0) = 1, C(s) = 0 for
 s >= 1, decreasing on [0, 1]. All three functions here are C^1 on [0, inf) (their derivative is

@@ -1,8 +1,8 @@
-"""Untangling a muscle preview mesh where its deformation folded it (issue 3).
+"""Untangling a muscle preview mesh where its deformation folded it.
 
 A preview mesh is polygonized once at rest and, at every frame, each vertex is
 rebuilt from its rest parameters on the deformed muscle and projected onto
-f = T (volume.move_preview). Where the muscle bends hard (a chain at the elbow,
+f = T (preview.move_preview). Where the muscle bends hard (a chain at the elbow,
 a sheet squeezed at 90 degrees of abduction) the rebuilt vertices bunch up and
 fold over each other on the inside of the bend and span the outside with long
 chords, so the mesh's volume misses the true volume by 1-2 % although every
@@ -17,21 +17,19 @@ neighbours, then back onto f = T. At rest and under rigid motion no face is
 distorted, so the mesh is returned unchanged, bit for bit; the weights grow
 continuously with the pose, so the relaxed mesh moves continuously in time.
 
-Measured on the sample (all 49 frames, worst preview-mesh volume drift from
-rest, without -> with): brachioradialis -1.60 % -> -0.28 %, deltoid -1.39 % ->
--0.24 %, pectoralis -0.72 % -> +0.12 %; the brachialis, whose pleat at frames
-18-24 the steps slide but do not remove, +0.59 % -> -0.92 % (the closest to 1 %).
-A rest-relative variant (pulling each vertex toward its rest umbrella offset
-in a local frame) drifted: in a fold the frame's tangent, taken from a
+On the sample's 49 frames this keeps every muscle's preview within 1 % of its rest volume
+(worst: the brachialis, -0.92 %, whose pleat at frames 18-24 the steps slide but do not
+remove; without it the brachioradialis drifts -1.60 %). Pulling each vertex toward its rest
+umbrella offset in a local frame instead drifts: in a fold the frame's tangent, taken from a
 neighbour, flips with the fold.
 
 The per-face measures, the ring spreading and the whole relaxation loop are compiled (numba;
 the loop specialized per primitive kind like project_to_level). The loop evaluates the field
 twice per vertex and iteration -- the projection's start and its accepted step, whose gradient
-is the next iteration's tangent plane -- where the array version evaluated it three times, and
-never forms a sparse product. ``apply(..., compiled=False)`` is that array version, the
-reference the compiled one is tested against (tests/test_perf_kernels.py: equal to rounding).
-No USD.
+is the next iteration's tangent plane -- and never forms a sparse product.
+``apply(..., compiled=False)`` is the array version (three field evaluations per iteration),
+the reference the compiled one is tested against (tests/kernels/test_fold_relax.py: equal to
+rounding). No USD.
 """
 
 from __future__ import annotations

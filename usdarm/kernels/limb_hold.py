@@ -1,4 +1,4 @@
-"""Holding a limb's skin outside the limb's rest volume (issue 6: the elbow crease's collapse).
+"""Holding a limb's skin outside the limb's rest volume, against the elbow crease's collapse.
 
 Linear blend skinning collapses a flexed elbow's crease: the skin of the lower upper arm
 is weighted half to the forearm by most rigs (MakeHuman, Mixamo), so at full flexion
@@ -43,9 +43,8 @@ THETA_SAMPLES = 48
 S_MAX = 1.25
 #: s where the hold fades in (0 below the first, 1 above the second) and out (1 below the
 #: first, 0 above the second): from the upper arm's upper third to just past the elbow.
-#: Fading out from 0.9 rather than 0.95 leaves the crease's last ring room to fold: the sample's
-#: worst squash over its animation 2.8x -> 1.8x, and with skin sliding the MakeHuman front of
-#: the lower upper arm at full flexion +2.7 / +3.5 % -> +3.1 / +4.0 % (default / Mixamo rig).
+#: Fading out from 0.9 leaves the crease's last ring room to fold (the sample's worst squash
+#: over its animation: 1.8x; 2.8x fading out from 0.95).
 FADE_IN = (0.25, 0.4)
 FADE_OUT = (0.9, 1.15)
 #: Margin (fraction of the bone) over which a vertex's current s leaves the held span.
@@ -222,8 +221,8 @@ class LimbHold:
 
         Measured against each vertex's own rest distance, not the height field's at the angle
         where it now is: skin that twist joints turn about the axis of an oval arm is not
-        sunk, it is the cross-section turned (MakeHuman: the height field's rule left the front
-        of the lower upper arm 2 % lower)."""
+        sunk, it is the cross-section turned (judged by the height field, the front of
+        MakeHuman's lower upper arm would sit 2 % low)."""
         s, _, r = self.field.cylindrical(local)
         depth = (self.rest_radius - r) / self.rest_radius * self._window(s)
         return np.where(np.isfinite(depth), depth, 0.0)
@@ -237,8 +236,8 @@ class LimbHold:
         it across the surface; then straight out from the axis by whatever of its rest
         distance is still missing (times the window), which holds shallow skin exactly at its
         rest distance. Both are continuous in the points, so the skin moves continuously, and
-        the second never moves a vertex faster than skinning moves it toward the axis (one
-        move toward rest with a narrow band did: 3x plain skinning's fastest vertex).
+        the second never moves a vertex faster than skinning moves it toward the axis (a single
+        move toward rest over a narrow band moves one 3x faster than skinning's fastest).
         """
         if self.rows.size == 0:
             return points

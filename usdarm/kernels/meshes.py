@@ -115,8 +115,7 @@ def unique_edges(face_vertex_counts, face_vertex_indices) -> np.ndarray:
     if low.size == 0:
         return np.zeros((0, 2), dtype=np.int64)
     # One int64 key per edge, low * (max + 1) + high, sorts as the rows do lexicographically:
-    # np.unique on it is much faster and lighter than on (e, 2) rows (the sample's skin: 0.24 s,
-    # 40 % of the Evaluator's preparation, -> 0.03 s; same rows).
+    # np.unique on it is about 8x faster and lighter than on (e, 2) rows (the same rows).
     width = int(high.max()) + 1
     keys = np.unique(low * width + high)
     return np.stack([keys // width, keys % width], axis=1)
@@ -156,8 +155,8 @@ def triangulate_faces(face_vertex_counts, face_vertex_indices) -> tuple[np.ndarr
         face = int(np.flatnonzero(counts < 3)[0])
         raise ValueError(f"face {face} has {int(counts[face])} vertices; polygons need >= 3")
     if np.all(counts == 3):
-        # already triangles: a view of the indices, not a copy (a 979k-triangle skin: 22 MB
-        # less for every pass that keeps them)
+        # already triangles: a view of the indices, not a copy (22 MB per pass that keeps them
+        # on a 979k-triangle skin)
         return indices.reshape(-1, 3), np.arange(counts.size, dtype=np.int64)
     per_face = counts - 2
     triangle_face = np.repeat(np.arange(counts.size, dtype=np.int64), per_face)

@@ -1,4 +1,4 @@
-"""Muscle shapes and their deformation (Min et al. 2000 §4.1-4.2; DESIGN.md §3).
+"""Muscle shapes and their deformation (Min et al. 2000 §4.1-4.2; docs/DESIGN.md §3).
 
 Shapes are plain dataclasses of float64 arrays in stage units (CONTRACTS.md):
 
@@ -14,8 +14,8 @@ Deformation. Control points carry a fraction t in [0, 1] from origin to insertio
 (``chain_fractions``, ``mesh_fractions``) and follow the two attachment joints
 (``follow_attachments``); then the paper's volume rule gives the new sizes (``deform_ellipsoid``,
 ``deform_chain``, ``deform_mesh``; ``deform_muscle`` does all of it from the two skinning
-transforms). The paper's rules keep only the paper's approximate volumes; volume.hold_volume
-corrects the true one.
+transforms). The paper's rules keep only the paper's approximate volumes;
+volume_hold.hold_volume corrects the true one. ``moved_shape`` carries a shape by a rigid transform.
 """
 
 from __future__ import annotations
@@ -333,7 +333,7 @@ def follow_attachments(
     origin: np.ndarray | None = None,
     insertion: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Control points moved by the origin and insertion joints (DESIGN.md §3).
+    """Control points moved by the origin and insertion joints (docs/DESIGN.md §3).
 
     Parameters
     ----------
@@ -370,8 +370,8 @@ def follow_attachments(
         # d = i R - i with R = M_i M_o^-1, a point at fraction t by t d; then everything is
         # carried by M_o. While the origin only translates (M_o = translation by d_o) this is
         # exactly p + (1 - t) d_o + t d_i; when it turns, the muscle turns with it, so a
-        # rigid motion of the whole skeleton moves the muscle rigidly (the skeleton-space
-        # formula slid it instead).
+        # rigid motion of the whole skeleton moves the muscle rigidly (a blend of the
+        # displacements in skeleton space would slide it).
         relative = m_insertion @ np.linalg.inv(m_origin)
         d_rel = insertion @ relative[:3, :3] + relative[3, :3] - insertion
         local = points + t * d_rel
@@ -467,7 +467,7 @@ def deform_chain(
     The theta references (angle 0 of the skin coordinates) are the rest ones turned by
     ``rotations`` (n, 3, 3), row-vector convention, per segment (e.g. the joints' rotations
     blended at the segment's fraction), then carried onto the new segment direction by the
-    minimal rotation; without rotations, by the minimal rotation alone (DESIGN.md §4).
+    minimal rotation; without rotations, by the minimal rotation alone (docs/DESIGN.md §4).
     """
     points_now = np.asarray(points_now, dtype=np.float64).reshape(rest.points.shape)
     d_rest, e1_rest, _ = rest.theta_frames()

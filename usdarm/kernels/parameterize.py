@@ -4,7 +4,7 @@
     reconstruct(shape_rest, shape_now, element, coords) -> (n, 3)
     project_to_level(shape_now, x (n, 3), target (n,), iterations) -> (n, 3)
 
-Coordinates per kind (DESIGN.md §4.2):
+Coordinates per kind (docs/DESIGN.md §4):
 
 S^P ellipsoid (element 0)
     coords = (theta, phi, rho) with q = (x - center) @ frame.T the point in the ellipsoid frame,
@@ -20,7 +20,7 @@ S^L chain (element j, the nearest segment)
     on a deformed chain from deform_chain they follow the joints' rotations (so a rigid motion
     or a twist of the limb carries the skin around the muscle) and are then carried onto the
     current segment directions by the minimal rotation; on a chain without them, the rest ones
-    carried by the minimal rotation alone (DESIGN.md §4).
+    carried by the minimal rotation alone (docs/DESIGN.md §4).
 S^T mesh (element k, the nearest triangle)
     coords = (beta, gamma, h): barycentric weights of corners b and c of the projection of x onto
     the triangle's PLANE (weight of a = 1 - beta - gamma) and the signed offset h along the unit
@@ -429,7 +429,7 @@ def project_to_level(
     or at a critical point) or already within PROJECT_RESIDUAL of the target stay put. Never
     produces NaN for finite input. Each point's iterations are independent of the others', so
     the loop is compiled one point at a time (numba, specialized per primitive kind: about 3x
-    faster than the array version it replaced on the sample's sheets, same results to rounding).
+    faster than an array version on the sample's sheets, same results to rounding).
 
     Parameters
     ----------

@@ -10,17 +10,16 @@ in stage units. Gradients are analytic (fields.py explains why they are exact al
 
 The pairwise work is compiled (numba, cached on disk): one scalar nearest-point routine per
 primitive kind serves every query here, and the summed fields skip a primitive whose bounding
-sphere, grown by its support, does not hold the point (its term is exactly 0 there). Field and
-gradient of a 72-triangle sheet at 5000 points: 1.8 ms, against 44 ms for a vectorized numpy
-version over all (point, triangle) pairs (2-core CPU); polygonizing the design's 2x2 sheet at
-resolution 40: 11 ms against 109 ms.
+sphere, grown by its support, does not hold the point (its term is exactly 0 there): about 20x
+faster than numpy over all (point, triangle) pairs for a 72-triangle sheet.
 
 Packed primitive sets (``pack_segments``, ``pack_triangles``, ``pack_ellipsoid``) carry per
 primitive the constants its distance needs (a triangle's unit normal and dual edge basis: a point
 farther from its plane than the support is rejected before any edge is looked at), and
-``FIELD_AT`` holds one compiled per-point field per kind; ``specialized`` compiles a kernel
-written over "the field at a point" once per kind (the projection of parameterize.py, the lattice
-volume of volume.py): 1.3x (triangles) faster per point than the kernels above.
+``FIELD_AT`` holds one compiled per-point field per kind (segments and triangles share one loop,
+_packed_sum_impl); ``specialized`` compiles a kernel written over "the field at a point" once per
+kind (the projection of parameterize.py, fold_relax.py, lattice_volume.py): 1.3x (triangles)
+faster per point than the kernels above.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Skin sliding: spreading the stretch and squash of a deformed skin over its surface (issue 4).
+"""Skin sliding: spreading the stretch and squash of a deformed skin over its surface.
 
 Skinning and muscles decide WHERE the skin surface is at a frame; they also drag
 each vertex along with its joints, so where the weights change fast (a flexed
@@ -19,14 +19,13 @@ the pose; there is no state carried between frames (a frame's result does not
 depend on which frames came before), and each iteration updates all vertices
 from the previous iterate, so the result does not depend on thread count.
 
-Measured on the sample (python tools/skin_report.py, the sample's 80 iterations, every frame,
-with the upper arm's hold; bound with the arm hanging, as until session 3): worst squash over
-the whole animation 38x (LBS) -> 1.7x; worst stretch 7.9x -> 2.4x (the armpit with the arm
-raised, which needs the stretch spread over tens of centimetres: with STEP 0.4 it was 3.4x, and
-400 iterations of that reached 2.3x). The A-pose sample: 28x -> 1.7x and 6.3x -> 2.1x. The
-price: faces that fold over (face normal against its corners' mean normal): 112 of 59k at full
-flexion, inside the elbow's crease (75 with STEP 0.4, 5 without sliding), 105 at full abduction
-(75) -- the crease has too little area for its edges, and they are either squashed or folded.
+On the sample bound with the arm hanging (python tools/skin_report.py, 80 iterations, every
+frame, with the upper arm's hold): worst squash over the animation 38x under LBS, 1.7x slid;
+worst stretch 7.9x, 2.4x slid (the armpit with the arm raised, which needs the stretch spread
+over tens of centimetres). The A-pose sample: 28x -> 1.7x and 6.3x -> 2.1x. The price: faces
+that fold over (face normal against its corners' mean normal), about 110 of 59k at full
+flexion or abduction, inside the elbow's crease (5 without sliding): the crease has too little
+area for its edges, and they are either squashed or folded.
 
 Plain numpy + numba; no USD.
 """
@@ -45,8 +44,7 @@ BAND = 1.3
 #: normalized graph Laplacian (eigenvalues below 2, about 1.5 on a triangle mesh) and heavy-ball
 #: iterations with momentum b are stable for STEP * eigenvalue < 2 (1 + b), so with 0.9 up to
 #: about 1.9 even on a bipartite graph. The sample at 90 degrees' abduction, 80 iterations: worst
-#: stretch 3.42x with 0.4, 2.39x with 1.6 (as far as 400 iterations of 0.4 get: 2.26x), for about
-#: 1.3 times the cost (the moving region grows faster).
+#: stretch 2.39x (3.42x with 0.4), for about 1.3 times the cost of 0.4.
 STEP = 1.6
 #: Heavy-ball momentum: each iteration also repeats MOMENTUM times the previous one's move, so
 #: the stretch spreads over many rings in few iterations (the sample's armpit at 60 iterations:
@@ -333,8 +331,8 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
     off-band edge; normals only where an anchor needs one. The same result as iterating every
     vertex (to rounding), at the cost of the moving region only (1,000 to 4,000 of the sample's
-    29,670 vertices). Serial: over so few vertices threads cost more than they save (measured
-    86-319 ms with 2 threads on a busy machine vs 28 ms).
+    29,670 vertices). Serial: over so few vertices threads cost more than they save (3 to 10x
+    slower with 2 threads).
 
     Memory: only the vertices that are ever active or walked over (1 to 15 % of a skin) have
     state, in compact arrays (slot_of[v]: v's slot, -1 for none; given in the order first

@@ -391,7 +391,7 @@ def face_joint_distances(centroids, joint_positions, parent, delta=None) -> np.n
                       d(f, v) = min(|fc - v|, min over children c of
                                     min(|fc - c|, |fc - [v, c]| + delta(v)))
                       and |fc - v| for a leaf joint (no bone leaves it).
-    A joint with several children has one segment per child (DESIGN.md §2).
+    A joint with several children has one segment per child (docs/DESIGN.md §2).
     """
     centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
     joints = np.asarray(joint_positions, dtype=np.float64).reshape(-1, 3)
