@@ -1,4 +1,5 @@
-"""Muscle shapes following the skeleton, the paper's volume rules, parameterization, projection."""
+"""Muscle shapes, following the skeleton, the paper's volume rules (usdarm.kernels.muscles),
+and skin coordinates on them."""
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from usdarm.kernels.muscles import (
 from usdarm.kernels.parameterize import parameterize, project_to_level, reconstruct
 from usdarm.kernels.primitives import nearest_segment
 from usdarm.kernels.rotations import minimal_rotation, nearest_rotation
+
+from .shapes import folding_muscles
 
 
 def rotation(seed):
@@ -441,3 +444,26 @@ def test_project_to_level_leaves_stuck_points_and_never_nans():
     # an unreachable target (above the field's maximum) moves toward it without blowing up
     out = project_to_level(e, x[2:], 2.0)
     assert np.all(np.isfinite(out)) and e.field(out)[0] >= e.field(x[2:])[0]
+
+
+def test_shape_kept_values_follow_their_fields():
+    """A shape's kept values (theta frames, packings) are read-only, shared by scaled copies,
+    and computed anew when a field they depend on changes, in place or assigned."""
+    from usdarm.kernels.parameterize import _pack, packed_field
+
+    rest, now = folding_muscles()["chain"]
+    frames = now.theta_frames()
+    assert all(not f.flags.writeable for f in frames)
+    assert now.theta_frames() is frames
+    assert now.scaled(1.1).theta_frames() is frames  # radii do not move them
+    packed = packed_field(now)
+    assert packed[1].flags.writeable  # callers get copies
+    for x, y in zip(packed_field(now.scaled(1.1))[1:], _pack(now.scaled(1.1))[1:]):
+        assert np.array_equal(x, y)  # the copy's radii count
+    now.points[1] += 0.05  # in place
+    fresh = now.theta_frames()
+    assert fresh is not frames and not np.array_equal(fresh[0], frames[0])
+    for x, y in zip(packed_field(now)[1:], _pack(now)[1:]):
+        assert np.array_equal(x, y)
+    now.theta_references = None  # assigned
+    assert np.array_equal(now.theta_frames()[1], now._theta_frames()[1])

@@ -186,10 +186,11 @@ def test_out_of_range_indices_are_refused():
 def test_the_squared_band_test_never_contradicts_the_exact_one():
     """_surely_in_band (no square root) accepts only edges the exact test keeps in band, here
     for lengths within a few roundings of both bounds and of the rest length."""
-    from usdarm.kernels.skin_slide import _SQUARED_MARGIN, _surely_in_band
+    from usdarm.kernels.skin_slide import _surely_in_band
+    from usdarm.kernels.tolerances import SLIDE_SQUARED_MARGIN
 
-    lo_sq = (1.0 / BAND) ** 2 * (1.0 + _SQUARED_MARGIN)
-    hi_sq = BAND * BAND * (1.0 - _SQUARED_MARGIN)
+    lo_sq = (1.0 / BAND) ** 2 * (1.0 + SLIDE_SQUARED_MARGIN)
+    hi_sq = BAND * BAND * (1.0 - SLIDE_SQUARED_MARGIN)
     rng = np.random.default_rng(6)
     for rest in np.concatenate([rng.uniform(1e-6, 1e3, 200), [0.0, 1e-200, 1.0]]):
         for bound in (rest * BAND, rest / BAND, rest):
