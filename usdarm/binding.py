@@ -34,6 +34,8 @@ log = logging.getLogger("usdarm")
 PREVIEW_RESOLUTION = kpreview.PREVIEW_RESOLUTION
 #: Influences per vertex written by the paper's binding.
 MAX_INFLUENCES = 4
+#: Weight smoothing passes for a skin without ArmSkinAPI settings: arm:weightSmoothing's default.
+DEFAULT_WEIGHT_SMOOTHING = 12
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -117,7 +119,7 @@ def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:
         skin.bind_points, skin.face_vertex_counts, skin.face_vertex_indices, joint_positions,
         rig.parents, rig.skeleton_settings.binding_offsets,
     )
-    smoothing = skin.settings.weight_smoothing if skin.settings is not None else 12
+    smoothing = skin.settings.weight_smoothing if skin.settings is not None else DEFAULT_WEIGHT_SMOOTHING
     indices, weights = kskinning.vertex_weights_from_faces(
         len(skin.points), skin.face_vertex_counts, skin.face_vertex_indices, face_joint, len(rig.joints),
         max_influences=MAX_INFLUENCES, smoothing_iterations=smoothing,

@@ -32,6 +32,7 @@ from .kernels import skinning as kskinning
 from .kernels import preview as kpreview
 from .kernels import volume_hold as khold
 from .kernels.parameterize import project_to_level, reconstruct
+from .kernels.tolerances import COINCIDENT_JOINTS_REL
 from .rig import Muscle, Rig, Skin
 
 
@@ -148,7 +149,7 @@ class _SkinEvaluator:
             return None, -1
         g, u = rig.joints.index(gh), rig.joints.index(uh)
         bind = rig.bind_transforms[:, 3, :3]
-        if not np.linalg.norm(bind[u] - bind[g]) > 1e-9 * max(1.0, float(np.abs(bind).max())):
+        if not np.linalg.norm(bind[u] - bind[g]) > COINCIDENT_JOINTS_REL * max(1.0, float(np.abs(bind).max())):
             return None, -1  # one joint for both roles: no humerus to hold the skin about
         # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand), which
         # UsdSkel's joint paths name as GH's path and the paths under it.

@@ -53,6 +53,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 from . import authoring, sample_data, tokens
 from .errors import UsdArmError
 from .kernels import meshes as kmeshes
+from .kernels.fields import DEFAULT_THRESHOLD
 from .kernels.rotations import rotate_minimal
 
 log = logging.getLogger("usdarm")
@@ -881,6 +882,14 @@ def excluded_branches(target: Target) -> set[int]:
     return excluded
 
 
+#: Weight smoothing passes for the paper's binding on a rigged body: (WEIGHT_SPREAD humerus /
+#: median edge)^2, clipped to WEIGHT_SMOOTHING_RANGE -- the sample's 40 passes over 0.55 cm
+#: edges spread a joint's transition over ~12 % of the humerus, and umbrella passes spread as
+#: their square root; EDGE_FLOOR (stage units) keeps a zero median edge finite.
+WEIGHT_SPREAD = 0.116
+WEIGHT_SMOOTHING_RANGE = (4, 200)
+EDGE_FLOOR = 1e-12
+
 #: Skin sliding for a rigged body whose median edge is at most this fraction of its humerus.
 SLIDE_MAX_EDGE = 0.05
 #: ... and how many iterations.
@@ -1014,7 +1023,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
         else:
             prim = authoring.define_triangle_muscle(over, path, points=fm.points, triangles=fm.triangles,
                                                     radii=fm.radii, **common)
-        bounds = np.asarray(fm.shape().bounds(0.5), dtype=np.float32)
+        bounds = np.asarray(fm.shape().bounds(DEFAULT_THRESHOLD), dtype=np.float32)  # the solid f >= T
         prim.GetAttribute("extent").Set(Vt.Vec3fArray.FromNumpy(bounds))
         prim.SetDocumentation(f"usdarm rig: the sample's {fm.name} transferred to this body")
         paths.append(path)
@@ -1023,7 +1032,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     # 40 passes over 0.55 cm edges spread a joint's transition over ~12 % of the humerus
     edges = kmeshes.unique_edges(skin0.face_vertex_counts, skin0.face_vertex_indices)
     edge = float(np.median(np.linalg.norm(skin0.bind_points[edges[:, 0]] - skin0.bind_points[edges[:, 1]], axis=1)))
-    smoothing = int(np.clip(round((0.116 * target.frames.humerus / max(edge, 1e-12)) ** 2), 4, 200))
+    smoothing = int(np.clip(round((WEIGHT_SPREAD * target.frames.humerus / max(edge, EDGE_FLOOR)) ** 2), *WEIGHT_SMOOTHING_RANGE))
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_data.ALPHA,
                                   blend_band=sample_data.BLEND_BAND, projection_target="restValue",
                                   weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target))

@@ -1,4 +1,5 @@
-"""Every numerical tolerance of usdarm.kernels, in one place.
+"""Every numerical tolerance of usdarm.kernels (and the few the evaluator applies to kernel
+results), in one place.
 
 Lengths are relative (dimensionless) unless the name says otherwise, so the kernels behave the
 same in centimetres and in metres.
@@ -37,6 +38,10 @@ COLLAPSE_FLOOR_REL = 1e-6
 VOLUME_RTOL = 1e-4
 #: ... or after this many volume evaluations.
 VOLUME_MAX_EVALUATIONS = 24
+
+#: Two joints closer than this fraction of the skeleton's extent (at least 1 stage unit) are one
+#: point: no bone between them for the limb hold to hold the skin about.
+COINCIDENT_JOINTS_REL = 1e-9
 
 #: polygonize merges mesh vertices closer than this fraction of a grid cell.
 MERGE_REL = 1e-7
