@@ -31,16 +31,18 @@ import numpy as np
 
 from .kernels import muscles as kmuscles
 from .kernels import skinning as kskinning
-from .kernels import volume as kvolume
+from .kernels import preview as kpreview
 from .kernels.parameterize import parameterize
 from .rig import Muscle, MuscleBinding, Rig, Skin
 
 log = logging.getLogger("usdarm")
 
 #: Marching-cubes resolution of the muscle preview meshes (cells along the longest side).
-PREVIEW_RESOLUTION = kvolume.PREVIEW_RESOLUTION
+PREVIEW_RESOLUTION = kpreview.PREVIEW_RESOLUTION
 #: Influences per vertex written by the paper's binding.
 MAX_INFLUENCES = 4
+#: Weight smoothing passes for a skin without ArmSkinAPI settings: arm:weightSmoothing's default.
+DEFAULT_WEIGHT_SMOOTHING = 12
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -107,7 +109,7 @@ class BoundMuscle:
     shape: the kernel's rest shape (kmuscles.EllipsoidShape, ChainShape or TriangleMeshShape).
     fractions: (c,) float64 attachment fraction t of each control point (0 origin, 1 insertion);
         None for an ellipsoid.
-    preview: kvolume.PreviewMesh, the rest preview mesh (faces (t, 3), rest_points (p, 3),
+    preview: kpreview.PreviewMesh, the rest preview mesh (faces (t, 3), rest_points (p, 3),
         rest_volume in stage units cubed).
     """
 
@@ -197,7 +199,7 @@ def bind_muscle(muscle: Muscle, *, preview_resolution: int | None = None) -> Bou
     fractions = control_fractions(muscle, shape)
     resolution = preview_resolution or preview_resolution_for(shape)
     return BoundMuscle(muscle=muscle, shape=shape, fractions=fractions,
-                       preview=kvolume.make_preview(shape, resolution))
+                       preview=kpreview.make_preview(shape, resolution))
 
 
 def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:

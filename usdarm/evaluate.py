@@ -26,11 +26,13 @@ import numpy as np
 from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
 from .kernels import muscles as kmuscles
-from .kernels import relax as krelax
+from .kernels import delta_mush as kdelta_mush
 from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
-from .kernels import volume as kvolume
+from .kernels import preview as kpreview
+from .kernels import volume_hold as khold
 from .kernels.parameterize import project_to_level, reconstruct
+from .kernels.tolerances import COINCIDENT_JOINTS_REL
 from .binding import BoundMuscle, BoundRig, BoundSkin
 from .rig import Rig
 
@@ -139,7 +141,7 @@ class _SkinEvaluator:
             for moved in (self.smoothing, self.hold_smoothing):
                 if moved is not None:
                     rigid[moved[0]] = -1
-            self.mush = krelax.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
+            self.mush = kdelta_mush.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
                                          rigid_joint=rigid, vertex_faces=vertex_faces)
 
     def _upper_arm_hold(self, rig: Rig, skin):
@@ -150,7 +152,7 @@ class _SkinEvaluator:
             return None, -1
         g, u = rig.joints.index(gh), rig.joints.index(uh)
         bind = rig.bind_transforms[:, 3, :3]
-        if not np.linalg.norm(bind[u] - bind[g]) > self.SAME_JOINT_DISTANCE * max(1.0, float(np.abs(bind).max())):
+        if not np.linalg.norm(bind[u] - bind[g]) > COINCIDENT_JOINTS_REL * max(1.0, float(np.abs(bind).max())):
             return None, -1  # one joint for both roles: no humerus to hold the skin about
         # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand), which
         # UsdSkel's joint paths name as GH's path and the paths under it.
@@ -160,8 +162,6 @@ class _SkinEvaluator:
         hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
         return (hold, g) if hold.rows.size else (None, -1)
 
-    #: GH and UH closer than this (relative to the skeleton's size) are one joint: no humerus.
-    SAME_JOINT_DISTANCE = 1e-9
     #: The upper arm's hold (arm:limbHold) is averaged over this many median skin edge lengths.
     HOLD_SMOOTHING_EDGES = 2.5
     #: The local (muscle) displacement is averaged over this many median skin edge lengths
@@ -274,7 +274,7 @@ class Evaluator:
         spec = muscle.spec
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
         rotation = m_origin[:3, :3]
-        # rigid as Delta-Mush's restriction takes it (krelax.rigid_transforms: orthonormal to
+        # rigid as Delta-Mush's restriction takes it (kdelta_mush.rigid_transforms: orthonormal to
         # 1e-6, which joint transforms authored in float, ~1e-7, pass; moving a state by such a
         # transform changes a 30 cm muscle's lengths by 3e-5 cm, below the float32 points
         # written), with the projective column exactly (0, 0, 0, 1): the state is moved by the
@@ -282,7 +282,7 @@ class Evaluator:
         rigid_origin = (
             spec.interpolation in ("rigidBlend", "translate")
             and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and m_origin[3, 3] == 1.0
-            and bool(krelax.rigid_transforms(m_origin)[0])
+            and bool(kdelta_mush.rigid_transforms(m_origin)[0])
         )
         if not rigid_origin:
             return self._muscle_state_at(muscle, m_origin, m_insertion)
@@ -304,7 +304,7 @@ class Evaluator:
             states.move_to_end(key.tobytes())
         shape, points, volume, paper_volume, scale = state
         return (
-            kvolume.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
+            kmuscles.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
             volume, paper_volume, scale,
         )
 
@@ -317,9 +317,9 @@ class Evaluator:
         )
         mode = self.volume_mode or spec.volume_mode
         if mode == "trueVolume":
-            held = kvolume.hold_volume(muscle.preview, muscle.shape, paper)
+            held = khold.hold_volume(muscle.preview, muscle.shape, paper)
             return held.shape, held.points, held.volume, held.paper_volume, held.scale
-        points, volume = kvolume.preview_volume(muscle.preview, muscle.shape, paper)
+        points, volume = kpreview.preview_volume(muscle.preview, muscle.shape, paper)
         return paper, points, volume, volume, 1.0
 
     def evaluate(self, time: float) -> FrameResult:

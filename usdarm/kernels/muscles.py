@@ -1,4 +1,4 @@
-"""Muscle shapes and their deformation (Min et al. 2000 §4.1-4.2; DESIGN.md §3).
+"""Muscle shapes and their deformation (Min et al. 2000 §4.1-4.2; docs/DESIGN.md §3).
 
 Shapes are plain dataclasses of float64 arrays in stage units (CONTRACTS.md):
 
@@ -14,13 +14,13 @@ Deformation. Control points carry a fraction t in [0, 1] from origin to insertio
 (``chain_fractions``, ``mesh_fractions``) and follow the two attachment joints
 (``follow_attachments``); then the paper's volume rule gives the new sizes (``deform_ellipsoid``,
 ``deform_chain``, ``deform_mesh``; ``deform_muscle`` does all of it from the two skinning
-transforms). The paper's rules keep only the paper's approximate volumes; volume.hold_volume
-corrects the true one.
+transforms). The paper's rules keep only the paper's approximate volumes;
+volume_hold.hold_volume corrects the true one. ``moved_shape`` carries a shape by a rigid transform.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Union
 
 import numpy as np
@@ -49,7 +49,9 @@ __all__ = [
     "deform_muscle",
     "follow_attachments",
     "mesh_fractions",
+    "moved_shape",
     "segment_directions",
+    "with_sizes_of",
 ]
 
 
@@ -63,11 +65,16 @@ def _check_sizes(sizes: np.ndarray, what: str) -> None:
         raise ValueError(f"{what} must be positive and finite, got {sizes}")
 
 
+@dataclass(eq=False)
 class _SoftObject:
-    """Shared behaviour of the shapes: field function lookup and the level s_T."""
+    """What every shape has: its field function token and threshold T (keyword-only, after each
+    shape's own arrays), the level s_T and the kept values of its arrays."""
 
-    field_function: str
-    threshold: float
+    field_function: str = field(default=DEFAULT_FIELD_FUNCTION, kw_only=True)
+    threshold: float = field(default=DEFAULT_THRESHOLD, kw_only=True)
+
+    def __post_init__(self):
+        field_function(self.field_function)  # validate the token early
 
     @property
     def level(self) -> float:
@@ -132,15 +139,13 @@ class EllipsoidShape(_SoftObject):
     center: np.ndarray
     frame: np.ndarray
     axes: np.ndarray
-    field_function: str = DEFAULT_FIELD_FUNCTION
-    threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self):
         self.center = _f64(self.center).reshape(3)
         self.frame = _f64(self.frame).reshape(3, 3)
         self.axes = _f64(self.axes).reshape(3)
         _check_sizes(self.axes, "ellipsoid axes")
-        field_function(self.field_function)  # validate the token early
+        super().__post_init__()
 
     @property
     def support(self) -> np.ndarray:
@@ -177,8 +182,6 @@ class ChainShape(_SoftObject):
 
     points: np.ndarray
     radii: np.ndarray
-    field_function: str = DEFAULT_FIELD_FUNCTION
-    threshold: float = DEFAULT_THRESHOLD
     theta_references: np.ndarray | None = None
 
     def __post_init__(self):
@@ -192,7 +195,7 @@ class ChainShape(_SoftObject):
         _check_sizes(self.radii, "chain radii")
         if self.theta_references is not None:
             self.theta_references = _f64(self.theta_references).reshape(len(self.radii), 3)
-        field_function(self.field_function)
+        super().__post_init__()
 
     def theta_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per-segment unit direction d, angle-0 direction e1 and e2 = d x e1, each (n, 3).
@@ -250,8 +253,6 @@ class TriangleMeshShape(_SoftObject):
     points: np.ndarray
     triangles: np.ndarray
     radii: np.ndarray
-    field_function: str = DEFAULT_FIELD_FUNCTION
-    threshold: float = DEFAULT_THRESHOLD
 
     def __post_init__(self):
         self.points = _f64(self.points).reshape(-1, 3)
@@ -266,7 +267,7 @@ class TriangleMeshShape(_SoftObject):
         ):
             raise ValueError("triangle indices out of range of the points")
         _check_sizes(self.radii, "triangle radii")
-        field_function(self.field_function)
+        super().__post_init__()
 
     @property
     def support(self) -> np.ndarray:
@@ -332,7 +333,7 @@ def follow_attachments(
     origin: np.ndarray | None = None,
     insertion: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Control points moved by the origin and insertion joints (DESIGN.md §3).
+    """Control points moved by the origin and insertion joints (docs/DESIGN.md §3).
 
     Parameters
     ----------
@@ -369,8 +370,8 @@ def follow_attachments(
         # d = i R - i with R = M_i M_o^-1, a point at fraction t by t d; then everything is
         # carried by M_o. While the origin only translates (M_o = translation by d_o) this is
         # exactly p + (1 - t) d_o + t d_i; when it turns, the muscle turns with it, so a
-        # rigid motion of the whole skeleton moves the muscle rigidly (the skeleton-space
-        # formula slid it instead).
+        # rigid motion of the whole skeleton moves the muscle rigidly (a blend of the
+        # displacements in skeleton space would slide it).
         relative = m_insertion @ np.linalg.inv(m_origin)
         d_rel = insertion @ relative[:3, :3] + relative[3, :3] - insertion
         local = points + t * d_rel
@@ -466,7 +467,7 @@ def deform_chain(
     The theta references (angle 0 of the skin coordinates) are the rest ones turned by
     ``rotations`` (n, 3, 3), row-vector convention, per segment (e.g. the joints' rotations
     blended at the segment's fraction), then carried onto the new segment direction by the
-    minimal rotation; without rotations, by the minimal rotation alone (DESIGN.md §4).
+    minimal rotation; without rotations, by the minimal rotation alone (docs/DESIGN.md §4).
     """
     points_now = np.asarray(points_now, dtype=np.float64).reshape(rest.points.shape)
     d_rest, e1_rest, _ = rest.theta_frames()
@@ -561,6 +562,22 @@ def deform_muscle(
         )
         return deform_mesh(rest, moved)
     raise TypeError(f"not a muscle shape: {type(rest).__name__}")
+
+
+def moved_shape(shape: MuscleShape, matrix: np.ndarray) -> MuscleShape:
+    """A copy of ``shape`` carried by the rigid (4, 4) transform ``matrix`` (row vectors):
+    points, centre, frames and theta references move, sizes stay."""
+    rotation, offset = matrix[:3, :3], matrix[3, :3]
+    if isinstance(shape, EllipsoidShape):
+        return replace(shape, center=shape.center @ rotation + offset, frame=shape.frame @ rotation)
+    if isinstance(shape, ChainShape):
+        references = shape.theta_references
+        return replace(
+            shape, points=shape.points @ rotation + offset,
+            theta_references=None if references is None else references @ rotation,
+        )
+    return replace(shape, points=shape.points @ rotation + offset)
+
 
 
 def with_sizes_of(shape: MuscleShape, sizes_from: MuscleShape) -> MuscleShape:

@@ -4,7 +4,7 @@
     reconstruct(shape_rest, shape_now, element, coords) -> (n, 3)
     project_to_level(shape_now, x (n, 3), target (n,), iterations) -> (n, 3)
 
-Coordinates per kind (DESIGN.md §4.2):
+Coordinates per kind (docs/DESIGN.md §4):
 
 S^P ellipsoid (element 0)
     coords = (theta, phi, rho) with q = (x - center) @ frame.T the point in the ellipsoid frame,
@@ -20,7 +20,7 @@ S^L chain (element j, the nearest segment)
     on a deformed chain from deform_chain they follow the joints' rotations (so a rigid motion
     or a twist of the limb carries the skin around the muscle) and are then carried onto the
     current segment directions by the minimal rotation; on a chain without them, the rest ones
-    carried by the minimal rotation alone (DESIGN.md §4).
+    carried by the minimal rotation alone (docs/DESIGN.md §4).
 S^T mesh (element k, the nearest triangle)
     coords = (beta, gamma, h): barycentric weights of corners b and c of the projection of x onto
     the triangle's PLANE (weight of a = 1 - beta - gamma) and the signed offset h along the unit
@@ -296,14 +296,8 @@ def _chain_coords_on(shape: ChainShape, j, x):
 
 
 def _chain_reconstruct_on(rest: ChainShape, now: ChainShape, j, coords):
-    if now.theta_references is not None:
-        d_now, e1_now, e2_now = now.theta_frames()
-    else:
-        # a chain built without references: rest frames carried by the minimal rotation
-        d_rest, e1_rest, _ = rest.theta_frames()
-        d_now, _ = segment_directions(now.points)
-        e1_now = normalized(rotate_minimal(e1_rest, d_rest, d_now))
-        e2_now = np.cross(d_now, e1_now)
+    """Points (n, 3) rebuilt from cylindrical coords (n, 3) on segments j (n,) of ``now``."""
+    d_now, e1_now, e2_now = _chain_now_frames(rest, now)
     axial, r, theta = coords.T
     # the part of the axial coordinate on the segment follows its stretch; the overshoot beyond
     # a segment end is a length, like r: both scale with the segment's radius (see module doc)
@@ -435,7 +429,7 @@ def project_to_level(
     or at a critical point) or already within PROJECT_RESIDUAL of the target stay put. Never
     produces NaN for finite input. Each point's iterations are independent of the others', so
     the loop is compiled one point at a time (numba, specialized per primitive kind: about 3x
-    faster than the array version it replaced on the sample's sheets, same results to rounding).
+    faster than an array version on the sample's sheets, same results to rounding).
 
     Parameters
     ----------

@@ -1,14 +1,18 @@
-"""Field functions, nearest points on primitives and summed fields with their gradients."""
+"""Nearest points on primitives and their summed fields with gradients (usdarm.kernels.primitives)."""
 
 import numpy as np
 import pytest
 from trimesh.triangles import closest_point
 
-from usdarm.kernels.fields import FIELD_FUNCTIONS, field_function, level_distance
+from usdarm.kernels.fields import FIELD_FUNCTIONS, field_function
 from usdarm.kernels.muscles import ChainShape, EllipsoidShape, TriangleMeshShape
 from usdarm.kernels.primitives import (
+    field_of_packed,
     nearest_segment,
     nearest_triangle,
+    pack_ellipsoid,
+    pack_segments,
+    pack_triangles,
     segment_nearest,
     triangle_nearest,
     triangle_nearest_paired,
@@ -17,66 +21,6 @@ from usdarm.kernels.primitives import (
 NAMES = sorted(FIELD_FUNCTIONS)
 
 
-# ------------------------------------------------------------------------------- functions
-
-
-@pytest.mark.parametrize("name", NAMES)
-def test_field_function_shape(name):
-    c = FIELD_FUNCTIONS[name]
-    s = np.linspace(0.0, 1.0, 2001)
-    values = c.value(s)
-    assert values[0] == 1.0
-    assert values[-1] == 0.0
-    assert np.all(np.diff(values) < 0.0)  # strictly decreasing on [0, 1]
-    beyond = np.r_[1.0, 1.0 + 1e-12, np.linspace(1.0, 50.0, 500)]
-    assert np.all(c.value(beyond) == 0.0)
-    assert np.all(c.derivative(beyond) == 0.0)
-    # C^1: slope 0 at both ends
-    assert c.derivative(np.array([0.0]))[0] == 0.0
-    assert abs(c.derivative(np.array([1.0 - 1e-9]))[0]) < 1e-6
-
-
-def test_wyvill_is_the_design_polynomial():
-    s = np.linspace(0.0, 0.999, 100)
-    expected = 1 - 4 / 9 * s**6 + 17 / 9 * s**4 - 22 / 9 * s**2
-    np.testing.assert_allclose(FIELD_FUNCTIONS["wyvill"].value(s), expected, atol=1e-15)
-    assert FIELD_FUNCTIONS["wyvill"].value(np.array([0.5]))[0] == pytest.approx(0.5, abs=1e-15)
-
-
-def test_nishimura_pieces():
-    c = FIELD_FUNCTIONS["nishimura"]
-    s = np.array([0.1, 1 / 3, 0.6])
-    np.testing.assert_allclose(c.value(s), [1 - 3 * 0.01, 2 / 3, 1.5 * 0.4**2], rtol=1e-14)
-
-
-@pytest.mark.parametrize("name", NAMES)
-def test_derivative_matches_finite_differences(name):
-    c = FIELD_FUNCTIONS[name]
-    s = np.linspace(0.01, 1.2, 300)
-    h = 1e-6
-    fd = (c.value(s + h) - c.value(s - h)) / (2 * h)
-    np.testing.assert_allclose(c.derivative(s), fd, atol=1e-7)
-    u = s * s
-    g, dg = c.of_squared(u)
-    fd_u = (c.of_squared(u + h)[0] - c.of_squared(u - h)[0]) / (2 * h)
-    np.testing.assert_allclose(dg, fd_u, atol=1e-6)
-    np.testing.assert_allclose(c.value_and_derivative(s)[1], c.derivative(s), rtol=0, atol=0)
-
-
-@pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize("threshold", [0.05, 0.3, 0.5, 2 / 3, 0.8, 0.99])
-def test_level_distance_inverts_the_function(name, threshold):
-    s_t = level_distance(name, threshold)
-    assert 0.0 < s_t < 1.0
-    assert FIELD_FUNCTIONS[name].value(np.array([s_t]))[0] == pytest.approx(threshold, abs=1e-13)
-
-
-def test_level_distance_known_value_and_errors():
-    assert level_distance("wyvill", 0.5) == pytest.approx(0.5, abs=1e-15)
-    with pytest.raises(ValueError, match="threshold"):
-        level_distance("wyvill", 1.0)
-    with pytest.raises(ValueError, match="wyvill"):
-        field_function("gauss")
 
 
 # ------------------------------------------------------------------------------- nearest points
@@ -242,3 +186,56 @@ def test_fields_sum_over_primitives():
     one = ChainShape([[0, 0, 0], [1, 0, 0]], [0.5]).field(x)
     two = ChainShape([[1, 0, 0], [2, 0, 0]], [0.5]).field(x)
     np.testing.assert_allclose(chain.field(x), one + two, rtol=1e-14)
+
+
+# ------------------------------------------------------------------------------- packed sets
+
+
+def _packed(shape):
+    if isinstance(shape, ChainShape):
+        return pack_segments(shape.points[:-1], shape.points[1:], shape.support)
+    if isinstance(shape, TriangleMeshShape):
+        return pack_triangles(*shape.corners, shape.support)
+    return pack_ellipsoid(shape.center, shape.frame, shape.axes, shape.level)
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("kind", ["ellipsoid", "chain", "sheet"])
+def test_packed_field_equals_the_shape_field(name, kind):
+    """The compiled per-point field of a packed set (projection, fold relax, lattice) is the
+    shape's array field: same values and gradients to rounding, zero where that is zero."""
+    shape = shapes_of_each_kind(name)[kind]
+    box = shape.bounds()
+    x = np.random.default_rng(8).uniform(box[0] - 0.2, box[1] + 0.2, size=(3000, 3))
+    f, grad = shape.field_and_gradient(x)
+    packed_f, packed_grad = field_of_packed(_packed(shape), x, field_function(name))
+    assert (f > 0).sum() > 500 and (f == 0).sum() > 100
+    np.testing.assert_allclose(packed_f, f, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(packed_grad, grad, rtol=0, atol=1e-12 * np.abs(grad).max())
+    assert np.all(packed_f[f == 0.0] == 0.0)
+    np.testing.assert_array_equal(field_of_packed(_packed(shape), x, field_function(name), gradient=False), packed_f)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_isolated_segment_and_triangle_fields_are_c_of_the_distance(name):
+    """One primitive of support R: f(x) = C(d / R) with d its distance to x, and grad f points
+    along x - nearest with slope C'(d / R) / R (the analytic value, not a finite difference)."""
+    function = field_function(name)
+    support = 0.8
+    rng = np.random.default_rng(9)
+    x = rng.uniform(-1.0, 3.0, size=(500, 3))
+    p0, p1 = np.array([[0.0, 0.0, 0.0]]), np.array([[2.0, 0.5, 0.0]])
+    t, near = segment_nearest(x, p0, p1)
+    a, b, c = np.array([[0.0, 0.0, 0.0]]), np.array([[2.0, 0.0, 0.0]]), np.array([[0.0, 2.0, 0.5]])
+    _, near_triangle = triangle_nearest(x, a, b, c)
+    for packed, nearest in ((pack_segments(p0, p1, [support]), near[:, 0]),
+                            (pack_triangles(a, b, c, [support]), near_triangle[:, 0])):
+        offset = x - nearest
+        d = np.linalg.norm(offset, axis=1)
+        f, grad = field_of_packed(packed, x, function)
+        value, slope = function.value_and_derivative(d / support)
+        inside = d < support
+        assert inside.sum() > 50 and (~inside).sum() > 50
+        np.testing.assert_allclose(f, np.where(inside, value, 0.0), atol=1e-12)
+        expected = (slope / support / np.where(d > 0, d, 1.0))[:, None] * offset
+        np.testing.assert_allclose(grad, np.where(inside[:, None], expected, 0.0), atol=1e-10)

@@ -1,6 +1,6 @@
 """Delta-Mush smoothing of a deformed skin mesh.
 
-(Relaxing muscle preview meshes over their iso-surface lives in surface_relax.py.)
+(Relaxing muscle preview meshes over their iso-surface is fold_relax.py.)
 
 ``DeltaMush``  (Mancewicz et al. 2014) smooths a deformed mesh and adds back
     each vertex's rest detail in a frame of the smoothed mesh. It is exact at
@@ -16,7 +16,15 @@ import numba
 import numpy as np
 import scipy.sparse
 
-from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_normals, vertex_triangles
+from .meshes import (
+    checked_indices,
+    corner_row_starts,
+    sort_csr_rows,
+    vertex_normal_at,
+    vertex_normals,
+    vertex_triangles,
+)
+from .tolerances import RIGID_TOLERANCE
 
 
 def umbrella_operator(n_points: int, triangles: np.ndarray, step: float = 0.5) -> scipy.sparse.csr_matrix:
@@ -52,12 +60,7 @@ def _umbrella_csr(triangles, n, step):
     where the vertex is its own neighbour; entries equal to 0 left out (as scipy's sum drops
     them)."""
     t = triangles.shape[0]
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for f in range(t):
-        for c in range(3):
-            ptr[triangles[f, c] + 1] += 2
-    for v in range(n):
-        ptr[v + 1] += ptr[v]
+    ptr = corner_row_starts(triangles, n, 2)  # two neighbours per corner
     fill = ptr[:n].copy()
     raw = np.empty(6 * t, dtype=np.int32)
     for f in range(t):
@@ -111,14 +114,6 @@ def _umbrella_csr(triangles, n, step):
                     w += 1
             indptr[v + 1] = w
     return indptr, indices, diagonal, offs
-
-
-#: A 4x4 skinning transform counts as rigid for DeltaMush's restriction when its 3x3 part is
-#: orthonormal to this (|R R^T - I| entrywise) with a positive determinant and its last column
-#: is (0, 0, 0, 1): Delta-Mush of a region it moves is then the region moved, to about this
-#: times the rest detail's size. Skinning transforms from float32 animation data (UsdSkel's
-#: quaternions) are orthonormal to ~3e-8 only; the bake writes float32 points (2^-24 relative).
-RIGID_TOLERANCE = 1e-6
 
 
 def rigid_transforms(xforms: np.ndarray) -> np.ndarray:
@@ -274,8 +269,8 @@ class DeltaMush:
 @numba.njit(cache=True, nogil=True)
 def _frame_neighbours(triangles, n):
     """(n,) int32: the neighbour that gives each vertex's frame its tangent: the next corner of
-    its triangle at corner 0, else at corner 1, else 2; within a pass the last triangle's (as
-    the numpy assignment this replaces wrote it); the vertex itself where none."""
+    its triangle at corner 0, else at corner 1, else 2; within a pass the last triangle's (what
+    a numpy fancy assignment of the pass writes); the vertex itself where none."""
     first = np.full(n, -1, dtype=np.int32)
     unset = np.empty(n, dtype=np.bool_)
     for a in range(3):
