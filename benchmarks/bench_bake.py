@@ -133,18 +133,18 @@ def sample_stage() -> Usd.Stage:
 
 
 def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Stage:
-    """The asset with usdarm's muscles fitted (usdarm.rigging), as an anonymous layer over it."""
+    """The asset with usdarm's muscles fitted (usdarm.fit), as an anonymous layer over it."""
     try:
-        from usdarm import rigging
+        from usdarm import fit
     except ImportError:
-        sys.exit("bench_bake.py: --asset needs usdarm.rigging (`usdarm rig`), which this checkout does not have "
+        sys.exit("bench_bake.py: --asset needs usdarm.fit (`usdarm rig`), which this checkout does not have "
                  "yet; rig the asset with `usdarm rig` once it lands, or bench the built-in sample (no --asset)")
     stage = Usd.Stage.Open(str(path))
     rig0 = Rig(stage, file=str(path))
-    roles, side, _, _ = rigging.resolve_roles(rig0.joints, joint_map, side, file=str(path))
+    roles, side, _, _ = fit.resolve_roles(rig0.joints, joint_map, side, file=str(path))
     layer = Sdf.Layer.CreateAnonymous("rigged.usda")
     layer.subLayerPaths.append(stage.GetRootLayer().identifier)
-    rigging.rig_stage(stage, layer, roles=roles, side=side, file=str(path))
+    fit.rig_stage(stage, layer, roles=roles, side=side, file=str(path))
     return Usd.Stage.Open(layer)
 
 
@@ -455,7 +455,7 @@ def machine() -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--asset", type=Path, default=None, help="any UsdSkel asset (rigged by usdarm.rigging)")
+    parser.add_argument("--asset", type=Path, default=None, help="any UsdSkel asset (rigged by usdarm.fit)")
     parser.add_argument("--joint-map", type=Path, default=None, help="role -> joint JSON for --asset")
     parser.add_argument("--side", choices=["L", "R", "l", "r"], default=None, help="which arm of --asset")
     parser.add_argument("--subdivide", type=int, default=2, metavar="K",

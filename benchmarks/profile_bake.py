@@ -115,7 +115,7 @@ def instrument(timer: PassTimer) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--asset", type=Path, default=None, help="any UsdSkel asset (rigged by usdarm.rigging)")
+    parser.add_argument("--asset", type=Path, default=None, help="any UsdSkel asset (rigged by usdarm.fit)")
     parser.add_argument("--joint-map", type=Path, default=None, help="role -> joint JSON for --asset")
     parser.add_argument("--side", choices=["L", "R", "l", "r"], default=None, help="which arm of --asset")
     parser.add_argument("--subdivide", type=int, default=0, metavar="K", help="Loop-subdivide the skin K times")

@@ -21,7 +21,8 @@ import pyvista as pv
 from pxr import Usd
 
 import usdarm  # noqa: F401 (registers the schema)
-from usdarm import binding, rigging
+from usdarm import binding
+from usdarm.fit.target import segment_distance
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
@@ -54,8 +55,8 @@ def main(argv=None) -> int:
         normal = -normal
     bind = rig.bind_transforms[:, 3, :3]
     humerus = float(np.linalg.norm(bind[j["UH"]] - bind[j["GH"]]))
-    near = np.minimum(rigging._segment_distance(skin.bind_points, bind[j["GH"]], bind[j["UH"]]),
-                      rigging._segment_distance(skin.bind_points, bind[j["UH"]], bind[j["RA"]])) < 0.4 * humerus
+    near = np.minimum(segment_distance(skin.bind_points, bind[j["GH"]], bind[j["UH"]]),
+                      segment_distance(skin.bind_points, bind[j["UH"]], bind[j["RA"]])) < 0.4 * humerus
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     faces = np.hstack([np.full((len(triangles), 1), 3), triangles]).ravel()
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)

@@ -22,7 +22,10 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 import usdarm  # noqa: F401
-from usdarm import binding, metrics, rigging
+from usdarm import binding, metrics
+from usdarm.fit.roles import split_side
+from usdarm.fit.surface import _unit
+from usdarm.fit.target import segment_distance, up_in_skeleton
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
@@ -45,7 +48,7 @@ def main(argv=None):
     gh, uh, ra = bind[j["GH"]], bind[j["UH"]], bind[j["RA"]]
     humerus = np.linalg.norm(uh - gh)
     x = skin.bind_points
-    d_arm = np.minimum(rigging._segment_distance(x, gh, uh), rigging._segment_distance(x, uh, ra))
+    d_arm = np.minimum(segment_distance(x, gh, uh), segment_distance(x, uh, ra))
     d_muscle = np.full(len(x), np.inf)
     for m in rig.muscles:
         verts = m.preview_rest_points
@@ -55,11 +58,11 @@ def main(argv=None):
     far = (d_arm > humerus) & (d_muscle > humerus)
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
     arm_edges = edges[(d_arm[edges] < 0.6 * humerus).all(axis=1)]
-    up = rigging._up_in_skeleton(stage, rig.skeleton)
+    up = up_in_skeleton(stage, rig.skeleton)
     thorax = bind[j["thorax"]]
-    lateral = rigging._unit((gh - thorax) - ((gh - thorax) @ up) * up)
-    side = rigging.split_side(roles["GH"].rsplit("/", 1)[-1])[0] or "L"
-    anterior = rigging._unit(np.cross(lateral, up) if side == "L" else np.cross(up, lateral))
+    lateral = _unit((gh - thorax) - ((gh - thorax) @ up) * up)
+    side = split_side(roles["GH"].rsplit("/", 1)[-1])[0] or "L"
+    anterior = _unit(np.cross(lateral, up) if side == "L" else np.cross(up, lateral))
     radius = np.median(metrics.point_line_distance(x[d_arm < 0.3 * humerus], gh, uh)) if (d_arm < 0.3 * humerus).any() else humerus / 6
     front = metrics.front_of_upper_arm(x, gh, uh, anterior, max_radius=1.6 * radius)
     times = rig.time_codes()[:: args.every]

@@ -254,17 +254,17 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_rig(args) -> int:
-    from . import rigging
+    from . import fit
 
     def show_guess(roles, side, notes):
         print(f"guessed joint roles (side {side}):")
-        for role in rigging.ROLES:
+        for role in fit.ROLES:
             print(f"  {role:6s} {roles[role]}")
         for note in notes:
             print(f"  note: {note}")
 
-    report = rigging.rig_file(args.input, args.output, joint_map=args.joint_map, side=args.side,
-                              rebind=args.rebind, print_guess=show_guess)
+    report = fit.rig_file(args.input, args.output, joint_map=args.joint_map, side=args.side,
+                          rebind=args.rebind, print_guess=show_guess)
     for line in report.muscle_lines():
         log.info(line)
     print(args.output)

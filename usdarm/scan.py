@@ -22,7 +22,7 @@
   skin's cross-sections between the shoulder, elbow and wrist landmarks (bone lengths from the
   skin, as the paper does); the girdle joints (thorax, SC, AC, ST) where the sample has them,
   scaled by the humerus length; joint frames and the sample motion as in the built-in sample;
-  then ``usdarm rig``'s template fit on the result (usdarm.rigging.rig_stage).
+  then ``usdarm rig``'s template fit on the result (usdarm.fit.writer.rig_stage).
 """
 
 from __future__ import annotations
@@ -460,7 +460,7 @@ def _guess_units(verts: np.ndarray) -> float:
 
 
 def read_landmarks(path: Path) -> dict:
-    from .rigging import read_json_object
+    from .fit.joint_map import read_json_object
 
     data = read_json_object(path, holds="with shoulder, elbow and wrist")
     for key in ("shoulder", "elbow", "wrist"):
@@ -556,9 +556,9 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
             UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
             roles = {role: path for path, role in sample_data.JOINTS}
             authoring.apply_skeleton_settings(skel.GetPrim(), roles=roles)
-            from . import rigging
+            from . import fit
 
-            rig_report = rigging.rig_stage(stage, layer, roles=roles, side=side, file=str(scan))
+            rig_report = fit.rig_stage(stage, layer, roles=roles, side=side, file=str(scan))
             report.rig_lines = rig_report.muscle_lines()
         layer.Save()
     return report

@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom
 
-from usdarm import binding, cli, rigging, tokens
+from usdarm import binding, cli, tokens
+from usdarm.errors import UsdArmError
+from usdarm.fit.muscles import fit_inside, transfer_muscles
+from usdarm.fit.roles import complete_roles, guess_roles, resolve_roles, split_side
+from usdarm.fit.surface import SkinSurface
+from usdarm.fit.target import build_target, segment_distance
+from usdarm.fit.template import TemplateMap, sample_frames
+from usdarm.fit.writer import rig_file
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.kernels import volume as kvolume
@@ -71,27 +78,27 @@ def _leaves(roles):
     (UNREAL, None, dict(thorax="spine_03", SC="clavicle_l", GH="upperarm_l", UH="lowerarm_l", RA="hand_l")),
 ])
 def test_guess_roles_conventions(joints, side, expected):
-    guess = rigging.guess_roles(joints, side)
+    guess = guess_roles(joints, side)
     assert guess.sure, guess.problems
-    leaves = _leaves(rigging.complete_roles(guess.roles))
+    leaves = _leaves(complete_roles(guess.roles))
     for role, name in expected.items():
         assert leaves[role] == name, (role, leaves)
     assert leaves["UR"] == leaves["UH"]
 
 
 def test_guess_roles_unsure():
-    guess = rigging.guess_roles(["Root", "Root/Bone1", "Root/Bone1/Bone2"])
+    guess = guess_roles(["Root", "Root/Bone1", "Root/Bone1/Bone2"])
     assert not guess.sure and "upper-arm" in guess.problems[0]
-    with pytest.raises(rigging.UsdArmError, match="--joint-map"):
-        rigging.resolve_roles(["Root", "Root/Bone1"], None, None)
+    with pytest.raises(UsdArmError, match="--joint-map"):
+        resolve_roles(["Root", "Root/Bone1"], None, None)
 
 
 def test_split_side():
-    assert rigging.split_side("upper_arm.L.001") == ("L", "upper_arm")
-    assert rigging.split_side("mixamorig:RightForeArm") == ("R", "forearm")
-    assert rigging.split_side("L_Elbow") == ("L", "elbow")
-    assert rigging.split_side("lowerarm_twist_01_l")[0] == "L"
-    assert rigging.split_side("Spine2") == (None, "spine2")
+    assert split_side("upper_arm.L.001") == ("L", "upper_arm")
+    assert split_side("mixamorig:RightForeArm") == ("R", "forearm")
+    assert split_side("L_Elbow") == ("L", "elbow")
+    assert split_side("lowerarm_twist_01_l")[0] == "L"
+    assert split_side("Spine2") == (None, "spine2")
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +131,7 @@ def test_rig_writes_seven_muscles_inside_the_skin(body, rigged):
     # inside the skin at rest
     skin = rig.skins[0]
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
-    surface = rigging.SkinSurface(skin.bind_points, triangles)
+    surface = SkinSurface(skin.bind_points, triangles)
     binding.prepare_muscles(rig)
     for m in rig.muscles:
         verts, _ = kvolume.polygonize(m.rest.shape, 24)
@@ -162,7 +169,7 @@ def test_rig_with_joint_map_and_errors(body, tmp_path):
     path = tmp_path / "map.json"
     path.write_text(json.dumps(mapping))
     out = tmp_path / "left.usda"
-    report = rigging.rig_file(body, out, joint_map=path)
+    report = rig_file(body, out, joint_map=path)
     assert report.side == "L" and not report.guessed
     assert report.roles["GH"].endswith("L_UpperArm")
     # bad maps: exit 2, nothing written
@@ -192,9 +199,9 @@ def test_template_onto_the_sample_is_nearly_identity():
     stage = sample.build_sample(Usd.Stage.CreateInMemory())
     rig = Rig(stage)
     roles = {role: path for path, role in sample_data.JOINTS}
-    target = rigging.build_target(rig, roles, "L")
-    fitted = rigging.transfer_muscles(target, rigging.TemplateMap(rigging.sample_frames(), target.frames))
-    rigging.fit_inside(target, fitted)
+    target = build_target(rig, roles, "L")
+    fitted = transfer_muscles(target, TemplateMap(sample_frames(), target.frames))
+    fit_inside(target, fitted)
     for fm, m in zip(fitted, sample_data.MUSCLES):
         assert fm.origin_joint == m["origin_joint"] and fm.insertion_joint == m["insertion_joint"], fm.name
         tol = 0.3 if fm.kind != "triangle" else 1.2  # cm; sheets are re-laid under the polygonized skin
@@ -223,7 +230,7 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
     gh, uh, ra = bind[gh_j], bind[uh_j], bind[ra_j]
     humerus = np.linalg.norm(uh - gh)
     x = skin.bind_points
-    d_arm = np.minimum(rigging._segment_distance(x, gh, uh), rigging._segment_distance(x, uh, ra))
+    d_arm = np.minimum(segment_distance(x, gh, uh), segment_distance(x, uh, ra))
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
     arm_edges = edges[(d_arm[edges] < 0.6 * humerus).all(axis=1)]
     full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)

@@ -1,0 +1,236 @@
+"""The template's muscles on a target body: transferred by the template map, then fitted inside its skin.
+
+Sizes (transfer_muscles): an ellipsoid's a scales with its length, b and c with the map's stretch
+across it; chain radii with the stretch across each segment; sheet radii with the stretch along the
+skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
+(whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb. A right
+arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the sample's skin are
+re-laid under the target's skin at the mapped depth.
+
+Inside the skin (fit_inside): each muscle's iso-surface is polygonized and its vertices' signed
+distances to the target skin measured (closest point, sign by the interpolated vertex normal); a
+muscle reaching closer than a clearance to the skin is shrunk (ellipsoid b, c; chain radii) or
+pushed deeper (sheets) until it is inside.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import sample_data
+from .roles import ARM_ROLES
+from .surface import _perp, _unit
+from .target import Target
+from .template import TemplateMap
+
+log = logging.getLogger("usdarm")
+
+#: Muscles of the template that lie on the arm (their skin: the arm's joints); the rest are sheets
+#: of the shoulder girdle (their skin: the whole body but the other limbs and the head).
+ARM_MUSCLES = ("bicepsBrachii", "tricepsBrachii", "brachialis", "brachioradialis")
+#: Muscles stay this far inside the skin (fraction of the humerus length: 0.9 mm on a 30 cm one; the
+#: sample has 1-3 mm of fat over its arm muscles).
+CLEARANCE = 0.003
+#: Finest grid fit_inside polygonizes a muscle on (cells along its longest side).
+FIT_MAX_RESOLUTION = 96
+#: Chains whose control points follow the attachments' displacements ("translate") instead of
+#: blending the two joints' transforms ("rigidBlend", the default). The brachialis spans the elbow
+#: from the front of the distal humerus to the ulna's coronoid, both anterior to the flexion axis;
+#: blended transforms turn its middle point (0.93 down the humerus, t ~ 0.7) about the elbow with
+#: the forearm, so at full flexion it folds through the joint to BEHIND the humerus axis (as
+#: linear blend skinning folds the skin), and the skin bound to it loses its support. Translated
+#: by the insertion's displacement, the belly slides up the front of the humerus as the muscle
+#: shortens and thickens (radii by the chain's volume rule), staying on the flexion side.
+TRANSLATE_CHAINS = ("brachialis",)
+
+
+@dataclass
+class FittedMuscle:
+    """A template muscle re-expressed on the target (target units), ready to author."""
+
+    name: str
+    kind: str
+    origin_joint: str
+    origin_point: np.ndarray
+    insertion_joint: str
+    insertion_point: np.ndarray
+    axes: np.ndarray | None = None
+    b_direction: np.ndarray | None = None
+    center_fraction: float = 0.5
+    points: np.ndarray | None = None
+    radii: np.ndarray | None = None
+    triangles: np.ndarray | None = None
+    interpolation: str = "rigidBlend"  # how a chain's control points follow (TRANSLATE_CHAINS)
+    shrink: float = 1.0  # how much fit_inside shrank it (1: not at all)
+    clearance: float = 0.0  # smallest distance of its iso-surface inside the skin, target units
+
+    def shape(self):
+        from ..kernels import muscles as km
+
+        if self.kind == "point":
+            a = _unit(self.insertion_point - self.origin_point)
+            b = _perp(self.b_direction, a)
+            center = self.origin_point + self.center_fraction * (self.insertion_point - self.origin_point)
+            return km.EllipsoidShape(center=center, frame=np.stack([a, b, np.cross(a, b)]), axes=self.axes)
+        if self.kind == "segment":
+            return km.ChainShape(points=self.points, radii=self.radii)
+        return km.TriangleMeshShape(points=self.points, triangles=self.triangles, radii=self.radii)
+
+
+def _attach_joint(target: Target, role: str, point: np.ndarray) -> int:
+    """The joint a landmark follows: its role's joint; on the arm, the bone of the chain at or below
+    the role's joint that holds the point (twist helpers: a point halfway down the forearm
+    follows the forearm's twist joint). A landmark never moves up the chain: the olecranon lies
+    above the elbow axis but is the ulna's (UH)."""
+    if role not in ARM_ROLES:
+        return target.roles[role]
+    chain = target.chain[target.chain.index(target.roles[role]):]
+    others = {target.roles[r] for r in ARM_ROLES} - {target.roles[role]}
+    for k, j in enumerate(chain):  # up to the next joint that has a role of its own
+        if j in others:
+            chain = chain[:k]
+            break
+    pos = target.positions[chain]
+    for k in range(len(chain) - 1, 0, -1):
+        ab = pos[k] - pos[k - 1]
+        if (point - pos[k]) @ ab >= 0:
+            return chain[k]
+    return chain[0]
+
+
+def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMuscle]:
+    """Every muscle of the sample template mapped onto the target (no inside check yet)."""
+    joints = target.joints
+    mirror = target.side == "R"
+    out = []
+    for m in sample_data.MUSCLES:
+        on_arm = m["name"] in ARM_MUSCLES
+        o = template_map.map(m["origin_point"], arm=on_arm)[0]
+        i = template_map.map(m["insertion_point"], arm=on_arm)[0]
+        fm = FittedMuscle(
+            name=m["name"], kind=m["kind"],
+            origin_joint=joints[_attach_joint(target, m["origin_role"], o)], origin_point=o,
+            insertion_joint=joints[_attach_joint(target, m["insertion_role"], i)], insertion_point=i,
+        )
+        if m["kind"] == "point":
+            so, si = m["origin_point"], m["insertion_point"]
+            a_dir = _unit(si - so)
+            b_dir = _perp(m["b_direction"], a_dir)
+            c_dir = np.cross(a_dir, b_dir)
+            center = so + m["center_fraction"] * (si - so)
+            a, b, c = m["axes"]
+            kb = template_map.stretch(center, b_dir, arm=True)[0]
+            kc = template_map.stretch(center, c_dir, arm=True)[0]
+            fm.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
+            fm.b_direction = template_map.direction(center, b_dir, arm=True)[0]
+            fm.center_fraction = float(m["center_fraction"])
+        elif m["kind"] == "segment":
+            pts = m["points"]
+            fm.points = template_map.map(pts, arm=True)
+            fm.origin_point, fm.insertion_point = fm.points[0].copy(), fm.points[-1].copy()
+            mids = 0.5 * (pts[1:] + pts[:-1])
+            axis = _unit(pts[1:] - pts[:-1])
+            n1 = _unit(np.cross(axis, np.tile(sample_data.ANTERIOR, (len(axis), 1))))
+            n2 = np.cross(axis, n1)
+            k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
+            fm.radii = m["radii"] * k
+            if m["name"] in TRANSLATE_CHAINS:
+                fm.interpolation = "translate"
+        else:
+            pts, tris = m["points"], m["triangles"]
+            mapped = template_map.map(pts)
+            corners = pts[tris]
+            normals = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
+            k = template_map.stretch(corners.mean(axis=1), normals)
+            fm.radii = m["radii"] * k
+            fm.points = _relay_sheet(target, pts, mapped, m["radii"], template_map)
+            fm.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
+        out.append(fm)
+    return out
+
+
+def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap) -> np.ndarray:
+    """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth."""
+    depth_s = -sample_data.skin_signed_distance(source_points)
+    e = 1e-3
+    grad = np.stack([
+        sample_data.skin_signed_distance(source_points + e * np.eye(3)[k])
+        - sample_data.skin_signed_distance(source_points - e * np.eye(3)[k]) for k in range(3)], axis=1) / (2 * e)
+    normal_s = _unit(grad)
+    laid = (depth_s > 0) & (depth_s < 2.0 * float(np.max(radii)) + 1.0)
+    out = mapped.copy()
+    if laid.any():
+        depth_t = depth_s[laid] * template_map.stretch(source_points[laid], normal_s[laid])
+        _, closest, normal = target.surface.signed_distance(mapped[laid])
+        out[laid] = closest - depth_t[:, None] * normal
+    return out
+
+
+def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float | None = None,
+               resolution: int | None = None, max_rounds: int = 16) -> None:
+    """Shrink (ellipsoids, chains) or deepen (sheets) each muscle until its iso-surface is inside
+    the target skin by ``clearance`` (default CLEARANCE x humerus length).
+
+    resolution: polygonization grid; by default one that resolves the muscle's thinnest part
+    (as the previews do, at most FIT_MAX_RESOLUTION): a coarse grid over a thin sheet overshoots
+    its surface and made the fit shrink sheets that were inside.
+    """
+    from ..binding import preview_resolution_for
+    from ..kernels import volume as kvolume
+
+    if clearance is None:
+        clearance = CLEARANCE * target.frames.humerus
+    for fm in muscles:
+        moved = 0.0
+        grid = resolution or min(preview_resolution_for(fm.shape()), FIT_MAX_RESOLUTION)
+        for round_ in range(max_rounds + 1):
+            verts, _ = kvolume.polygonize(fm.shape(), grid, snap=False)
+            sd, closest, normal = target.surface.signed_distance(verts)
+            fm.clearance = float(-sd.max())
+            over = sd + clearance
+            if over.max() <= 0 or round_ == max_rounds:
+                break
+            worst = int(np.argmax(over))
+            if fm.kind == "point":
+                # first move it inward (keeps its size), then shrink b and c
+                if moved < 0.35 * min(fm.axes[1], fm.axes[2]):
+                    step = 1.2 * over[worst] * normal[worst]
+                    fm.origin_point = fm.origin_point - step
+                    fm.insertion_point = fm.insertion_point - step
+                    moved += float(np.linalg.norm(step))
+                else:
+                    factor = max(0.8, 1.0 - over.max() / min(fm.axes[1], fm.axes[2]))
+                    fm.axes = fm.axes * np.array([1.0, factor, factor])
+                    fm.shrink *= factor
+            elif fm.kind == "segment":
+                bad = over > 0
+                if moved < 0.35 * fm.radii.min():
+                    push = np.zeros(len(fm.points))
+                    nearest = np.linalg.norm(verts[bad][:, None, :] - fm.points[None], axis=2).argmin(axis=1)
+                    np.maximum.at(push, nearest, 1.2 * over[bad])
+                    _, _, n_pts = target.surface.signed_distance(fm.points)
+                    fm.points = fm.points - push[:, None] * n_pts
+                    fm.origin_point, fm.insertion_point = fm.points[0].copy(), fm.points[-1].copy()
+                    moved += float(push.max())
+                else:
+                    factor = max(0.8, 1.0 - over.max() / fm.radii.min())
+                    fm.radii = fm.radii * factor
+                    fm.shrink *= factor
+            else:
+                # push the triangles under each offending surface point deeper along the skin normal
+                bad = over > 0
+                push = np.zeros(len(fm.points))
+                centroids = fm.points[fm.triangles].mean(axis=1)
+                tri = np.linalg.norm(verts[bad][:, None, :] - centroids[None, :, :], axis=2).argmin(axis=1)
+                for c in range(3):
+                    np.maximum.at(push, fm.triangles[tri, c], 1.5 * over[bad])
+                _, _, n_pts = target.surface.signed_distance(fm.points)
+                fm.points = fm.points - push[:, None] * n_pts
+                if round_ >= max_rounds - 3:
+                    fm.radii = fm.radii * 0.9
+                    fm.shrink *= 0.9
+        if fm.clearance < 0:
+            log.warning("%s: still reaches %.3g outside the skin after shrinking", fm.name, -fm.clearance)

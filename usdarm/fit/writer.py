@@ -1,0 +1,182 @@
+"""``usdarm rig``: fit the template to a body and write a layer over it.
+
+The output layer holds ArmSkeletonAPI roles and binding offsets, the seven muscles, ArmSkinAPI on
+the skin that carries the chosen arm, that skin's bindings and its muscle eligibility. The skin's
+UsdSkel weights stay (``rebind`` replaces them by the paper's binding).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, Vt
+
+from .. import authoring, sample_data, tokens
+from ..errors import UsdArmError
+from ..kernels import meshes as kmeshes
+from .eligibility import eligibility, muscle_binding
+from .muscles import FittedMuscle, fit_inside, transfer_muscles
+from .roles import ROLES, resolve_roles
+from .target import build_target
+from .template import TemplateMap, sample_frames
+
+MUSCLE_SCOPE = "Muscles"
+ELIGIBILITY = tokens.PV_MUSCLE_ELIGIBILITY
+
+#: Skin sliding for a rigged body whose median edge is at most this fraction of its humerus.
+SLIDE_MAX_EDGE = 0.05
+#: ... and how many iterations.
+SLIDE_ITERATIONS = 60
+
+
+def slide_iterations_for(median_edge: float, target) -> int:
+    """arm:slideIterations for a body: sliding spreads the crease's stretch over a fine mesh
+    (MakeHuman, edges 0.025 humerus lengths: worst arm stretch at full flexion 3.0x without
+    sliding, 1.3x / 1.6x with it (default / Mixamo rig), plain skinning 2.1x / 2.3x), but on a coarse one a vertex slides off the surface along facets a
+    third of the arm's radius long (the test humanoid, 0.09-0.10: 2.0x -> 3.4x), so those keep 0."""
+    return SLIDE_ITERATIONS if median_edge <= SLIDE_MAX_EDGE * target.frames.humerus else 0
+
+
+@dataclass
+class RigReport:
+    roles: dict[str, str]
+    side: str
+    skin: str
+    muscles: list[FittedMuscle]
+    bound_vertices: int
+    guessed: bool
+    notes: list[str] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        out = [f"{'guessed' if self.guessed else 'mapped'} roles (side {self.side}):"]
+        out += [f"  {role:6s} {self.roles[role]}" for role in ROLES]
+        out += [f"  note: {n}" for n in self.notes]
+        return out + self.muscle_lines()
+
+    def muscle_lines(self) -> list[str]:
+        out = []
+        out.append(f"skin {self.skin}: {self.bound_vertices} vertices bound to muscles")
+        for fm in self.muscles:
+            shrunk = "" if fm.shrink >= 0.999 else f", shrunk x{fm.shrink:.2f}"
+            out.append(f"  {fm.name}: {fm.kind}, {fm.origin_joint.rsplit('/', 1)[-1]} -> "
+                       f"{fm.insertion_joint.rsplit('/', 1)[-1]}, {fm.clearance:.3g} inside the skin{shrunk}")
+        return out
+
+
+
+def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side: str, rebind: bool = False,
+              file: str | None = None, guessed: bool = False, notes=()) -> RigReport:
+    """Fit the template to ``stage`` and author it into ``layer`` (the root of a stage over the input)."""
+    from .. import binding as kbinding
+    from ..bake import write_binding
+    from ..rig import Rig
+
+    rig0 = Rig(stage, file=file)
+    for role, joint in roles.items():
+        if joint not in rig0.joints:
+            raise UsdArmError(str(rig0.skeleton.GetPath()), tokens.ROLE_ATTRIBUTES[role],
+                              f"names {joint!r}, which is not in skel:joints", file=file)
+    target = build_target(rig0, roles, side)
+    tmap = TemplateMap(sample_frames(), target.frames)
+    muscles = transfer_muscles(target, tmap)
+    fit_inside(target, muscles)
+
+    over = Usd.Stage.Open(layer)
+    over.SetEditTarget(over.GetRootLayer())
+    skel_path = str(rig0.skeleton.GetPath())
+    skeleton = over.GetPrimAtPath(skel_path)
+    offsets = np.zeros(len(rig0.joints))
+    offsets[target.roles["thorax"]] = sample_data.BINDING_OFFSETS["thorax"] * tmap.k_width
+    authoring.apply_skeleton_settings(skeleton, roles=roles, binding_offsets=offsets)
+    scope = f"{rig0.skel_root.GetPath()}/{MUSCLE_SCOPE}{side}"
+    UsdGeom.Scope.Define(over, scope)
+    paths = []
+    for fm in muscles:
+        path = f"{scope}/{fm.name[:1].upper()}{fm.name[1:]}"
+        common = dict(skeleton=skel_path, origin_joint=fm.origin_joint, origin_point=fm.origin_point,
+                      insertion_joint=fm.insertion_joint, insertion_point=fm.insertion_point)
+        if fm.kind == "point":
+            prim = authoring.define_point_muscle(over, path, axes=fm.axes, b_direction=fm.b_direction,
+                                                 center_fraction=fm.center_fraction, **common)
+        elif fm.kind == "segment":
+            prim = authoring.define_segment_muscle(over, path, points=fm.points, radii=fm.radii,
+                                                   interpolation=fm.interpolation, **common)
+        else:
+            prim = authoring.define_triangle_muscle(over, path, points=fm.points, triangles=fm.triangles,
+                                                    radii=fm.radii, **common)
+        bounds = np.asarray(fm.shape().bounds(0.5), dtype=np.float32)
+        prim.GetAttribute("extent").Set(Vt.Vec3fArray.FromNumpy(bounds))
+        prim.SetDocumentation(f"usdarm rig: the sample's {fm.name} transferred to this body")
+        paths.append(path)
+    skin0 = rig0.skins[target.skin_index]
+    # weight smoothing for the paper's binding (--rebind, or a skin without weights): the sample's
+    # 40 passes over 0.55 cm edges spread a joint's transition over ~12 % of the humerus
+    edges = kmeshes.unique_edges(skin0.face_vertex_counts, skin0.face_vertex_indices)
+    edge = float(np.median(np.linalg.norm(skin0.bind_points[edges[:, 0]] - skin0.bind_points[edges[:, 1]], axis=1)))
+    smoothing = int(np.clip(round((0.116 * target.frames.humerus / max(edge, 1e-12)) ** 2), 4, 200))
+    authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_data.ALPHA,
+                                  blend_band=sample_data.BLEND_BAND, projection_target="restValue",
+                                  weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target))
+
+    # bindings: read the composed result back as a rig, keep (or replace) the joint weights
+    rig = Rig(over, file=file)
+    kbinding.prepare_muscles(rig)
+    recomputed = []
+    for skin in rig.skins:
+        if rebind or skin.binding is None or not skin.binding.joints_authored:
+            recomputed.append(skin.path)
+            indices, weights = kbinding.joint_weights_for(rig, skin)
+            skin.binding = kbinding.SkinBinding(joint_indices=indices, joint_weights=weights)
+            skin.joint_order = list(rig.joints)
+            skin.joint_mapper = np.arange(len(rig.joints))
+    skin = next(s for s in rig.skins if s.path == skin0.path)
+    target_for_skin = target
+    eligible = eligibility(target_for_skin, skin, muscles)
+    values = muscle_binding(rig, skin, eligible)
+    b = skin.binding
+    b.muscle_index, b.muscle_element, b.muscle_coords = values["muscle_index"], values["muscle_element"], values["muscle_coords"]
+    b.rest_field, b.local_weight = values["rest_field"], values["local_weight"]
+    b.muscles_authored = False
+    for other in rig.skins:
+        if other is not skin and other.settings is not None:
+            other.binding.muscles_authored = True  # not ours to write
+    with Sdf.ChangeBlock():
+        write_binding(layer, rig)
+        for path in recomputed:  # the new weights index the skeleton's joint order
+            spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
+            joints_attr = spec.attributes.get("skel:joints") or Sdf.AttributeSpec(
+                spec, "skel:joints", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
+            joints_attr.default = Vt.TokenArray(list(rig.joints))
+        spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(skin.path))
+        name = f"primvars:{ELIGIBILITY}"
+        attr = spec.attributes.get(name) or Sdf.AttributeSpec(spec, name, Sdf.ValueTypeNames.FloatArray)
+        attr.SetInfo("interpolation", "vertex")
+        attr.SetInfo("elementSize", len(muscles))
+        attr.default = Vt.FloatArray.FromNumpy(np.ascontiguousarray(eligible.T.reshape(-1)))
+    return RigReport(roles=roles, side=side, skin=skin.path, muscles=muscles,
+                     bound_vertices=int((values["local_weight"] > 0).sum()), guessed=guessed, notes=list(notes))
+
+
+def rig_file(input_path: Path, output_path: Path, *, joint_map: Path | None = None, side: str | None = None,
+             rebind: bool = False, print_guess=None) -> RigReport:
+    """``usdarm rig``: a layer over the input with the fitted muscles, roles and bindings."""
+    from ..bake import _check_output, atomic_output, new_layer_over
+    from ..rig import Rig, layer_stack_paths, open_stage
+
+    if side is not None and side.upper() not in ("L", "R"):
+        raise UsdArmError("", "", f"--side must be L or R, got {side!r}")
+    stage = open_stage(input_path)
+    inputs = layer_stack_paths(stage)
+    _check_output(output_path, inputs)
+    rig0 = Rig(stage, file=str(input_path))
+    roles, side, guessed, notes = resolve_roles(rig0.joints, joint_map, side, file=str(input_path))
+    if guessed and print_guess is not None:
+        print_guess(roles, side, notes)
+    with atomic_output(output_path, inputs=inputs) as tmp:
+        layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm rig: muscles fitted to this body")
+        report = rig_stage(stage, layer, roles=roles, side=side, rebind=rebind, file=str(input_path),
+                           guessed=guessed, notes=notes)
+        layer.Save()
+    return report
