@@ -125,7 +125,7 @@ def _peak_mb() -> float:
 
 
 def sample_stage() -> Usd.Stage:
-    from usdarm import sample
+    from usdarm.sample_arm import stage as sample
 
     stage = Usd.Stage.CreateInMemory()
     sample.build_sample(stage)

@@ -138,7 +138,7 @@ def test_failed_bake_leaves_no_output_and_keeps_a_previous_one(tube, tmp_path, m
 
 @pytest.fixture(scope="module")
 def sample_file(tmp_path_factory):
-    from usdarm import sample
+    from usdarm.sample_arm import stage as sample
 
     path = tmp_path_factory.mktemp("sample") / "arm.usda"
     sample.write_sample(path)

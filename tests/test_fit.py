@@ -194,15 +194,17 @@ def test_rig_refuses_unsure_guess(tmp_path, capsys):
 
 def test_template_onto_the_sample_is_nearly_identity():
     """Oracle: fitted to the sample's own skeleton and skin, the template gives back the sample's muscles."""
-    from usdarm import sample, sample_data
+    from usdarm.sample_arm import muscles as sample_muscles
+    from usdarm.sample_arm import skeleton as sample_skeleton
+    from usdarm.sample_arm import stage as sample_stage
 
-    stage = sample.build_sample(Usd.Stage.CreateInMemory())
+    stage = sample_stage.build_sample(Usd.Stage.CreateInMemory())
     rig = Rig(stage)
-    roles = {role: path for path, role in sample_data.JOINTS}
+    roles = {role: path for path, role in sample_skeleton.JOINTS}
     target = build_target(rig, roles, "L")
     fitted = transfer_muscles(target, TemplateMap(sample_frames(), target.frames))
     fit_inside(target, fitted)
-    for fm, m in zip(fitted, sample_data.MUSCLES):
+    for fm, m in zip(fitted, sample_muscles.MUSCLES):
         assert fm.origin_joint == m["origin_joint"] and fm.insertion_joint == m["insertion_joint"], fm.name
         tol = 0.3 if fm.kind != "triangle" else 1.2  # cm; sheets are re-laid under the polygonized skin
         assert np.linalg.norm(fm.origin_point - m["origin_point"]) < tol, fm.name

@@ -34,7 +34,10 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from pxr import Gf, Usd, UsdSkel, Vt
 
-from usdarm import authoring, binding, sample, sample_data, tokens
+from usdarm import authoring, binding, tokens
+from usdarm.kernels import rotations as krotations
+from usdarm.sample_arm import skeleton as sample_skeleton
+from usdarm.sample_arm import stage as sample_stage
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import volume as kvolume
 from usdarm.rig import Rig
@@ -63,24 +66,15 @@ def _floats(lo, hi):
 # --------------------------------------------------------------------------- rotations
 
 
-def _rot(axis: int, degrees: float) -> np.ndarray:
-    """(3, 3) row-vector matrix of a right-handed rotation about x / y / z (as Gf: v' = v @ R)."""
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    i, k = [(1, 2), (2, 0), (0, 1)][axis]
-    m = np.eye(3)
-    m[i, i], m[i, k], m[k, i], m[k, k] = c, s, -s, c
-    return m
-
-
 def _quat(m: np.ndarray) -> Gf.Quatf:
-    w, x, y, z = sample_data.matrix_to_quat(m)
+    w, x, y, z = krotations.matrix_to_quat(m)
     return Gf.Quatf(float(w), Gf.Vec3f(float(x), float(y), float(z)))
 
 
 def _rotation_zyx(angles) -> np.ndarray:
     """A rotation from three angles (degrees) about z, y, x."""
     a, b, c = angles
-    return _rot(2, a) @ _rot(1, b) @ _rot(0, c)
+    return krotations.axis_rotation(2, a) @ krotations.axis_rotation(1, b) @ krotations.axis_rotation(0, c)
 
 
 # --------------------------------------------------------------------------- the tube
@@ -101,10 +95,10 @@ def _tube_local(pose: dict, root: np.ndarray | None = None) -> tuple[np.ndarray,
     Elbow flexion folds the forearm towards +Z; the shoulder abducts about Z, flexes about X and
     twists about the arm's own axis; ``root`` (4, 4) moves the whole skeleton on top.
     """
-    shoulder = (_rot(1, pose["shoulder_twist"]) @ _rot(0, -pose["shoulder_flexion"])
-                @ _rot(2, pose["shoulder_abduction"]))
-    elbow = _rot(0, -pose["elbow_flexion"])
-    wrist = _rot(0, -pose["wrist_flexion"]) @ _rot(2, pose["wrist_deviation"])
+    shoulder = (krotations.axis_rotation(1, pose["shoulder_twist"]) @ krotations.axis_rotation(0, -pose["shoulder_flexion"])
+                @ krotations.axis_rotation(2, pose["shoulder_abduction"]))
+    elbow = krotations.axis_rotation(0, -pose["elbow_flexion"])
+    wrist = krotations.axis_rotation(0, -pose["wrist_flexion"]) @ krotations.axis_rotation(2, pose["wrist_deviation"])
     rotations = np.stack([shoulder, elbow, wrist])
     translations = np.array([[0.0, 0.0, 0.0], [0.0, -25.0, 0.0], [0.0, -25.0, 0.0]])
     if root is not None:
@@ -427,7 +421,7 @@ def test_a_time_evaluates_the_same_whatever_came_before():
 
 # --------------------------------------------------------------------------- the built-in sample
 
-_ROLE = {role: i for i, role in enumerate(sample_data.JOINT_ROLES)}
+_ROLE = {role: i for i, role in enumerate(sample_skeleton.JOINT_ROLES)}
 
 
 @st.composite
@@ -444,22 +438,22 @@ def sample_poses(draw):
 
 
 def _sample_local(pose: dict) -> tuple[np.ndarray, np.ndarray]:
-    rest = sample_data.rest_local_transforms()
+    rest = sample_skeleton.rest_local_transforms()
     delta = np.stack([np.eye(3)] * len(rest))
-    delta[_ROLE["SC"]] = _rot(2, pose["abduction"] / 12.0)
-    delta[_ROLE["ST"]] = _rot(2, pose["abduction"] / 4.0)
-    delta[_ROLE["GH"]] = _rot(2, pose["abduction"] * 2.0 / 3.0) @ _rot(0, pose["shoulder_flexion"])
-    delta[_ROLE["UH"]] = _rot(0, pose["elbow_flexion"])
-    delta[_ROLE["UR"]] = _rot(1, pose["pronation"])
-    delta[_ROLE["RA"]] = _rot(0, pose["wrist_flexion"])
+    delta[_ROLE["SC"]] = krotations.axis_rotation(2, pose["abduction"] / 12.0)
+    delta[_ROLE["ST"]] = krotations.axis_rotation(2, pose["abduction"] / 4.0)
+    delta[_ROLE["GH"]] = krotations.axis_rotation(2, pose["abduction"] * 2.0 / 3.0) @ krotations.axis_rotation(0, pose["shoulder_flexion"])
+    delta[_ROLE["UH"]] = krotations.axis_rotation(0, pose["elbow_flexion"])
+    delta[_ROLE["UR"]] = krotations.axis_rotation(1, pose["pronation"])
+    delta[_ROLE["RA"]] = krotations.axis_rotation(0, pose["wrist_flexion"])
     return delta @ rest[:, :3, :3], rest[:, 3, :3]
 
 
 @pytest.fixture(scope="module")
 def sample_rig():
     stage = Usd.Stage.CreateInMemory()
-    sample.build_sample(stage)
-    anim = UsdSkel.Animation(stage.GetPrimAtPath(sample.ANIMATION))
+    sample_stage.build_sample(stage)
+    anim = UsdSkel.Animation(stage.GetPrimAtPath(sample_stage.ANIMATION))
     anim.GetTranslationsAttr().Set(anim.GetTranslationsAttr().Get(), 0)  # time-sampled: see _tube_stage
     return binding.bind_rig(Rig(stage))
 
@@ -476,7 +470,7 @@ def test_sample_in_random_anatomical_poses(sample_rig):
     @given(pose=sample_poses())
     def check(pose):
         time = next(times)
-        _author_pose(sample_rig.stage, sample.ANIMATION, time, *_sample_local(pose))
+        _author_pose(sample_rig.stage, sample_stage.ANIMATION, time, *_sample_local(pose))
         frame = evaluator.evaluate(time)
         _check_frame(sample_rig, frame, lbs.evaluate(time).skin_points[0])
 

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from pxr import Usd
 
-from usdarm import binding, metrics, sample, sample_data
+from usdarm import binding, metrics
+from usdarm.sample_arm import motion as sample_motion
+from usdarm.sample_arm import stage as sample_stage
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.kernels.volume import mesh_volume
@@ -17,7 +19,7 @@ from usdarm.rig import Rig
 @pytest.fixture(scope="module")
 def sample_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("sample") / "arm.usda"
-    sample.write_sample(path)
+    sample_stage.write_sample(path)
     return path
 
 
@@ -62,13 +64,13 @@ print(json.dumps(dict(types=types, joints=joints, frames=frames, n=n, closed=clo
 
 def test_sample_bytes_are_the_same_on_every_run(sample_path, tmp_path):
     again = tmp_path / "again.usda"
-    sample.write_sample(again)
+    sample_stage.write_sample(again)
     assert again.read_bytes() == sample_path.read_bytes()
 
 
 def test_bind_pose_reproduces_the_rest_skin(rig):
     skin = rig.skins[0]
-    frame = Evaluator(rig).evaluate(sample_data.FIRST_FRAME)
+    frame = Evaluator(rig).evaluate(sample_motion.FIRST_FRAME)
     diagonal = np.linalg.norm(skin.points.max(axis=0) - skin.points.min(axis=0))
     assert np.abs(frame.skin_points[0] - skin.points).max() <= 1e-5 * diagonal
 
@@ -89,7 +91,7 @@ def test_elbow_flexion_better_than_lbs(rig):
     usdarm, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
     # every frame: the crease's squash after sliding is not monotonic in the pose (one frame
     # between two sampled ones reached 2.6x while they stayed under 2.2x)
-    for time in range(sample_data.FIRST_FRAME, sample_data.FULL_FLEXION_FRAME + 1):
+    for time in range(sample_motion.FIRST_FRAME, sample_motion.FULL_FLEXION_FRAME + 1):
         joints = rig.joint_skel_transforms(time)[:, 3, :3]
         m = metrics.skin_frame_metrics(skin.points, usdarm.evaluate(time).skin_points[0], triangles, edges, front,
                                        joints[gh], joints[uh])
@@ -97,7 +99,7 @@ def test_elbow_flexion_better_than_lbs(rig):
         assert abs(m.volume_ratio - 1.0) <= 0.03, time
         assert m.max_stretch <= 2.5, time
         assert m.max_squash <= 2.5, time  # the crease's squash is spread by skin sliding
-    flex = sample_data.FULL_FLEXION_FRAME
+    flex = sample_motion.FULL_FLEXION_FRAME
     joints = rig.joint_skel_transforms(flex)[:, 3, :3]
     ours = metrics.point_line_distance(usdarm.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
     theirs = metrics.point_line_distance(lbs.evaluate(flex).skin_points[0][front], joints[gh], joints[uh]).mean()
@@ -115,7 +117,7 @@ def test_shoulder_abduction_within_issue_4_bounds(rig):
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
     usdarm = Evaluator(rig)
-    for time in range(sample_data.FULL_FLEXION_FRAME, sample_data.LAST_FRAME + 1):
+    for time in range(sample_motion.FULL_FLEXION_FRAME, sample_motion.LAST_FRAME + 1):
         points = usdarm.evaluate(time).skin_points[0]
         assert np.all(np.isfinite(points)), time
         stretch, squash = metrics.edge_ratios(skin.points, points, edges)
@@ -128,7 +130,7 @@ def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
     """Issue 3's bound, at every frame of the sample: the preview mesh (what a viewer shows),
     not only the held true volume. Its worst today: brachialis -0.92 % at frame 19."""
     evaluator = Evaluator(rig)
-    for time in range(sample_data.FIRST_FRAME, sample_data.LAST_FRAME + 1):
+    for time in range(sample_motion.FIRST_FRAME, sample_motion.LAST_FRAME + 1):
         frame = evaluator.evaluate(time)
         for muscle, points in zip(rig.muscles, frame.muscle_points):
             ratio = mesh_volume(points, muscle.preview_triangles) / muscle.rest.preview.rest_volume
@@ -138,7 +140,7 @@ def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
 def test_upper_arm_hold_needs_a_humerus(rig):
     """arm:limbHold moves the flexed sample's skin; with GH and UH mapped to one joint (no
     humerus to hold about) the evaluator gives what limbHold = none gives."""
-    flex = sample_data.FULL_FLEXION_FRAME
+    flex = sample_motion.FULL_FLEXION_FRAME
     settings, roles = rig.skins[0].settings, rig.skeleton_settings.roles
     uh = roles["UH"]
     held = Evaluator(rig).evaluate(flex).skin_points[0]

@@ -179,7 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_sample(args) -> int:
-    from . import sample, bake
+    from . import bake
+    from .sample_arm import stage as sample
 
     with bake.atomic_output(args.output, inputs=[]) as tmp:
         sample.write_sample(tmp)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from . import bake, check, sample, sample_data, show
+from . import bake, check, show
+from .sample_arm import motion as sample_motion, stage as sample
 from .errors import UsdArmError
 
 log = logging.getLogger("usdarm")
@@ -32,7 +33,7 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     bake.bind_file(rig_path, bound_path)
     yield bound_path
 
-    end = None if frames is None else sample_data.FIRST_FRAME + max(frames, 1) - 1
+    end = None if frames is None else sample_motion.FIRST_FRAME + max(frames, 1) - 1
     baked_path = folder / "arm_baked.usdc"
     report = bake.bake_file(bound_path, baked_path, end=end, progress=progress)
     for line in report.summary_lines():
@@ -49,16 +50,16 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     log.info("check: %s is clean (%d warnings)", baked_path.name, len(findings))
 
     rest_png = folder / "arm_rest.png"
-    show.render_file(baked_path, rest_png, frame=sample_data.FIRST_FRAME, view="three-quarter", progress=False)
+    show.render_file(baked_path, rest_png, frame=sample_motion.FIRST_FRAME, view="three-quarter", progress=False)
     yield rest_png
     last = report.times[-1]
-    flex_time = min(float(sample_data.FULL_FLEXION_FRAME), last)
+    flex_time = min(float(sample_motion.FULL_FLEXION_FRAME), last)
     flex_png = folder / "arm_flexion.png"
     show.render_file(baked_path, flex_png, frame=flex_time, view="three-quarter", progress=False)
     yield flex_png
-    if sample_data.FULL_ABDUCTION_FRAME <= last:
+    if sample_motion.FULL_ABDUCTION_FRAME <= last:
         abduction_png = folder / "arm_abduction.png"
-        show.render_file(baked_path, abduction_png, frame=float(sample_data.FULL_ABDUCTION_FRAME), view="front",
+        show.render_file(baked_path, abduction_png, frame=float(sample_motion.FULL_ABDUCTION_FRAME), view="front",
                          progress=False)
         yield abduction_png
     gif = folder / "arm.gif"

@@ -351,7 +351,7 @@ def fit_arm_skeleton(verts, faces, landmarks: dict, up: np.ndarray, side: str) -
     """(8, 3) bind positions of the paper's joints (sample order) fitted to a skin and landmarks."""
     import trimesh
 
-    from . import sample_data
+    from .sample_arm import skeleton as sample_skeleton
 
     mesh = trimesh.Trimesh(verts, faces, process=False)
     shoulder, elbow, wrist = (np.asarray(landmarks[k], dtype=np.float64) for k in ("shoulder", "elbow", "wrist"))
@@ -361,11 +361,11 @@ def fit_arm_skeleton(verts, faces, landmarks: dict, up: np.ndarray, side: str) -
     gh = _project(shoulder, c1, d1)
     uh = 0.5 * (_project(elbow, c1, d1) + _project(elbow, c2, d2))
     ra = _project(wrist, c2, d2)
-    ur = uh + (sample_data.bind_positions()[6] - sample_data.bind_positions()[5]) @ sample_data.ARM_DISTAL \
-        / sample_data.FOREARM_LENGTH * np.linalg.norm(ra - uh) * (ra - uh) / np.linalg.norm(ra - uh)
-    k = np.linalg.norm(uh - gh) / sample_data.HUMERUS_LENGTH
+    ur = uh + (sample_skeleton.bind_positions()[6] - sample_skeleton.bind_positions()[5]) @ sample_skeleton.ARM_DISTAL \
+        / sample_skeleton.FOREARM_LENGTH * np.linalg.norm(ra - uh) * (ra - uh) / np.linalg.norm(ra - uh)
+    k = np.linalg.norm(uh - gh) / sample_skeleton.HUMERUS_LENGTH
     frame = body_frame(verts, gh, uh, up, side)
-    s_pos = sample_data.bind_positions()
+    s_pos = sample_skeleton.bind_positions()
     s_gh = s_pos[4]
     out = np.zeros((8, 3))
     for j in range(4):  # thorax, SC, AC, ST: the sample's offsets from GH, scaled and mirrored
@@ -417,17 +417,10 @@ def arm_bind_transforms(positions: np.ndarray, frame: dict, side: str) -> np.nda
     return out
 
 
-def _axis_rotation(axis: int, degrees: float) -> np.ndarray:
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    i, k = [(1, 2), (2, 0), (0, 1)][axis]
-    m = np.eye(3)
-    m[i, i], m[i, k], m[k, i], m[k, k] = c, s, -s, c
-    return m
-
-
-def sample_motion(bind: np.ndarray, parents: np.ndarray, side: str, frames: range):
+def motion_on_joints(bind: np.ndarray, parents: np.ndarray, side: str, frames: range):
     """(times, rotations (F, 8, 4) quats w,x,y,z, translations (8, 3)) of the sample motion on these joints."""
-    from . import sample_data
+    from .kernels.rotations import matrix_to_quat
+    from .sample_arm import motion as sample_motion
 
     local = bind.copy()
     for j, p in enumerate(parents):
@@ -436,14 +429,8 @@ def sample_motion(bind: np.ndarray, parents: np.ndarray, side: str, frames: rang
     mirror = -1.0 if side == "R" else 1.0
     rots = []
     for f in frames:
-        a = sample_data.joint_angles_at(f)
-        d = [np.eye(3) for _ in range(8)]
-        d[1] = _axis_rotation(2, mirror * a["sc_elevation"])
-        d[3] = _axis_rotation(2, mirror * a["st_upward_rotation"])
-        d[4] = _axis_rotation(2, a["gh_abduction"])
-        d[5] = _axis_rotation(0, a["elbow_flexion"])
-        d[6] = _axis_rotation(1, mirror * a["pronation"])
-        rots.append(sample_data.matrix_to_quat(np.stack([d[j] @ local[j, :3, :3] for j in range(8)])))
+        d = sample_motion.local_rotation_deltas(f, mirror)
+        rots.append(matrix_to_quat(np.stack([d[j] @ local[j, :3, :3] for j in range(8)])))
     return np.array(list(frames), dtype=np.float64), np.array(rots), local[:, 3, :3].copy()
 
 
@@ -480,7 +467,9 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
     """``usdarm import-scan``: a skin (and with landmarks a fitted, rigged arm) from a scan."""
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-    from . import authoring, sample_data
+    from . import authoring
+    from .sample_arm import motion as sample_motion
+    from .sample_arm import skeleton as sample_skeleton
     from .bake import _check_output, atomic_output
 
     _check_output(output, [Path(scan).resolve()])
@@ -530,15 +519,15 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
             positions = fit_arm_skeleton(verts, tris, marks, up, side)
             frame = body_frame(verts, positions[4], positions[5], up, side)
             bind = arm_bind_transforms(positions, frame, side)
-            parents = sample_data.PARENTS
-            times, rotations, translations = sample_motion(bind, parents, side, range(sample_data.FIRST_FRAME,
-                                                                                         sample_data.LAST_FRAME + 1))
-            stage.SetTimeCodesPerSecond(sample_data.FPS)
-            stage.SetFramesPerSecond(sample_data.FPS)
+            parents = sample_skeleton.PARENTS
+            frames = range(sample_motion.FIRST_FRAME, sample_motion.LAST_FRAME + 1)
+            times, rotations, translations = motion_on_joints(bind, parents, side, frames)
+            stage.SetTimeCodesPerSecond(sample_motion.FPS)
+            stage.SetFramesPerSecond(sample_motion.FPS)
             stage.SetStartTimeCode(float(times[0]))
             stage.SetEndTimeCode(float(times[-1]))
             skel = UsdSkel.Skeleton.Define(stage, f"{root_path}/Skeleton")
-            skel.GetJointsAttr().Set(Vt.TokenArray(sample_data.JOINT_PATHS))
+            skel.GetJointsAttr().Set(Vt.TokenArray(sample_skeleton.JOINT_PATHS))
             skel.GetBindTransformsAttr().Set(Vt.Matrix4dArray.FromNumpy(bind))
             local = bind.copy()
             for j, p in enumerate(parents):
@@ -546,7 +535,7 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
                     local[j] = bind[j] @ np.linalg.inv(bind[p])
             skel.GetRestTransformsAttr().Set(Vt.Matrix4dArray.FromNumpy(local))
             anim = UsdSkel.Animation.Define(stage, f"{root_path}/Skeleton/Motion")
-            anim.GetJointsAttr().Set(Vt.TokenArray(sample_data.JOINT_PATHS))
+            anim.GetJointsAttr().Set(Vt.TokenArray(sample_skeleton.JOINT_PATHS))
             anim.GetTranslationsAttr().Set(Vt.Vec3fArray.FromNumpy(translations.astype(np.float32)))
             anim.GetScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * 8))
             attr = anim.GetRotationsAttr()
@@ -554,7 +543,7 @@ def import_scan(scan: Path, output: Path, *, landmarks: Path | None = None, up_a
                 attr.Set(Vt.QuatfArray([Gf.Quatf(float(r[0]), Gf.Vec3f(*map(float, r[1:]))) for r in q]), Usd.TimeCode(t))
             UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
             UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
-            roles = {role: path for path, role in sample_data.JOINTS}
+            roles = {role: path for path, role in sample_skeleton.JOINTS}
             authoring.apply_skeleton_settings(skel.GetPrim(), roles=roles)
             from . import fit
 

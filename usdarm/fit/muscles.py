@@ -20,7 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import sample_data
+from ..sample_arm import muscles as sample_muscles
+from ..sample_arm import skeleton as sample_skeleton
+from ..sample_arm import skin as sample_skin
 from .roles import ARM_ROLES
 from .surface import _perp, _unit
 from .target import Target
@@ -106,7 +108,7 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
     joints = target.joints
     mirror = target.side == "R"
     out = []
-    for m in sample_data.MUSCLES:
+    for m in sample_muscles.MUSCLES:
         on_arm = m["name"] in ARM_MUSCLES
         o = template_map.map(m["origin_point"], arm=on_arm)[0]
         i = template_map.map(m["insertion_point"], arm=on_arm)[0]
@@ -133,7 +135,7 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             fm.origin_point, fm.insertion_point = fm.points[0].copy(), fm.points[-1].copy()
             mids = 0.5 * (pts[1:] + pts[:-1])
             axis = _unit(pts[1:] - pts[:-1])
-            n1 = _unit(np.cross(axis, np.tile(sample_data.ANTERIOR, (len(axis), 1))))
+            n1 = _unit(np.cross(axis, np.tile(sample_skeleton.ANTERIOR, (len(axis), 1))))
             n2 = np.cross(axis, n1)
             k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
             fm.radii = m["radii"] * k
@@ -154,11 +156,11 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
 
 def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap) -> np.ndarray:
     """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth."""
-    depth_s = -sample_data.skin_signed_distance(source_points)
+    depth_s = -sample_skin.skin_signed_distance(source_points)
     e = 1e-3
     grad = np.stack([
-        sample_data.skin_signed_distance(source_points + e * np.eye(3)[k])
-        - sample_data.skin_signed_distance(source_points - e * np.eye(3)[k]) for k in range(3)], axis=1) / (2 * e)
+        sample_skin.skin_signed_distance(source_points + e * np.eye(3)[k])
+        - sample_skin.skin_signed_distance(source_points - e * np.eye(3)[k]) for k in range(3)], axis=1) / (2 * e)
     normal_s = _unit(grad)
     laid = (depth_s > 0) & (depth_s < 2.0 * float(np.max(radii)) + 1.0)
     out = mapped.copy()

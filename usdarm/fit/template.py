@@ -19,13 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import sample_data
+from ..sample_arm import skeleton as sample_skeleton
+from ..sample_arm import skin as sample_skin
 from ..errors import UsdArmError
 from ..kernels.rotations import rotate_minimal
 from .surface import _perp, _smooth, _unit
 
 # Sample (template) geometry, cm: Y up, +X lateral for its left arm, +Z anterior.
-_S_GH = sample_data.bind_positions()[4]
+_S_GH = sample_skeleton.bind_positions()[4]
 _S_UP = np.array([0.0, 1.0, 0.0])
 _S_LAT = np.array([1.0, 0.0, 0.0])
 _S_ANT = np.array([0.0, 0.0, 1.0])
@@ -42,7 +43,7 @@ def _sample_first_hit(origin, directions, max_length, step=0.1):
     """As SkinSurface.first_hit, on the sample's implicit skin (cm): sampling then a secant."""
     t = np.arange(0.0, max_length + step, step)
     pts = origin[None, None, :] + t[None, :, None] * directions[:, None, :]
-    d = sample_data.skin_signed_distance(pts.reshape(-1, 3)).reshape(len(directions), len(t))
+    d = sample_skin.skin_signed_distance(pts.reshape(-1, 3)).reshape(len(directions), len(t))
     out = np.full(len(directions), np.nan)
     for k in range(len(directions)):
         cross = np.flatnonzero((d[k, :-1] <= 0) & (d[k, 1:] > 0))
@@ -151,7 +152,7 @@ def _robust_radii(radii: np.ndarray) -> np.ndarray:
 
 def sample_frames() -> Frames:
     """The template's frames, measured on the sample's implicit skin (cm)."""
-    pos = sample_data.bind_positions()
+    pos = sample_skeleton.bind_positions()
     origin = np.array([0.0, _S_GH[1], 0.0])
     frames = Frames(gh=pos[4], uh=pos[5], ra=pos[7], up=_S_UP, lateral=_S_LAT, anterior=_S_ANT,
                     origin=origin, half_width=float(abs(_S_GH[0])))

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
-from .. import authoring, sample_data, tokens
+from .. import authoring, tokens
+from ..sample_arm import muscles as sample_muscles
+from ..sample_arm import skeleton as sample_skeleton
 from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
 from .eligibility import eligibility, muscle_binding
@@ -88,7 +90,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     skel_path = str(rig0.skeleton.GetPath())
     skeleton = over.GetPrimAtPath(skel_path)
     offsets = np.zeros(len(rig0.joints))
-    offsets[target.roles["thorax"]] = sample_data.BINDING_OFFSETS["thorax"] * tmap.k_width
+    offsets[target.roles["thorax"]] = sample_skeleton.BINDING_OFFSETS["thorax"] * tmap.k_width
     authoring.apply_skeleton_settings(skeleton, roles=roles, binding_offsets=offsets)
     scope = f"{rig0.skel_root.GetPath()}/{MUSCLE_SCOPE}{side}"
     UsdGeom.Scope.Define(over, scope)
@@ -116,8 +118,8 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     edges = kmeshes.unique_edges(skin0.face_vertex_counts, skin0.face_vertex_indices)
     edge = float(np.median(np.linalg.norm(skin0.bind_points[edges[:, 0]] - skin0.bind_points[edges[:, 1]], axis=1)))
     smoothing = int(np.clip(round((0.116 * target.frames.humerus / max(edge, 1e-12)) ** 2), 4, 200))
-    authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_data.ALPHA,
-                                  blend_band=sample_data.BLEND_BAND, projection_target="restValue",
+    authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_muscles.ALPHA,
+                                  blend_band=sample_muscles.BLEND_BAND, projection_target="restValue",
                                   weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target))
 
     # bindings: read the composed result back as a rig, keep (or replace) the joint weights

@@ -1,6 +1,6 @@
 """The built-in sample arm as a USD stage: skin, skeleton, animation, seven muscles.
 
-The data (geometry, anatomy, motion) lives in sample_data.py as plain numpy;
+The data (geometry, anatomy, motion) lives in the other modules of this package as plain numpy;
 this module only authors it, through the authoring API, so the sample is
 exactly what a rigger would get by calling that API themselves. The same bytes
 come out on every run.
@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from . import authoring, sample_data, tokens
+from .. import authoring
+from . import motion, muscles, skeleton, skin
 
 ROOT = "/Arm"
 SKELETON = f"{ROOT}/Skeleton"
@@ -23,7 +24,7 @@ MUSCLES = f"{ROOT}/Muscles"
 #: Neighbour-averaging passes over the paper's per-face joint binding: the sample's skin has
 #: ~0.55 cm edges, so this spreads each joint's transition over a few centimetres.
 WEIGHT_SMOOTHING = 40
-#: Skin-to-muscle binding of the sample: the schema's alpha and band. sample_data.ALPHA (0.05)
+#: Skin-to-muscle binding of the sample: the schema's alpha and band. muscles.ALPHA (0.05)
 #: binds more skin to the thin sheets, but also skin far past the ellipsoids' tips, whose
 #: rebuilt positions then swing with the muscle axis (measured: 45x edge stretch at the elbow).
 ALPHA = 0.15
@@ -53,11 +54,11 @@ def _quats(values: np.ndarray) -> Vt.QuatfArray:
 def build_sample(stage: Usd.Stage) -> Usd.Stage:
     """Author the sample into an empty stage (its root layer) and return it."""
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, sample_data.METERS_PER_UNIT)
-    stage.SetTimeCodesPerSecond(sample_data.FPS)
-    stage.SetFramesPerSecond(sample_data.FPS)
-    stage.SetStartTimeCode(sample_data.FIRST_FRAME)
-    stage.SetEndTimeCode(sample_data.LAST_FRAME)
+    UsdGeom.SetStageMetersPerUnit(stage, skeleton.METERS_PER_UNIT)
+    stage.SetTimeCodesPerSecond(motion.FPS)
+    stage.SetFramesPerSecond(motion.FPS)
+    stage.SetStartTimeCode(motion.FIRST_FRAME)
+    stage.SetEndTimeCode(motion.LAST_FRAME)
     stage.GetRootLayer().comment = "usdarm built-in sample: left arm, shoulder and upper torso (Min et al. 2000)"
 
     root = UsdSkel.Root.Define(stage, ROOT)
@@ -65,31 +66,31 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     Usd.ModelAPI(root).SetKind("component")
 
     # skeleton: the paper's joints under a thorax root, bind = rest = frame 0
-    skeleton = UsdSkel.Skeleton.Define(stage, SKELETON)
-    skeleton.GetJointsAttr().Set(Vt.TokenArray(sample_data.JOINT_PATHS))
-    skeleton.GetJointNamesAttr().Set(Vt.TokenArray([p.split("/")[-1] for p in sample_data.JOINT_PATHS]))
-    skeleton.GetBindTransformsAttr().Set(_matrices(sample_data.bind_transforms()))
-    skeleton.GetRestTransformsAttr().Set(_matrices(sample_data.rest_local_transforms()))
-    roles = {role: path for path, role in sample_data.JOINTS}
+    skel = UsdSkel.Skeleton.Define(stage, SKELETON)
+    skel.GetJointsAttr().Set(Vt.TokenArray(skeleton.JOINT_PATHS))
+    skel.GetJointNamesAttr().Set(Vt.TokenArray([p.split("/")[-1] for p in skeleton.JOINT_PATHS]))
+    skel.GetBindTransformsAttr().Set(_matrices(skeleton.bind_transforms()))
+    skel.GetRestTransformsAttr().Set(_matrices(skeleton.rest_local_transforms()))
+    roles = {role: path for path, role in skeleton.JOINTS}
     authoring.apply_skeleton_settings(
-        skeleton.GetPrim(), roles=roles, binding_offsets=sample_data.binding_offsets()
+        skel.GetPrim(), roles=roles, binding_offsets=skeleton.binding_offsets()
     )
 
     # animation: every whole frame, local rotations; translations and scales constant
-    times, rotations, translations = sample_data.animation()
+    times, rotations, translations = motion.animation()
     anim = UsdSkel.Animation.Define(stage, ANIMATION)
-    anim.GetJointsAttr().Set(Vt.TokenArray(sample_data.JOINT_PATHS))
+    anim.GetJointsAttr().Set(Vt.TokenArray(skeleton.JOINT_PATHS))
     anim.GetTranslationsAttr().Set(Vt.Vec3fArray.FromNumpy(translations[0].astype(np.float32)))
-    anim.GetScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(sample_data.JOINT_PATHS)))
+    anim.GetScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(skeleton.JOINT_PATHS)))
     rotations_attr = anim.GetRotationsAttr()
     for time, frame_rotations in zip(times, rotations):
         rotations_attr.Set(_quats(frame_rotations), Usd.TimeCode(float(time)))
-    UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
 
     # muscles
     UsdGeom.Scope.Define(stage, MUSCLES)
     muscle_paths = []
-    for muscle in sample_data.MUSCLES:
+    for muscle in muscles.MUSCLES:
         path = f"{MUSCLES}/{muscle_prim_name(muscle['name'])}"
         common = dict(
             skeleton=SKELETON,
@@ -118,7 +119,7 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     _author_muscle_extents(stage, muscle_paths)
 
     # skin: a closed 2-manifold standing in for a scan, bound to the skeleton (weights come from `usdarm bind`)
-    points, counts, indices = sample_data.skin_mesh()
+    points, counts, indices = skin.skin_mesh()
     mesh = UsdGeom.Mesh.Define(stage, SKIN)
     mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(points, dtype=np.float32)))
     mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.asarray(counts, dtype=np.int32)))
@@ -130,7 +131,7 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
                                             UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(0.87, 0.69, 0.6)]))
     binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
     authoring.apply_skin_settings(
         mesh.GetPrim(), muscles=muscle_paths, alpha=ALPHA, blend_band=BLEND_BAND,
         projection_target="restValue", weight_smoothing=WEIGHT_SMOOTHING, local_deformation="bulge",
@@ -141,8 +142,8 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
 
 def _author_muscle_extents(stage: Usd.Stage, paths: list[str]) -> None:
     """A codeless Boundable has no extent plugin: author each muscle's rest bounds (of f > T)."""
-    from .binding import rest_shape
-    from .rig import Muscle
+    from ..binding import rest_shape
+    from ..rig import Muscle
 
     for path in paths:
         spec = authoring.read_muscle(stage.GetPrimAtPath(path))

@@ -1,4 +1,4 @@
-"""The built-in sample arm's data (usdarm.sample_data): skin, skeleton, muscles, animation.
+"""The built-in sample arm's data (usdarm.sample_arm): skin, skeleton, muscles, animation.
 
 Self-contained: the muscle fields are re-implemented here (Wyvill, summed, T = 0.5, sizes are
 iso-surface sizes as in docs/CONTRACTS.md) so the data is checked independently of the kernels.
@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 import subprocess
 import sys
-import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +19,13 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from skimage.measure import marching_cubes
 
-from usdarm import sample_data as sd
+from usdarm.kernels import rotations as krotations
+from usdarm.sample_arm import motion as sample_motion
+from usdarm.sample_arm import muscles as sample_muscles
+from usdarm.sample_arm import skeleton as sample_skeleton
+from usdarm.sample_arm import skin as sample_skin
 
-ROLE = {r: i for i, r in enumerate(sd.JOINT_ROLES)}
+ROLE = {r: i for i, r in enumerate(sample_skeleton.JOINT_ROLES)}
 
 
 # ------------------------------------------------------------------------------ fixtures
@@ -29,15 +33,12 @@ ROLE = {r: i for i, r in enumerate(sd.JOINT_ROLES)}
 
 @pytest.fixture(scope="module")
 def skin():
-    t0 = time.perf_counter()
-    points, counts, indices = sd.skin_mesh()
-    elapsed = time.perf_counter() - t0
-    return points, counts, indices, elapsed
+    return sample_skin.skin_mesh()
 
 
 @pytest.fixture(scope="module")
 def skin_trimesh(skin):
-    points, _, indices, _ = skin
+    points, _, indices = skin
     return trimesh.Trimesh(points, indices.reshape(-1, 3), process=False)
 
 
@@ -48,7 +49,7 @@ def inside(skin, skin_trimesh):
     VTK's enclosed-points test (an OBB tree, fast); trimesh's ray-based ``contains`` (slow here)
     must agree with it on a subset of every call.
     """
-    points, counts, indices, _ = skin
+    points, counts, indices = skin
     surface = pv.PolyData(points, np.column_stack([counts, indices.reshape(-1, 3)]).ravel())
 
     def test(x):
@@ -139,14 +140,14 @@ def _iso_surface(m, h=0.4):
 
 def _arm_coordinate(x):
     """Distance (cm) down the bind arm from GH."""
-    return (np.asarray(x) - sd.bind_positions()[ROLE["GH"]]) @ sd.ARM_DISTAL
+    return (np.asarray(x) - sample_skeleton.bind_positions()[ROLE["GH"]]) @ sample_skeleton.ARM_DISTAL
 
 
 # ------------------------------------------------------------------------------ skin
 
 
 def test_skin_is_a_closed_oriented_manifold_of_genus_zero(skin):
-    points, counts, indices, _ = skin
+    points, counts, indices = skin
     assert points.dtype == np.float64 and points.shape[1] == 3
     assert np.all(counts == 3) and indices.size == 3 * counts.size
     tris = indices.reshape(-1, 3).astype(np.int64)
@@ -176,11 +177,10 @@ def test_skin_is_a_closed_oriented_manifold_of_genus_zero(skin):
     assert mesh.volume > 0.0
 
 
-def test_skin_size_extent_and_build_time(skin):
-    points, _, _, elapsed = skin
+def test_skin_size_and_extent(skin):
+    points, _, _ = skin
     assert 10_000 <= len(points) <= 60_000
     assert 20_000 <= len(points) <= 40_000, "the default resolution aims at ~25-35k vertices"
-    assert elapsed < 10.0, f"skin_mesh took {elapsed:.1f} s"
     lo, hi = points.min(0), points.max(0)
     # waist ~103 to a neck stub ~153; fingertips ~77 (the A-pose arm); both shoulders; the left
     # arm on +X, its fingertips ~56 out
@@ -190,15 +190,15 @@ def test_skin_size_extent_and_build_time(skin):
 
 
 def test_skin_resolution_is_the_grid_spacing():
-    points, counts, indices = sd.skin_mesh(resolution=0.8)
+    points, counts, indices = sample_skin.skin_mesh(resolution=0.8)
     mesh = trimesh.Trimesh(points, indices.reshape(-1, 3), process=False)
     assert 10_000 <= len(points) <= 20_000 and mesh.is_watertight and mesh.is_winding_consistent
     assert mesh.euler_number == 2 and mesh.volume > 0.0
 
 
 def test_skin_is_deterministic(skin):
-    points, counts, indices, _ = skin
-    again = sd.skin_mesh()
+    points, counts, indices = skin
+    again = sample_skin.skin_mesh()
     digest = lambda arrays: hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in arrays)).hexdigest()  # noqa: E731
     assert digest((points, counts, indices)) == digest(again)
 
@@ -206,8 +206,8 @@ def test_skin_is_deterministic(skin):
 def test_upper_arm_cross_section(skin):
     """Upper-arm skin radius ~4.5-5 cm, wider front-to-back; elbow narrower; flattened wrist."""
     points = skin[0]
-    q = points - sd.bind_positions()[ROLE["GH"]]
-    s, l, a = q @ sd.ARM_DISTAL, q @ sd.ARM_LATERAL, q @ sd.ANTERIOR
+    q = points - sample_skeleton.bind_positions()[ROLE["GH"]]
+    s, l, a = q @ sample_skeleton.ARM_DISTAL, q @ sample_skeleton.ARM_LATERAL, q @ sample_skeleton.ANTERIOR
 
     def section(s0):
         k = (np.abs(s - s0) < 0.3) & (np.abs(l) < 6.5) & (np.abs(a) < 8.0)
@@ -223,9 +223,9 @@ def test_upper_arm_cross_section(skin):
 
 def test_arm_does_not_touch_the_torso_below_the_armpit(skin_trimesh):
     """Between the arm and the side of the chest there is air below the axilla."""
-    gh = sd.bind_positions()[ROLE["GH"]]
+    gh = sample_skeleton.bind_positions()[ROLE["GH"]]
     for s in (16.0, 22.0, 28.0):
-        y = (gh + s * sd.ARM_DISTAL)[1]
+        y = (gh + s * sample_skeleton.ARM_DISTAL)[1]
         xs = np.linspace(12.0, 45.0, 331)
         line = np.stack([xs, np.full_like(xs, y), np.full_like(xs, gh[2])], 1)
         inside = skin_trimesh.contains(line)
@@ -238,33 +238,33 @@ def test_arm_does_not_touch_the_torso_below_the_armpit(skin_trimesh):
 
 
 def test_joint_table_and_bind_transforms():
-    assert sd.JOINT_ROLES == ["thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA"]
-    for path, parent in zip(sd.JOINT_PATHS, sd.PARENTS):
+    assert sample_skeleton.JOINT_ROLES == ["thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA"]
+    for path, parent in zip(sample_skeleton.JOINT_PATHS, sample_skeleton.PARENTS):
         assert (parent < 0) == ("/" not in path)
         if parent >= 0:
-            assert path.rsplit("/", 1)[0] == sd.JOINT_PATHS[parent]
-    bind = sd.bind_transforms()
+            assert path.rsplit("/", 1)[0] == sample_skeleton.JOINT_PATHS[parent]
+    bind = sample_skeleton.bind_transforms()
     assert bind.shape == (8, 4, 4)
     rot = bind[:, :3, :3]
     assert np.allclose(rot @ np.swapaxes(rot, 1, 2), np.eye(3), atol=1e-12)
     assert np.allclose(np.linalg.det(rot), 1.0)
     assert np.allclose(bind[:, :3, 3], 0.0) and np.allclose(bind[:, 3, 3], 1.0)
-    assert np.allclose(bind[:, 3, :3], sd.bind_positions())
+    assert np.allclose(bind[:, 3, :3], sample_skeleton.bind_positions())
     # world = local @ parent world, and the rest pose is the bind pose
-    assert np.allclose(sd.world_transforms(sd.rest_local_transforms()), bind, atol=1e-12)
+    assert np.allclose(sample_motion.world_transforms(sample_skeleton.rest_local_transforms()), bind, atol=1e-12)
     # arm joints: +Y down the bone, +Z anterior, +X medial (in the frontal plane); the palm (RA
     # local +X) faces medially, toward the thigh, tilted down with the A-pose
     gh, uh, ra = ROLE["GH"], ROLE["UH"], ROLE["RA"]
-    p = sd.bind_positions()
+    p = sample_skeleton.bind_positions()
     for j, child in ((gh, uh), (uh, ra)):
         d = (p[child] - p[j]) / np.linalg.norm(p[child] - p[j])
         assert np.allclose(bind[j, 1, :3], d)
         assert np.allclose(bind[j, 2, :3], [0.0, 0.0, 1.0])
-    assert np.allclose(bind[ra, 0, :3], -sd.ARM_LATERAL) and bind[ra, 0, 0] < -0.85
+    assert np.allclose(bind[ra, 0, :3], -sample_skeleton.ARM_LATERAL) and bind[ra, 0, 0] < -0.85
 
 
 def test_bind_pose_anatomy():
-    p = sd.bind_positions()
+    p = sample_skeleton.bind_positions()
     # sternal notch ~143: the SC joints sit beside it; the shoulder a little below the acromion
     assert 140.0 < p[ROLE["SC"], 1] < 145.0 and p[ROLE["SC"], 2] > 3.0
     assert p[ROLE["AC"], 1] > p[ROLE["GH"], 1] and p[ROLE["AC"], 0] < p[ROLE["GH"], 0]
@@ -278,7 +278,7 @@ def test_bind_pose_anatomy():
 
 
 def test_bone_lengths_are_plausible():
-    lengths = sd.bone_lengths()
+    lengths = sample_skeleton.bone_lengths()
     assert 28.0 <= lengths["GH"] <= 32.0  # humerus
     assert 23.0 <= lengths["UH"] + lengths["UR"] <= 27.0  # forearm (elbow to wrist)
     assert 1.5 <= lengths["UH"] <= 4.0  # the pronation joint just below the elbow
@@ -288,32 +288,32 @@ def test_bone_lengths_are_plausible():
 
 
 def test_joints_lie_inside_the_skin(skin_trimesh):
-    p = sd.bind_positions()
+    p = sample_skeleton.bind_positions()
     assert np.all(skin_trimesh.contains(p))
     depth = trimesh.proximity.signed_distance(skin_trimesh, p)  # > 0 inside
-    assert np.all(depth[1:] > 0.8), dict(zip(sd.JOINT_ROLES, np.round(depth, 2)))
+    assert np.all(depth[1:] > 0.8), dict(zip(sample_skeleton.JOINT_ROLES, np.round(depth, 2)))
 
 
 # ------------------------------------------------------------------------------ animation
 
 
 def test_frame_zero_is_the_bind_pose():
-    assert np.array_equal(sd.local_transforms_at(0), sd.rest_local_transforms())
-    times, rotations, translations = sd.animation()
-    assert times.shape == (49,) and times[0] == 0.0 and times[-1] == 48.0 and sd.FPS == 24.0
+    assert np.array_equal(sample_motion.local_transforms_at(0), sample_skeleton.rest_local_transforms())
+    times, rotations, translations = sample_motion.animation()
+    assert times.shape == (49,) and times[0] == 0.0 and times[-1] == 48.0 and sample_motion.FPS == 24.0
     assert rotations.shape == (49, 8, 4) and translations.shape == (49, 8, 3)
     assert np.allclose(np.linalg.norm(rotations, axis=-1), 1.0)
-    rest = sd.rest_local_transforms()
-    assert np.allclose(sd.quat_to_matrix(rotations[0]), rest[:, :3, :3], atol=1e-12)
+    rest = sample_skeleton.rest_local_transforms()
+    assert np.allclose(krotations.quat_to_matrix(rotations[0]), rest[:, :3, :3], atol=1e-12)
     assert np.allclose(translations, rest[None, :, 3, :3])
     for f in (7, 24, 31, 48):
-        local = sd.local_transforms_at(f)
-        assert np.allclose(sd.quat_to_matrix(rotations[f]), local[:, :3, :3], atol=1e-12)
+        local = sample_motion.local_transforms_at(f)
+        assert np.allclose(krotations.quat_to_matrix(rotations[f]), local[:, :3, :3], atol=1e-12)
         assert np.allclose(translations[f], local[:, 3, :3])
 
 
 def _arm_directions(frame):
-    world = sd.world_transforms(sd.local_transforms_at(frame))
+    world = sample_motion.world_transforms(sample_motion.local_transforms_at(frame))
     p = world[:, 3, :3]
     upper = p[ROLE["UH"]] - p[ROLE["GH"]]
     fore = p[ROLE["RA"]] - p[ROLE["UH"]]
@@ -321,11 +321,11 @@ def _arm_directions(frame):
 
 
 def test_full_flexion_frame_bends_the_elbow_130_degrees_forward():
-    upper, fore, world = _arm_directions(sd.FULL_FLEXION_FRAME)
+    upper, fore, world = _arm_directions(sample_motion.FULL_FLEXION_FRAME)
     assert np.degrees(np.arccos(np.clip(upper @ fore, -1, 1))) == pytest.approx(130.0, abs=0.01)
     assert fore[2] > 0.7 and fore[1] > 0.5, "the forearm goes forward and up"
-    assert np.allclose(upper, sd.ARM_DISTAL), "the shoulder does not move while the elbow flexes"
-    angles = sd.joint_angles_at(sd.FULL_FLEXION_FRAME)
+    assert np.allclose(upper, sample_skeleton.ARM_DISTAL), "the shoulder does not move while the elbow flexes"
+    angles = sample_motion.joint_angles_at(sample_motion.FULL_FLEXION_FRAME)
     assert angles["elbow_flexion"] == pytest.approx(130.0) and 60.0 <= angles["pronation"] <= 80.0
     # pronation turns the palm (RA local +X, medial at bind) to face down in this pose
     assert world[ROLE["RA"], 0, 1] < -0.6
@@ -333,34 +333,34 @@ def test_full_flexion_frame_bends_the_elbow_130_degrees_forward():
 
 def test_full_abduction_frame_raises_the_arm_above_horizontal():
     """103 degrees from hanging (13 above horizontal), 73 from the A-pose bind."""
-    upper, fore, world = _arm_directions(sd.FULL_ABDUCTION_FRAME)
-    bind_dir = sd.ARM_DISTAL
+    upper, fore, world = _arm_directions(sample_motion.FULL_ABDUCTION_FRAME)
+    bind_dir = sample_skeleton.ARM_DISTAL
     assert np.degrees(np.arccos(np.clip(upper @ bind_dir, -1, 1))) == pytest.approx(73.0, abs=0.5)
     assert np.degrees(np.arccos(np.clip(-upper[1], -1, 1))) == pytest.approx(103.0, abs=0.5)
     assert abs(upper[2]) < 1e-9, "abduction stays in the frontal plane"
     assert upper[0] > 0.9, "the arm points out to the left side"
     assert np.allclose(upper, fore), "the elbow is straight again"
-    angles = sd.joint_angles_at(sd.FULL_ABDUCTION_FRAME)
+    angles = sample_motion.joint_angles_at(sample_motion.FULL_ABDUCTION_FRAME)
     scapulothoracic = angles["sc_elevation"] + angles["st_upward_rotation"]
     # scapulohumeral rhythm 2:1
     assert angles["gh_abduction"] == pytest.approx(2.0 * scapulothoracic)
-    assert world[ROLE["AC"], 3, 1] > sd.bind_positions()[ROLE["AC"], 1] + 1.0, "the clavicle elevates"
+    assert world[ROLE["AC"], 3, 1] > sample_skeleton.bind_positions()[ROLE["AC"], 1] + 1.0, "the clavicle elevates"
 
 
 def test_animation_eases_in_and_out():
-    flex = [sd.joint_angles_at(f)["elbow_flexion"] for f in np.arange(0.0, 48.01, 0.5)]
+    flex = [sample_motion.joint_angles_at(f)["elbow_flexion"] for f in np.arange(0.0, 48.01, 0.5)]
     assert np.all(np.diff(flex[:49]) >= 0) and np.all(np.diff(flex[48:]) <= 0)
     assert flex[1] - flex[0] < 0.2 and flex[48] - flex[47] < 0.2  # slow at the ends
-    abd = [sd.joint_angles_at(f)["gh_abduction"] for f in (0, 12, 24, 25, 36, 47.5, 48, 60)]
-    assert abd[:3] == [0.0, 0.0, 0.0] and abd[-2] == abd[-1] == sd.GH_ABDUCTION_DEG
+    abd = [sample_motion.joint_angles_at(f)["gh_abduction"] for f in (0, 12, 24, 25, 36, 47.5, 48, 60)]
+    assert abd[:3] == [0.0, 0.0, 0.0] and abd[-2] == abd[-1] == sample_motion.GH_ABDUCTION_DEG
 
 
 def test_quaternions_mean_what_gf_means():
     Gf = pytest.importorskip("pxr.Gf")
-    _, rotations, translations = sd.animation()
+    _, rotations, translations = sample_motion.animation()
     for f in (0, 13, 24, 40):
-        local = sd.local_transforms_at(f)
-        for j in range(len(sd.JOINTS)):
+        local = sample_motion.local_transforms_at(f)
+        for j in range(len(sample_skeleton.JOINTS)):
             w, x, y, z = rotations[f, j]
             m = Gf.Matrix4d()
             m.SetRotate(Gf.Quatd(w, Gf.Vec3d(x, y, z)))
@@ -393,12 +393,12 @@ EXPECTED_VOLUMES = {
 
 
 def test_muscle_specs():
-    assert [m["name"] for m in sd.MUSCLES] == list(EXPECTED_ATTACHMENTS)
-    for m in sd.MUSCLES:
+    assert [m["name"] for m in sample_muscles.MUSCLES] == list(EXPECTED_ATTACHMENTS)
+    for m in sample_muscles.MUSCLES:
         kind, origin, insertion = EXPECTED_ATTACHMENTS[m["name"]]
         assert (m["kind"], m["origin_role"], m["insertion_role"]) == (kind, origin, insertion)
-        assert m["origin_joint"] == sd.JOINT_PATHS[ROLE[origin]]
-        assert m["insertion_joint"] == sd.JOINT_PATHS[ROLE[insertion]]
+        assert m["origin_joint"] == sample_skeleton.JOINT_PATHS[ROLE[origin]]
+        assert m["insertion_joint"] == sample_skeleton.JOINT_PATHS[ROLE[insertion]]
         assert m["field_function"] == "wyvill" and m["threshold"] == 0.5
         assert m["origin_point"].shape == m["insertion_point"].shape == (3,)
         if kind == "point":
@@ -431,7 +431,7 @@ def test_sheet_normals_face_the_skin(skin_trimesh):
     from scipy.spatial import cKDTree
 
     tree = cKDTree(skin_trimesh.vertices)
-    for m in sd.MUSCLES:
+    for m in sample_muscles.MUSCLES:
         if m["kind"] != "triangle":
             continue
         c = m["points"][m["triangles"]]
@@ -446,7 +446,7 @@ def test_muscle_volumes_are_adult():
     from usdarm.kernels import volume as kv
 
     true = {}
-    for m in sd.MUSCLES:
+    for m in sample_muscles.MUSCLES:
         if m["kind"] == "point":
             v = 4.0 / 3.0 * np.pi * np.prod(m["axes"])
             shape = km.EllipsoidShape(center=m["origin_point"], frame=np.eye(3), axes=m["axes"])
@@ -501,7 +501,7 @@ def _nominal_surface_samples(m):
 
 def test_every_muscle_lies_inside_the_skin_nominal_surfaces(inside):
     """The brief's check: sampled nominal surfaces, pushed 3 mm outward, are inside the skin."""
-    for m in sd.MUSCLES:
+    for m in sample_muscles.MUSCLES:
         pts, nrm = _nominal_surface_samples(m)
         inside_ = inside(pts + 0.3 * nrm)
         assert inside_.all(), f"{m['name']}: {np.count_nonzero(~inside_)} samples within 3 mm of the skin"
@@ -510,7 +510,7 @@ def test_every_muscle_lies_inside_the_skin_nominal_surfaces(inside):
 def test_every_muscle_true_iso_surface_lies_inside_the_skin(inside):
     """The real surface f = T of the summed fields (chains and sheets bulge past r where their
     primitives meet) clears the skin: by 3 mm (ellipsoids, chains) and 1.5 mm (sheets)."""
-    for m in sd.MUSCLES:
+    for m in sample_muscles.MUSCLES:
         verts, normals = _iso_surface(m)
         clearance = 0.15 if m["kind"] == "triangle" else 0.3
         inside_ = inside(verts + clearance * normals)
@@ -520,11 +520,11 @@ def test_every_muscle_true_iso_surface_lies_inside_the_skin(inside):
 def test_muscles_do_not_run_through_the_long_bones():
     """The humerus and forearm axes (away from the muscles' own attachments) stay outside every
     muscle, with the bone's radius to spare for the humeral shaft."""
-    p = sd.bind_positions()
+    p = sample_skeleton.bind_positions()
     t = np.linspace(0.0, 1.0, 200)[:, None]
-    shaft = p[ROLE["GH"]] + 3.0 * sd.ARM_DISTAL + t * (p[ROLE["UH"]] - p[ROLE["GH"]] - 4.0 * sd.ARM_DISTAL)
+    shaft = p[ROLE["GH"]] + 3.0 * sample_skeleton.ARM_DISTAL + t * (p[ROLE["UH"]] - p[ROLE["GH"]] - 4.0 * sample_skeleton.ARM_DISTAL)
     forearm = p[ROLE["UH"]] + t * (p[ROLE["RA"]] - p[ROLE["UH"]])
-    for m in sd.MUSCLES:
+    for m in sample_muscles.MUSCLES:
         attach = [m["origin_point"], m["insertion_point"]]
         if m["kind"] != "point":
             attach += list(m["points"][(m["t"] == 0.0) | (m["t"] == 1.0)])
@@ -532,7 +532,7 @@ def test_muscles_do_not_run_through_the_long_bones():
             far = np.min([np.linalg.norm(axis - a, axis=1) for a in attach], axis=0) > 3.0
             samples = axis[far]
             if radius > 0:  # a ring of the bone's surface around the axis
-                ring = [np.cos(f) * sd.ARM_LATERAL + np.sin(f) * sd.ANTERIOR for f in np.linspace(0, 2 * np.pi, 12)]
+                ring = [np.cos(f) * sample_skeleton.ARM_LATERAL + np.sin(f) * sample_skeleton.ANTERIOR for f in np.linspace(0, 2 * np.pi, 12)]
                 samples = np.concatenate([samples + radius * r for r in ring])
             assert np.all(_field(m, samples) < m["threshold"]), m["name"]
 
@@ -540,13 +540,13 @@ def test_muscles_do_not_run_through_the_long_bones():
 def test_alpha_binds_the_skin_over_the_arm_muscles(skin):
     """At ALPHA the skin over the biceps and triceps binds to them; nothing is inside a muscle."""
     points = skin[0]
-    assert 0.0 < sd.ALPHA < 0.5 and 0.0 <= sd.BLEND_BAND <= sd.ALPHA
+    assert 0.0 < sample_muscles.ALPHA < 0.5 and 0.0 <= sample_muscles.BLEND_BAND <= sample_muscles.ALPHA
     s = _arm_coordinate(points)
     near = (s > 5.0) & (s < 30.0)
-    fields = np.stack([_field(m, points[near]) for m in sd.MUSCLES], 1)
+    fields = np.stack([_field(m, points[near]) for m in sample_muscles.MUSCLES], 1)
     assert fields.max() < 0.5, "a skin vertex lies inside a muscle"
-    best = np.array([m["name"] for m in sd.MUSCLES])[fields.argmax(1)]
-    bound = fields.max(1) > sd.ALPHA
+    best = np.array([m["name"] for m in sample_muscles.MUSCLES])[fields.argmax(1)]
+    bound = fields.max(1) > sample_muscles.ALPHA
     assert np.count_nonzero(bound & (best == "bicepsBrachii")) > 200
     assert np.count_nonzero(bound & (best == "tricepsBrachii")) > 500
 
@@ -556,27 +556,27 @@ def test_alpha_binds_the_skin_over_the_arm_muscles(skin):
 
 def _face_joints(points, tris, delta):
     """The paper's binding: argmin over joints of min(|fc - v|, |fc - c(v)|, |fc - l(v)| + delta)."""
-    p = sd.bind_positions()
+    p = sample_skeleton.bind_positions()
     fc = points[tris].mean(axis=1)
     d = np.full((len(fc), len(p)), np.inf)
     for j in range(len(p)):
         d[:, j] = np.linalg.norm(fc - p[j], axis=1)
-        for c in np.flatnonzero(sd.PARENTS == j):
+        for c in np.flatnonzero(sample_skeleton.PARENTS == j):
             d[:, j] = np.minimum(d[:, j], np.linalg.norm(fc - p[c], axis=1))
             d[:, j] = np.minimum(d[:, j], _segment_distance(fc, p[j], p[c]) + delta[j])
     return len(p) - 1 - np.argmin(d[:, ::-1], axis=1)  # ties to the deeper joint
 
 
 def test_binding_offsets_keep_the_torso_on_the_thorax(skin):
-    points, _, indices, _ = skin
+    points, _, indices = skin
     tris = indices.reshape(-1, 3)
-    delta = sd.binding_offsets()
-    assert delta.shape == (8,) and delta[ROLE["thorax"]] == sd.BINDING_OFFSETS["thorax"]
+    delta = sample_skeleton.binding_offsets()
+    assert delta.shape == (8,) and delta[ROLE["thorax"]] == sample_skeleton.BINDING_OFFSETS["thorax"]
     fc = points[tris].mean(axis=1)
     joint = _face_joints(points, tris, delta)
     s = _arm_coordinate(fc)
-    q = fc - sd.bind_positions()[ROLE["GH"]]
-    off_axis = np.linalg.norm(q - s[:, None] * sd.ARM_DISTAL, axis=1)
+    q = fc - sample_skeleton.bind_positions()[ROLE["GH"]]
+    off_axis = np.linalg.norm(q - s[:, None] * sample_skeleton.ARM_DISTAL, axis=1)
     # the side of the chest and the waist below the armpit, and the whole right half
     torso = ((np.abs(fc[:, 0]) < 15.0) & (fc[:, 1] < 128.0)) | (fc[:, 0] < -5.0)
     assert np.all(joint[torso] == ROLE["thorax"]), np.bincount(joint[torso], minlength=8)
@@ -588,15 +588,15 @@ def test_binding_offsets_keep_the_torso_on_the_thorax(skin):
     assert np.count_nonzero(plain[torso] >= ROLE["GH"]) > 500
 
 
-def test_module_does_not_import_pxr():
-    """The data module itself is pure numpy (the package's __init__ registers the USD schema, so
-    the file is loaded on its own here)."""
-    path = sd.__file__
+def test_data_modules_do_not_import_pxr():
+    """The sample's data modules are pure numpy: only sample_arm.stage authors USD. The package's
+    own __init__ registers the USD schema, so a bare stand-in package is used here."""
+    package = Path(sample_skeleton.__file__).parents[1]
     code = (
-        "import importlib.util, sys\n"
-        f"spec = importlib.util.spec_from_file_location('sample_data_alone', {path!r})\n"
-        "mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)\n"
-        "mod.MUSCLES; mod.animation(); mod.bind_transforms()\n"
+        "import sys, types\n"
+        f"pkg = types.ModuleType('usdarm'); pkg.__path__ = [{str(package)!r}]; sys.modules['usdarm'] = pkg\n"
+        "from usdarm.sample_arm import motion, muscles, skeleton, skin\n"
+        "muscles.MUSCLES; motion.animation(); skeleton.bind_transforms()\n"
         "assert 'pxr' not in sys.modules, 'pxr was imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

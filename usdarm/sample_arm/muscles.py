@@ -1,0 +1,196 @@
+"""The sample's muscles: two ellipsoids and two chains on the arm; the three sheets come from sheets.py.
+
+Muscles (``MUSCLES``, plain dicts; keys follow authoring.MuscleSpec)
+--------------------------------------------------------------------
+Every dict has: name, kind ("point" S^P | "segment" S^L | "triangle" S^T), origin_role /
+origin_joint (role and joint path token), origin_point (3,), insertion_role / insertion_joint,
+insertion_point (3,) (bind space, cm), field_function "wyvill", threshold 0.5, approx_volume
+(cm^3, the paper's formula) and a note. Sizes are ISO-SURFACE sizes (CONTRACTS.md).
+  point    : center_fraction (centre = origin + f (insertion - origin)), axes (a, b, c) with a
+             along origin -> insertion, b_direction (3,) unit and perpendicular to it. Note that
+             a is the belly's semi-axis, not |insertion - origin|: scale it by L'/L when the
+             muscle's length changes.
+  segment  : points (n+1, 3) from origin to insertion (points[0] = origin_point, points[-1] =
+             insertion_point), radii (n,), t (n+1,) arc-length fractions.
+  triangle : points (m, 3), triangles (k, 3) int64 wound counter-clockwise seen from outside
+             (normals toward the skin), radii (k,), t (m,) row fractions (0 on the origin line,
+             1 on the insertion).
+
+Volumes (cm^3): paper's approximation (4/3 pi a b c; sum pi r^2 L; sum 2 A r) and, measured by
+marching cubes, the true volume inside f = T of the summed Wyvill field:
+
+    muscle            paper   true   source of the size
+    bicepsBrachii       140    139   Holzbaur et al. 2007 (~140)
+    tricepsBrachii      365    363   Holzbaur et al. 2007 (~370)
+    brachialis           97    111   chosen (kept below Holzbaur's to fit under the biceps)
+    brachioradialis      61     65   chosen (Holzbaur ~65)
+    deltoid             241    487   Holzbaur: ~15 % of the limb's muscle volume, 200-250
+    pectoralisMajor     316    495   chosen (clavicular + sternocostal heads)
+    trapezius           189    286   chosen (upper and middle fibres, one side)
+
+The sheets' true volumes are ~1.5-2x the paper's 2 A r: their triangles' fields add up where
+triangles meet, so the iso-surface lies at up to 1.62 r over a shared vertex.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .skeleton import _J, JOINT_PATHS, _arm, ARM_LATERAL
+
+FIELD_FUNCTION = "wyvill"
+THRESHOLD = 0.5
+
+
+def _wyvill(s):
+    """Wyvill's C(s) = 1 - 4/9 s^6 + 17/9 s^4 - 22/9 s^2 on [0, 1], 0 beyond."""
+    u = np.clip(s, 0.0, 1.0) ** 2
+    return 1.0 - 4.0 / 9.0 * u**3 + 17.0 / 9.0 * u**2 - 22.0 / 9.0 * u
+
+
+def _wyvill_inverse(y):
+    """s in [0, 1] with C(s) = y (C decreases on [0, 1]), by bisection."""
+    y = np.asarray(y, dtype=np.float64)
+    lo, hi = np.zeros_like(y), np.ones_like(y)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        above = _wyvill(mid) > y
+        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _frame_from(axis, hint):
+    """Rows (a, b, c): a = unit axis, b = hint made perpendicular, c = a x b."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    b = np.asarray(hint, dtype=np.float64) - np.dot(hint, a) * a
+    b = b / np.linalg.norm(b)
+    return np.stack([a, b, np.cross(a, b)])
+
+
+def _point_muscle(name, origin_role, origin, insertion_role, insertion, center_fraction, axes, b_hint, note):
+    origin = np.asarray(origin, dtype=np.float64)
+    insertion = np.asarray(insertion, dtype=np.float64)
+    frame = _frame_from(insertion - origin, b_hint)
+    a, b, c = axes
+    return {
+        "name": name,
+        "kind": "point",
+        "origin_role": origin_role,
+        "origin_joint": JOINT_PATHS[_J[origin_role]],
+        "origin_point": origin,
+        "insertion_role": insertion_role,
+        "insertion_joint": JOINT_PATHS[_J[insertion_role]],
+        "insertion_point": insertion,
+        "center_fraction": float(center_fraction),
+        "axes": np.array(axes, dtype=np.float64),
+        "b_direction": frame[1],
+        "field_function": FIELD_FUNCTION,
+        "threshold": THRESHOLD,
+        "approx_volume": float(4.0 / 3.0 * np.pi * a * b * c),
+        "note": note,
+    }
+
+
+def _chain_muscle(name, origin_role, insertion_role, points, radii, note):
+    points = np.asarray(points, dtype=np.float64)
+    radii = np.asarray(radii, dtype=np.float64)
+    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(lengths)]
+    return {
+        "name": name,
+        "kind": "segment",
+        "origin_role": origin_role,
+        "origin_joint": JOINT_PATHS[_J[origin_role]],
+        "origin_point": points[0].copy(),
+        "insertion_role": insertion_role,
+        "insertion_joint": JOINT_PATHS[_J[insertion_role]],
+        "insertion_point": points[-1].copy(),
+        "points": points,
+        "radii": radii,
+        "t": cum / cum[-1],
+        "field_function": FIELD_FUNCTION,
+        "threshold": THRESHOLD,
+        "approx_volume": float(np.pi * (radii**2 * lengths).sum()),
+        "note": note,
+    }
+
+
+_BICEPS = _point_muscle(
+    "bicepsBrachii",
+    "ST", _arm(-2.0, -2.2, 4.0),  # coracoid process (short head; the long head's supraglenoid
+    # tubercle is deeper, just above the humeral head)
+    "UR", _arm(32.8, 0.2, 1.6),  # radial tuberosity, 2.8 cm below the elbow axis
+    0.47, (9.1, 2.3, 1.6), ARM_LATERAL,  # belly over the front of the mid/distal humerus; wide ML
+    "Holzbaur et al. 2007: ~140 cm^3 (both heads); paper volume 4/3 pi a b c",
+)
+_TRICEPS = _point_muscle(
+    "tricepsBrachii",
+    "ST", _arm(3.0, -1.0, -3.0),  # infraglenoid tubercle (long head), behind/below the glenoid
+    "UH", _arm(29.2, 0.2, -3.4),  # olecranon, behind the elbow axis
+    0.48, (13.6, 3.2, 2.0), ARM_LATERAL,  # three heads as one broad belly on the back of the arm
+    "Holzbaur et al. 2007: ~370 cm^3 (three heads); paper volume 4/3 pi a b c",
+)
+_BRACHIALIS = _chain_muscle(
+    "brachialis",
+    "GH", "UH",
+    [
+        _arm(15.0, 1.5, 2.0),  # origin: anterior surface of the distal half of the humerus
+        _arm(28.0, 1.0, 2.45),  # belly in front of the distal humerus and the elbow joint
+        _arm(32.5, -0.7, 1.1),  # insertion: coronoid process / tuberosity of the ulna
+    ],
+    [1.45, 0.85],
+    "chosen ~100 cm^3 (deep to the biceps); paper volume sum pi r^2 L",
+)
+_BRACHIORADIALIS = _chain_muscle(
+    "brachioradialis",
+    "GH", "UR",
+    [
+        _arm(21.5, 2.3, -0.2),  # origin: lateral supracondylar ridge of the humerus
+        # (passes in front of the lateral epicondyle)
+        _arm(34.0, 2.3, 1.9),  # belly ("mobile wad") on the radial border of the forearm
+        _arm(44.0, 1.5, 2.5),  # musculotendinous junction, mid-forearm
+        _arm(54.2, 0.6, 2.2),  # insertion: radial styloid (the thumb side faces forward here)
+    ],
+    [0.95, 0.8, 0.4],
+    "chosen ~60 cm^3 (Holzbaur et al. 2007: ~65); paper volume sum pi r^2 L",
+)
+
+
+#: Suggested skin-to-muscle binding threshold alpha (< T = 0.5): a skin vertex binds to the muscle
+#: of strongest field where that field exceeds ALPHA. A Wyvill field ends at twice a primitive's
+#: iso size, and the summed field of a sheet ends within ~0.4 r of its (bulged) iso-surface over
+#: shared vertices, so with a few mm of fat over the muscles the skin sees small values. Of the
+#: skin vertices within 1.5 cm of each muscle, these have f > ALPHA (ALPHA = 0.05 | 0.10):
+#: biceps 98 | 83 %, triceps 100 | 100 %, brachialis 63 | 49 %, brachioradialis 12 | 4 %,
+#: deltoid 10 | 4 %, pectoralis major 8 | 3 %, trapezius 1 | 1 %. No skin vertex lies inside a
+#: muscle (f < 0.33 everywhere). arm:blendBand must be <= ALPHA.
+ALPHA = 0.05
+#: Suggested arm:blendBand for ALPHA (the band below alpha over which local deformation fades out).
+BLEND_BAND = 0.04
+
+
+def _build_muscles():
+    from .sheets import _deltoid, _pectoralis, _trapezius  # the sheets are laid under the skin
+
+    return [_BICEPS, _TRICEPS, _BRACHIALIS, _BRACHIORADIALIS, _deltoid(), _pectoralis(), _trapezius()]
+
+
+def muscle(name: str) -> dict:
+    """The ``MUSCLES`` entry called ``name`` (KeyError if there is none)."""
+    for m in __getattr__("MUSCLES"):
+        if m["name"] == name:
+            return m
+    raise KeyError(name)
+
+
+_MUSCLES = None
+
+
+def __getattr__(name):  # MUSCLES is built on first use (the sheets are laid on the skin)
+    global _MUSCLES
+    if name == "MUSCLES":
+        if _MUSCLES is None:
+            _MUSCLES = _build_muscles()
+        return _MUSCLES
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
