@@ -197,10 +197,7 @@ def any_muscle():
 
 def _define(stage, muscle: dict) -> None:
     options = dict(muscle)
-    kind = options.pop("kind")
-    define = {"point": authoring.define_point_muscle, "segment": authoring.define_segment_muscle,
-              "triangle": authoring.define_triangle_muscle}[kind]
-    define(stage, MUSCLE, skeleton=SKEL, **options)
+    authoring.define_muscle(stage, MUSCLE, authoring.MuscleSpec(skeleton=SKEL, **options))
 
 
 def _tube_rig(muscle: dict) -> Rig:

@@ -5,8 +5,8 @@ snake_case Python over the camelCase properties of schemas/schema.usda. It
 validates before it writes, and a bad value raises ``UsdArmError`` (a
 ValueError) naming the prim and the attribute.
 
-Reading goes the other way: ``read_muscle`` returns a plain spec of numpy
-arrays that the rig and the checks use; ``muscle_findings`` lists every
+Reading goes the other way: ``read_muscle`` returns a MuscleSpec
+(usdarm.muscle_spec) of numpy arrays that the rig and the checks use; ``muscle_findings`` lists every
 problem of a spec so that ``usdarm check`` can report all of them and the
 bake can refuse the first.
 """
@@ -14,7 +14,7 @@ bake can refuse the first.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -22,10 +22,8 @@ from pxr import Gf, Sdf, Usd, UsdSkel, Vt
 
 from . import tokens
 from .errors import ERROR, Finding, UsdArmError
+from .muscle_spec import KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE, MuscleSpec
 
-KIND_POINT = "point"
-KIND_SEGMENT = "segment"
-KIND_TRIANGLE = "triangle"
 KIND_OF_TYPE = {
     tokens.POINT_MUSCLE: KIND_POINT,
     tokens.SEGMENT_MUSCLE: KIND_SEGMENT,
@@ -36,39 +34,6 @@ TYPE_OF_KIND = {kind: type_name for type_name, kind in KIND_OF_TYPE.items()}
 # Below this a length, area or direction counts as zero (relative to the
 # muscle's own size, so the test holds in any stage unit).
 DEGENERATE_RELATIVE = 1e-6
-
-
-@dataclass
-class MuscleSpec:
-    """A muscle as stored, in bind space and stage units (arrays are float64).
-
-    kind: "point", "segment" or "triangle". Only the fields of that kind are
-    used: point -> axes (3,), b_direction (3,), center_fraction; segment ->
-    points (n+1, 3), radii (n,); triangle -> points (m, 3), triangles (k, 3)
-    int64, radii (k,).
-    """
-
-    path: str
-    kind: str
-    skeleton: str
-    origin_joint: str
-    origin_point: np.ndarray
-    insertion_joint: str
-    insertion_point: np.ndarray
-    field_function: str = "wyvill"
-    threshold: float = 0.5
-    interpolation: str = "rigidBlend"
-    volume_mode: str = "trueVolume"
-    axes: np.ndarray | None = None
-    b_direction: np.ndarray | None = None
-    center_fraction: float = 0.5
-    points: np.ndarray | None = None
-    radii: np.ndarray | None = None
-    triangles: np.ndarray | None = None
-
-    @property
-    def name(self) -> str:
-        return Sdf.Path(self.path).name
 
 
 @dataclass
@@ -216,7 +181,70 @@ def _vec3(value) -> Gf.Vec3f:
     return Gf.Vec3f(x, y, z)
 
 
-def _define_muscle(stage: Usd.Stage, spec: MuscleSpec) -> Usd.Prim:
+def _get(prim: Usd.Prim, name: str, default=None):
+    attr = prim.GetAttribute(name)
+    value = attr.Get() if attr else None
+    return default if value is None else value
+
+
+def _read_vec3(prim, name, default):
+    return np.array(_get(prim, name, default), dtype=np.float64)
+
+
+def _read_points(prim, name, default):
+    return np.array(_get(prim, name, default), dtype=np.float64).reshape(-1, 3)
+
+
+def _read_floats(prim, name, default):
+    return np.array(_get(prim, name, default), dtype=np.float64).reshape(-1)
+
+
+def _read_triangles(prim, name, default):
+    flat = np.array(_get(prim, name, default), dtype=np.int64).reshape(-1)
+    if flat.size % 3:
+        raise UsdArmError(str(prim.GetPath()), name, f"has {flat.size} indices, not a multiple of 3")
+    return flat.reshape(-1, 3)
+
+
+def _write_points(value):
+    return Vt.Vec3fArray.FromNumpy(np.asarray(value, dtype=np.float32))
+
+
+def _write_floats(value):
+    return Vt.FloatArray.FromNumpy(np.asarray(value, dtype=np.float32))
+
+
+def _write_triangles(value):
+    return Vt.IntArray.FromNumpy(np.asarray(value, dtype=np.int32).reshape(-1))
+
+
+#: Per kind, the attributes only that kind stores, in authoring order: (attribute, MuscleSpec
+#: field, how it is written, how it is read, the value read where it is unauthored).
+KIND_ATTRIBUTES = {
+    KIND_POINT: (
+        (tokens.AXES, "axes", _vec3, _read_vec3, (1, 1, 1)),
+        (tokens.B_DIRECTION, "b_direction", _vec3, _read_vec3, (1, 0, 0)),
+        (tokens.CENTER_FRACTION, "center_fraction", float, lambda p, n, d: float(_get(p, n, d)), 0.5),
+    ),
+    KIND_SEGMENT: (
+        (tokens.POINTS, "points", _write_points, _read_points, []),
+        (tokens.RADII, "radii", _write_floats, _read_floats, []),
+    ),
+    KIND_TRIANGLE: (
+        (tokens.POINTS, "points", _write_points, _read_points, []),
+        (tokens.RADII, "radii", _write_floats, _read_floats, []),
+        (tokens.TRIANGLE_INDICES, "triangles", _write_triangles, _read_triangles, []),
+    ),
+}
+
+
+def define_muscle(stage: Usd.Stage, path: str, spec: MuscleSpec) -> Usd.Prim:
+    """Define the Arm*Muscle prim of ``spec`` at ``path`` (its kind picks the prim type).
+
+    The spec is validated first (muscle_findings, with the target skeleton's joints); the first
+    error raises UsdArmError naming the prim and the attribute, and nothing is authored.
+    """
+    spec = replace(spec, path=str(path))
     _raise_first(muscle_findings(spec, _skeleton_joints(stage, spec.skeleton)))
     if stage.GetPrimAtPath(spec.skeleton) is None or not stage.GetPrimAtPath(spec.skeleton).IsValid():
         raise UsdArmError(spec.path, tokens.SKELETON, f"targets {spec.skeleton}, which is not on the stage")
@@ -230,111 +258,9 @@ def _define_muscle(stage: Usd.Stage, spec: MuscleSpec) -> Usd.Prim:
     prim.GetAttribute(tokens.THRESHOLD).Set(float(spec.threshold))
     prim.GetAttribute(tokens.INTERPOLATION).Set(spec.interpolation)
     prim.GetAttribute(tokens.VOLUME_MODE).Set(spec.volume_mode)
-    if spec.kind == KIND_POINT:
-        prim.GetAttribute(tokens.AXES).Set(_vec3(spec.axes))
-        prim.GetAttribute(tokens.B_DIRECTION).Set(_vec3(spec.b_direction))
-        prim.GetAttribute(tokens.CENTER_FRACTION).Set(float(spec.center_fraction))
-    else:
-        prim.GetAttribute(tokens.POINTS).Set(Vt.Vec3fArray.FromNumpy(np.asarray(spec.points, dtype=np.float32)))
-        prim.GetAttribute(tokens.RADII).Set(Vt.FloatArray.FromNumpy(np.asarray(spec.radii, dtype=np.float32)))
-        if spec.kind == KIND_TRIANGLE:
-            flat = np.asarray(spec.triangles, dtype=np.int32).reshape(-1)
-            prim.GetAttribute(tokens.TRIANGLE_INDICES).Set(Vt.IntArray.FromNumpy(flat))
+    for attribute, name, write, _, _ in KIND_ATTRIBUTES[spec.kind]:
+        prim.GetAttribute(attribute).Set(write(getattr(spec, name)))
     return prim
-
-
-def _common(path, skeleton, origin_joint, origin_point, insertion_joint, insertion_point, options) -> dict:
-    return dict(
-        path=str(path),
-        skeleton=str(skeleton),
-        origin_joint=str(origin_joint),
-        origin_point=np.asarray(origin_point, dtype=np.float64),
-        insertion_joint=str(insertion_joint),
-        insertion_point=np.asarray(insertion_point, dtype=np.float64),
-        **options,
-    )
-
-
-def define_point_muscle(
-    stage: Usd.Stage,
-    path: str,
-    *,
-    skeleton: str,
-    origin_joint: str,
-    origin_point,
-    insertion_joint: str,
-    insertion_point,
-    axes,
-    b_direction=(1.0, 0.0, 0.0),
-    center_fraction: float = 0.5,
-    **options,
-) -> Usd.Prim:
-    """Define an ArmPointMuscle (ellipsoid with iso-surface semi-axes ``axes`` = (a, b, c)).
-
-    options: field_function, threshold, interpolation, volume_mode.
-    """
-    spec = MuscleSpec(
-        kind=KIND_POINT,
-        axes=np.asarray(axes, dtype=np.float64),
-        b_direction=np.asarray(b_direction, dtype=np.float64),
-        center_fraction=float(center_fraction),
-        **_common(path, skeleton, origin_joint, origin_point, insertion_joint, insertion_point, options),
-    )
-    return _define_muscle(stage, spec)
-
-
-def define_segment_muscle(
-    stage: Usd.Stage,
-    path: str,
-    *,
-    skeleton: str,
-    origin_joint: str,
-    origin_point,
-    insertion_joint: str,
-    insertion_point,
-    points,
-    radii,
-    **options,
-) -> Usd.Prim:
-    """Define an ArmSegmentMuscle: chain ``points`` (n+1, 3) with one iso radius per segment (n,)."""
-    spec = MuscleSpec(
-        kind=KIND_SEGMENT,
-        points=np.asarray(points, dtype=np.float64).reshape(-1, 3),
-        radii=np.asarray(radii, dtype=np.float64).reshape(-1),
-        **_common(path, skeleton, origin_joint, origin_point, insertion_joint, insertion_point, options),
-    )
-    return _define_muscle(stage, spec)
-
-
-def define_triangle_muscle(
-    stage: Usd.Stage,
-    path: str,
-    *,
-    skeleton: str,
-    origin_joint: str,
-    origin_point,
-    insertion_joint: str,
-    insertion_point,
-    points,
-    triangles,
-    radii,
-    **options,
-) -> Usd.Prim:
-    """Define an ArmTriangleMuscle: sheet ``points`` (m, 3), ``triangles`` (k, 3), radii (k,)."""
-    spec = MuscleSpec(
-        kind=KIND_TRIANGLE,
-        points=np.asarray(points, dtype=np.float64).reshape(-1, 3),
-        triangles=np.asarray(triangles, dtype=np.int64).reshape(-1, 3),
-        radii=np.asarray(radii, dtype=np.float64).reshape(-1),
-        **_common(path, skeleton, origin_joint, origin_point, insertion_joint, insertion_point, options),
-    )
-    return _define_muscle(stage, spec)
-
-
-def _get(prim: Usd.Prim, name: str, default=None):
-    attr = prim.GetAttribute(name)
-    value = attr.Get() if attr else None
-    return default if value is None else value
 
 
 def read_muscle(prim: Usd.Prim) -> MuscleSpec:
@@ -344,32 +270,21 @@ def read_muscle(prim: Usd.Prim) -> MuscleSpec:
         raise UsdArmError(str(prim.GetPath()), "", f"is a {type_name or 'typeless prim'}, not an Arm*Muscle")
     kind = KIND_OF_TYPE[type_name]
     targets = prim.GetRelationship(tokens.SKELETON).GetForwardedTargets()
-    spec = MuscleSpec(
+    own = {name: read(prim, attribute, default) for attribute, name, _, read, default in KIND_ATTRIBUTES[kind]}
+    return MuscleSpec(
         path=str(prim.GetPath()),
         kind=kind,
         skeleton=str(targets[0]) if targets else "",
         origin_joint=str(_get(prim, tokens.ORIGIN_JOINT, "")),
-        origin_point=np.array(_get(prim, tokens.ORIGIN_POINT, (0, 0, 0)), dtype=np.float64),
+        origin_point=_read_vec3(prim, tokens.ORIGIN_POINT, (0, 0, 0)),
         insertion_joint=str(_get(prim, tokens.INSERTION_JOINT, "")),
-        insertion_point=np.array(_get(prim, tokens.INSERTION_POINT, (0, 0, 0)), dtype=np.float64),
+        insertion_point=_read_vec3(prim, tokens.INSERTION_POINT, (0, 0, 0)),
         field_function=str(_get(prim, tokens.FIELD_FUNCTION, "wyvill")),
         threshold=float(_get(prim, tokens.THRESHOLD, 0.5)),
         interpolation=str(_get(prim, tokens.INTERPOLATION, "rigidBlend")),
         volume_mode=str(_get(prim, tokens.VOLUME_MODE, "trueVolume")),
+        **own,
     )
-    if kind == KIND_POINT:
-        spec.axes = np.array(_get(prim, tokens.AXES, (1, 1, 1)), dtype=np.float64)
-        spec.b_direction = np.array(_get(prim, tokens.B_DIRECTION, (1, 0, 0)), dtype=np.float64)
-        spec.center_fraction = float(_get(prim, tokens.CENTER_FRACTION, 0.5))
-        return spec
-    spec.points = np.array(_get(prim, tokens.POINTS, []), dtype=np.float64).reshape(-1, 3)
-    spec.radii = np.array(_get(prim, tokens.RADII, []), dtype=np.float64).reshape(-1)
-    if kind == KIND_TRIANGLE:
-        flat = np.array(_get(prim, tokens.TRIANGLE_INDICES, []), dtype=np.int64).reshape(-1)
-        if flat.size % 3:
-            raise UsdArmError(spec.path, tokens.TRIANGLE_INDICES, f"has {flat.size} indices, not a multiple of 3")
-        spec.triangles = flat.reshape(-1, 3)
-    return spec
 
 
 def find_muscles(stage: Usd.Stage, root: str = "/") -> list[Usd.Prim]:

@@ -26,6 +26,7 @@ from .kernels import muscles as kmuscles
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
 from .kernels.parameterize import parameterize
+from .muscle_spec import control_fractions, shape_of
 from .rig import Muscle, Rig, Skin, SkinBinding
 
 log = logging.getLogger("usdarm")
@@ -34,36 +35,6 @@ log = logging.getLogger("usdarm")
 PREVIEW_RESOLUTION = kvolume.PREVIEW_RESOLUTION
 #: Influences per vertex written by the paper's binding.
 MAX_INFLUENCES = 4
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
-
-
-def rest_shape(muscle: Muscle):
-    """The kernel shape of a muscle at rest, in bind space."""
-    spec = muscle.spec
-    common = dict(field_function=spec.field_function, threshold=spec.threshold)
-    if spec.kind == "point":
-        a_dir = _unit(spec.insertion_point - spec.origin_point)
-        b_dir = spec.b_direction - (spec.b_direction @ a_dir) * a_dir
-        b_dir = _unit(b_dir)
-        c_dir = np.cross(a_dir, b_dir)
-        center = spec.origin_point + spec.center_fraction * (spec.insertion_point - spec.origin_point)
-        return kmuscles.EllipsoidShape(center=center, frame=np.stack([a_dir, b_dir, c_dir]), axes=spec.axes, **common)
-    if spec.kind == "segment":
-        return kmuscles.ChainShape(points=spec.points, radii=spec.radii, **common)
-    return kmuscles.TriangleMeshShape(points=spec.points, triangles=spec.triangles, radii=spec.radii, **common)
-
-
-def control_fractions(muscle: Muscle, shape) -> np.ndarray | None:
-    """Fraction t of each control point from origin (0) to insertion (1); None for an ellipsoid."""
-    spec = muscle.spec
-    if spec.kind == "segment":
-        return kmuscles.chain_fractions(shape.points)
-    if spec.kind == "triangle":
-        return kmuscles.mesh_fractions(shape.points, spec.origin_point, spec.insertion_point)
-    return None
 
 
 #: Finest preview grid (cells along the muscle's longest side), to bound bind and hold time.
@@ -92,8 +63,8 @@ class MuscleRest:
     """Rest state of one muscle for the evaluator: shape, control fractions, preview mesh."""
 
     def __init__(self, muscle: Muscle, *, preview_resolution: int | None = None):
-        self.shape = rest_shape(muscle)
-        self.fractions = control_fractions(muscle, self.shape)
+        self.shape = shape_of(muscle.spec)
+        self.fractions = control_fractions(muscle.spec, self.shape)
         resolution = preview_resolution or preview_resolution_for(self.shape)
         self.preview = kvolume.make_preview(self.shape, resolution)
 

@@ -23,6 +23,7 @@ import numpy as np
 from ..sample_arm import muscles as sample_muscles
 from ..sample_arm import skeleton as sample_skeleton
 from ..sample_arm import skin as sample_skin
+from ..muscle_spec import KIND_POINT, KIND_SEGMENT, MuscleSpec, shape_of
 from .roles import ARM_ROLES
 from .surface import _perp, _unit
 from .target import Target
@@ -51,35 +52,21 @@ TRANSLATE_CHAINS = ("brachialis",)
 
 @dataclass
 class FittedMuscle:
-    """A template muscle re-expressed on the target (target units), ready to author."""
+    """A template muscle re-expressed on the target (target units), ready to author.
+
+    spec: its MuscleSpec (path and skeleton are filled in when it is authored); shrink: how much
+    fit_inside shrank it (1: not at all); clearance: the smallest distance of its iso-surface
+    inside the skin, target units.
+    """
 
     name: str
-    kind: str
-    origin_joint: str
-    origin_point: np.ndarray
-    insertion_joint: str
-    insertion_point: np.ndarray
-    axes: np.ndarray | None = None
-    b_direction: np.ndarray | None = None
-    center_fraction: float = 0.5
-    points: np.ndarray | None = None
-    radii: np.ndarray | None = None
-    triangles: np.ndarray | None = None
-    interpolation: str = "rigidBlend"  # how a chain's control points follow (TRANSLATE_CHAINS)
-    shrink: float = 1.0  # how much fit_inside shrank it (1: not at all)
-    clearance: float = 0.0  # smallest distance of its iso-surface inside the skin, target units
+    spec: MuscleSpec
+    shrink: float = 1.0
+    clearance: float = 0.0
 
     def shape(self):
-        from ..kernels import muscles as km
-
-        if self.kind == "point":
-            a = _unit(self.insertion_point - self.origin_point)
-            b = _perp(self.b_direction, a)
-            center = self.origin_point + self.center_fraction * (self.insertion_point - self.origin_point)
-            return km.EllipsoidShape(center=center, frame=np.stack([a, b, np.cross(a, b)]), axes=self.axes)
-        if self.kind == "segment":
-            return km.ChainShape(points=self.points, radii=self.radii)
-        return km.TriangleMeshShape(points=self.points, triangles=self.triangles, radii=self.radii)
+        """Its kernel shape now (the spec changes while fit_inside works on it)."""
+        return shape_of(self.spec)
 
 
 def _attach_joint(target: Target, role: str, point: np.ndarray) -> int:
@@ -112,12 +99,12 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
         on_arm = m["name"] in ARM_MUSCLES
         o = template_map.map(m["origin_point"], arm=on_arm)[0]
         i = template_map.map(m["insertion_point"], arm=on_arm)[0]
-        fm = FittedMuscle(
-            name=m["name"], kind=m["kind"],
+        fm = FittedMuscle(name=m["name"], spec=MuscleSpec(
+            kind=m["kind"], skeleton="",
             origin_joint=joints[_attach_joint(target, m["origin_role"], o)], origin_point=o,
             insertion_joint=joints[_attach_joint(target, m["insertion_role"], i)], insertion_point=i,
-        )
-        if m["kind"] == "point":
+        ))
+        if m["kind"] == KIND_POINT:
             so, si = m["origin_point"], m["insertion_point"]
             a_dir = _unit(si - so)
             b_dir = _perp(m["b_direction"], a_dir)
@@ -126,30 +113,30 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             a, b, c = m["axes"]
             kb = template_map.stretch(center, b_dir, arm=True)[0]
             kc = template_map.stretch(center, c_dir, arm=True)[0]
-            fm.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
-            fm.b_direction = template_map.direction(center, b_dir, arm=True)[0]
-            fm.center_fraction = float(m["center_fraction"])
-        elif m["kind"] == "segment":
+            fm.spec.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
+            fm.spec.b_direction = template_map.direction(center, b_dir, arm=True)[0]
+            fm.spec.center_fraction = float(m["center_fraction"])
+        elif m["kind"] == KIND_SEGMENT:
             pts = m["points"]
-            fm.points = template_map.map(pts, arm=True)
-            fm.origin_point, fm.insertion_point = fm.points[0].copy(), fm.points[-1].copy()
+            fm.spec.points = template_map.map(pts, arm=True)
+            fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
             mids = 0.5 * (pts[1:] + pts[:-1])
             axis = _unit(pts[1:] - pts[:-1])
             n1 = _unit(np.cross(axis, np.tile(sample_skeleton.ANTERIOR, (len(axis), 1))))
             n2 = np.cross(axis, n1)
             k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
-            fm.radii = m["radii"] * k
+            fm.spec.radii = m["radii"] * k
             if m["name"] in TRANSLATE_CHAINS:
-                fm.interpolation = "translate"
+                fm.spec.interpolation = "translate"
         else:
             pts, tris = m["points"], m["triangles"]
             mapped = template_map.map(pts)
             corners = pts[tris]
             normals = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
             k = template_map.stretch(corners.mean(axis=1), normals)
-            fm.radii = m["radii"] * k
-            fm.points = _relay_sheet(target, pts, mapped, m["radii"], template_map)
-            fm.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
+            fm.spec.radii = m["radii"] * k
+            fm.spec.points = _relay_sheet(target, pts, mapped, m["radii"], template_map)
+            fm.spec.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
         out.append(fm)
     return out
 
@@ -196,43 +183,43 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
             if over.max() <= 0 or round_ == max_rounds:
                 break
             worst = int(np.argmax(over))
-            if fm.kind == "point":
+            if fm.spec.kind == KIND_POINT:
                 # first move it inward (keeps its size), then shrink b and c
-                if moved < 0.35 * min(fm.axes[1], fm.axes[2]):
+                if moved < 0.35 * min(fm.spec.axes[1], fm.spec.axes[2]):
                     step = 1.2 * over[worst] * normal[worst]
-                    fm.origin_point = fm.origin_point - step
-                    fm.insertion_point = fm.insertion_point - step
+                    fm.spec.origin_point = fm.spec.origin_point - step
+                    fm.spec.insertion_point = fm.spec.insertion_point - step
                     moved += float(np.linalg.norm(step))
                 else:
-                    factor = max(0.8, 1.0 - over.max() / min(fm.axes[1], fm.axes[2]))
-                    fm.axes = fm.axes * np.array([1.0, factor, factor])
+                    factor = max(0.8, 1.0 - over.max() / min(fm.spec.axes[1], fm.spec.axes[2]))
+                    fm.spec.axes = fm.spec.axes * np.array([1.0, factor, factor])
                     fm.shrink *= factor
-            elif fm.kind == "segment":
+            elif fm.spec.kind == KIND_SEGMENT:
                 bad = over > 0
-                if moved < 0.35 * fm.radii.min():
-                    push = np.zeros(len(fm.points))
-                    nearest = np.linalg.norm(verts[bad][:, None, :] - fm.points[None], axis=2).argmin(axis=1)
+                if moved < 0.35 * fm.spec.radii.min():
+                    push = np.zeros(len(fm.spec.points))
+                    nearest = np.linalg.norm(verts[bad][:, None, :] - fm.spec.points[None], axis=2).argmin(axis=1)
                     np.maximum.at(push, nearest, 1.2 * over[bad])
-                    _, _, n_pts = target.surface.signed_distance(fm.points)
-                    fm.points = fm.points - push[:, None] * n_pts
-                    fm.origin_point, fm.insertion_point = fm.points[0].copy(), fm.points[-1].copy()
+                    _, _, n_pts = target.surface.signed_distance(fm.spec.points)
+                    fm.spec.points = fm.spec.points - push[:, None] * n_pts
+                    fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
                     moved += float(push.max())
                 else:
-                    factor = max(0.8, 1.0 - over.max() / fm.radii.min())
-                    fm.radii = fm.radii * factor
+                    factor = max(0.8, 1.0 - over.max() / fm.spec.radii.min())
+                    fm.spec.radii = fm.spec.radii * factor
                     fm.shrink *= factor
             else:
                 # push the triangles under each offending surface point deeper along the skin normal
                 bad = over > 0
-                push = np.zeros(len(fm.points))
-                centroids = fm.points[fm.triangles].mean(axis=1)
+                push = np.zeros(len(fm.spec.points))
+                centroids = fm.spec.points[fm.spec.triangles].mean(axis=1)
                 tri = np.linalg.norm(verts[bad][:, None, :] - centroids[None, :, :], axis=2).argmin(axis=1)
                 for c in range(3):
-                    np.maximum.at(push, fm.triangles[tri, c], 1.5 * over[bad])
-                _, _, n_pts = target.surface.signed_distance(fm.points)
-                fm.points = fm.points - push[:, None] * n_pts
+                    np.maximum.at(push, fm.spec.triangles[tri, c], 1.5 * over[bad])
+                _, _, n_pts = target.surface.signed_distance(fm.spec.points)
+                fm.spec.points = fm.spec.points - push[:, None] * n_pts
                 if round_ >= max_rounds - 3:
-                    fm.radii = fm.radii * 0.9
+                    fm.spec.radii = fm.spec.radii * 0.9
                     fm.shrink *= 0.9
         if fm.clearance < 0:
             log.warning("%s: still reaches %.3g outside the skin after shrinking", fm.name, -fm.clearance)

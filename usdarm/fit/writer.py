@@ -7,7 +7,7 @@ UsdSkel weights stay (``rebind`` replaces them by the paper's binding).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 from .. import authoring, tokens
 from ..sample_arm import muscles as sample_muscles
 from ..sample_arm import skeleton as sample_skeleton
+from ..sample_arm.stage import muscle_prim_name
 from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
 from .eligibility import eligibility, muscle_binding
@@ -62,8 +63,8 @@ class RigReport:
         out.append(f"skin {self.skin}: {self.bound_vertices} vertices bound to muscles")
         for fm in self.muscles:
             shrunk = "" if fm.shrink >= 0.999 else f", shrunk x{fm.shrink:.2f}"
-            out.append(f"  {fm.name}: {fm.kind}, {fm.origin_joint.rsplit('/', 1)[-1]} -> "
-                       f"{fm.insertion_joint.rsplit('/', 1)[-1]}, {fm.clearance:.3g} inside the skin{shrunk}")
+            out.append(f"  {fm.name}: {fm.spec.kind}, {fm.spec.origin_joint.rsplit('/', 1)[-1]} -> "
+                       f"{fm.spec.insertion_joint.rsplit('/', 1)[-1]}, {fm.clearance:.3g} inside the skin{shrunk}")
         return out
 
 
@@ -96,19 +97,9 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     UsdGeom.Scope.Define(over, scope)
     paths = []
     for fm in muscles:
-        path = f"{scope}/{fm.name[:1].upper()}{fm.name[1:]}"
-        common = dict(skeleton=skel_path, origin_joint=fm.origin_joint, origin_point=fm.origin_point,
-                      insertion_joint=fm.insertion_joint, insertion_point=fm.insertion_point)
-        if fm.kind == "point":
-            prim = authoring.define_point_muscle(over, path, axes=fm.axes, b_direction=fm.b_direction,
-                                                 center_fraction=fm.center_fraction, **common)
-        elif fm.kind == "segment":
-            prim = authoring.define_segment_muscle(over, path, points=fm.points, radii=fm.radii,
-                                                   interpolation=fm.interpolation, **common)
-        else:
-            prim = authoring.define_triangle_muscle(over, path, points=fm.points, triangles=fm.triangles,
-                                                    radii=fm.radii, **common)
-        bounds = np.asarray(fm.shape().bounds(0.5), dtype=np.float32)
+        path = f"{scope}/{muscle_prim_name(fm.name)}"
+        prim = authoring.define_muscle(over, path, replace(fm.spec, skeleton=skel_path))
+        bounds = np.asarray(fm.shape().bounds(fm.spec.threshold), dtype=np.float32)
         prim.GetAttribute("extent").Set(Vt.Vec3fArray.FromNumpy(bounds))
         prim.SetDocumentation(f"usdarm rig: the sample's {fm.name} transferred to this body")
         paths.append(path)

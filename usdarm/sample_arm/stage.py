@@ -14,6 +14,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from .. import authoring
+from ..muscle_spec import MuscleSpec, shape_of
 from . import motion, muscles, skeleton, skin
 
 ROOT = "/Arm"
@@ -41,6 +42,17 @@ SLIDE_ITERATIONS = 80
 def muscle_prim_name(name: str) -> str:
     """'bicepsBrachii' -> 'BicepsBrachii': prim names say what each thing is."""
     return name[:1].upper() + name[1:]
+
+
+def spec_of(muscle: dict, *, skeleton: str, path: str = "") -> MuscleSpec:
+    """The MuscleSpec of a sample muscle record (muscles.MUSCLES), attached to ``skeleton``."""
+    fields = {name: muscle[name] for _, name, *_ in authoring.KIND_ATTRIBUTES[muscle["kind"]]}
+    return MuscleSpec(
+        kind=muscle["kind"], path=path, skeleton=skeleton,
+        origin_joint=muscle["origin_joint"], origin_point=muscle["origin_point"],
+        insertion_joint=muscle["insertion_joint"], insertion_point=muscle["insertion_point"],
+        field_function=muscle.get("field_function", "wyvill"), threshold=muscle.get("threshold", 0.5), **fields,
+    )
 
 
 def _matrices(values: np.ndarray) -> Vt.Matrix4dArray:
@@ -92,26 +104,7 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     muscle_paths = []
     for muscle in muscles.MUSCLES:
         path = f"{MUSCLES}/{muscle_prim_name(muscle['name'])}"
-        common = dict(
-            skeleton=SKELETON,
-            origin_joint=muscle["origin_joint"],
-            origin_point=muscle["origin_point"],
-            insertion_joint=muscle["insertion_joint"],
-            insertion_point=muscle["insertion_point"],
-            field_function=muscle.get("field_function", "wyvill"),
-            threshold=muscle.get("threshold", 0.5),
-        )
-        if muscle["kind"] == "point":
-            prim = authoring.define_point_muscle(
-                stage, path, axes=muscle["axes"], b_direction=muscle["b_direction"],
-                center_fraction=muscle["center_fraction"], **common,
-            )
-        elif muscle["kind"] == "segment":
-            prim = authoring.define_segment_muscle(stage, path, points=muscle["points"], radii=muscle["radii"], **common)
-        else:
-            prim = authoring.define_triangle_muscle(
-                stage, path, points=muscle["points"], triangles=muscle["triangles"], radii=muscle["radii"], **common,
-            )
+        prim = authoring.define_muscle(stage, path, spec_of(muscle, skeleton=SKELETON))
         note = muscle.get("note")
         if note:
             prim.SetDocumentation(str(note))
@@ -141,14 +134,11 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
 
 
 def _author_muscle_extents(stage: Usd.Stage, paths: list[str]) -> None:
-    """A codeless Boundable has no extent plugin: author each muscle's rest bounds (of f > T)."""
-    from ..binding import rest_shape
-    from ..rig import Muscle
-
+    """A codeless Boundable has no extent plugin: author each muscle's rest bounds (of f > T),
+    of the spec as stored (float32), so the extent is the one the stage's own muscle has."""
     for path in paths:
         spec = authoring.read_muscle(stage.GetPrimAtPath(path))
-        shape = rest_shape(Muscle(spec=spec, origin_joint=0, insertion_joint=0))
-        bounds = np.asarray(shape.bounds(spec.threshold), dtype=np.float32)
+        bounds = np.asarray(shape_of(spec).bounds(spec.threshold), dtype=np.float32)
         stage.GetPrimAtPath(path).GetAttribute("extent").Set(Vt.Vec3fArray.FromNumpy(bounds))
 
 
