@@ -36,16 +36,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels.fields import field_function
 from .skeleton import _J, JOINT_PATHS, _arm, ARM_LATERAL
 
 FIELD_FUNCTION = "wyvill"
 THRESHOLD = 0.5
 
 
-def _wyvill(s):
-    """Wyvill's C(s) = 1 - 4/9 s^6 + 17/9 s^4 - 22/9 s^2 on [0, 1], 0 beyond."""
-    u = np.clip(s, 0.0, 1.0) ** 2
-    return 1.0 - 4.0 / 9.0 * u**3 + 17.0 / 9.0 * u**2 - 22.0 / 9.0 * u
+#: The sample's field function (the kernels' Wyvill C(s) = 1 - 4/9 s^6 + 17/9 s^4 - 22/9 s^2 on [0, 1]).
+WYVILL = field_function(FIELD_FUNCTION)
 
 
 def _wyvill_inverse(y):
@@ -54,7 +53,7 @@ def _wyvill_inverse(y):
     lo, hi = np.zeros_like(y), np.ones_like(y)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        above = _wyvill(mid) > y
+        above = WYVILL.value(mid) > y
         lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
     return 0.5 * (lo + hi)
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .muscles import FIELD_FUNCTION, THRESHOLD, _wyvill, _wyvill_inverse
+from ..kernels.primitives import triangles_field
+from .muscles import FIELD_FUNCTION, THRESHOLD, WYVILL, _wyvill_inverse
 from .skeleton import _J, ANTERIOR, ARM_DISTAL, ARM_LATERAL, JOINT_PATHS, _arm
 from .skin import skin_signed_distance
 
@@ -13,41 +14,16 @@ from .skin import skin_signed_distance
 _SHEET_CLEARANCE = 0.25
 
 
-def _triangle_distance(x, a, b, c):
-    """(n,) distance from points x (n, 3) to the triangle (a, b, c) (Ericson's closest point)."""
-    ab, ac = b - a, c - a
-    ap, bp, cp = x - a, x - b, x - c
-    d1, d2, d3, d4, d5, d6 = ap @ ab, ap @ ac, bp @ ab, bp @ ac, cp @ ab, cp @ ac
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    total = va + vb + vc
-    total = np.where(total == 0.0, 1e-30, total)
-    q = a + (vb / total)[:, None] * ab + (vc / total)[:, None] * ac  # inside the face
-    done = np.zeros(len(x), dtype=bool)
-
-    def put(mask, value):
-        nonlocal done
-        mask = mask & ~done
-        q[mask] = value[mask] if np.ndim(value) == 2 else value
-        done |= mask
-
-    def safe(num, den):
-        return num / np.where(den == 0.0, 1e-30, den)
-
-    put((d1 <= 0) & (d2 <= 0), a)
-    put((d3 >= 0) & (d4 <= d3), b)
-    put((d6 >= 0) & (d5 <= d6), c)
-    put((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + safe(d1, d1 - d3)[:, None] * ab)
-    put((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + safe(d2, d2 - d6)[:, None] * ac)
-    put((va <= 0) & (d4 >= d3) & (d5 >= d6), b + safe(d4 - d3, (d4 - d3) + (d5 - d6))[:, None] * (c - b))
-    return np.linalg.norm(x - q, axis=1)
-
-
 def _sheet_field(points, tris, radius, x):
-    """(n,) summed Wyvill field of a sheet (iso radius ``radius``, T = 0.5) at points x (n, 3)."""
-    f = np.zeros(len(x))
-    for i, j, k in tris:
-        f += _wyvill(0.5 * _triangle_distance(x, points[i], points[j], points[k]) / radius)
-    return f
+    """(n,) summed Wyvill field of a sheet (iso radius ``radius``, T = 0.5) at points x (n, 3).
+
+    At T = 0.5 an isolated Wyvill primitive's iso-surface lies at half its support, so each
+    triangle's support is 2 radius.
+    """
+    tris = np.asarray(tris)
+    corners = [np.asarray(points)[tris[:, c]] for c in range(3)]
+    support = np.full(len(tris), 2.0 * radius)
+    return triangles_field(np.asarray(x, dtype=np.float64), *corners, support, WYVILL, gradient=False)
 
 
 def _skin_value_and_gradient(p):
@@ -151,6 +127,23 @@ def _grid_triangles(rows, cols, apex=False):
     return np.array(tris, dtype=np.int64)
 
 
+#: Rays start this far (cm) back from their guess, inside the body, for the rows between a fan's ends.
+_MIDDLE_RAY_BACK = 6.0
+
+
+def _four_rows(origin_row, origin_dirs, insertion_row, insertion_dirs, depth):
+    """(24, 3) points of a 4 x 6 sheet: the origin row, two rows laid under the skin a third and two
+    thirds of the way to the insertion row (along blended ray directions), and the insertion row.
+    depth: (4, 6) cm under the skin per vertex (the origin and insertion rows are already placed)."""
+    rows = [origin_row]
+    for i, t in ((1, 1.0 / 3.0), (2, 2.0 / 3.0)):
+        guess = (1 - t) * origin_row + t * insertion_row
+        d = (1 - t) * origin_dirs + t * insertion_dirs
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        rows.append(_under_skin(guess - _MIDDLE_RAY_BACK * d, d, depth[i]))
+    return np.vstack(rows + [insertion_row])
+
+
 def _sheet_muscle(name, origin_role, origin_point, insertion_role, insertion_point, points, tris, radius, t, note):
     points = np.asarray(points, dtype=np.float64)
     corners = points[tris]
@@ -227,13 +220,7 @@ def _pectoralis():
     def place(depth):
         depth = depth.reshape(4, 6)
         origin_row = _under_skin(ostart, odir, depth[0])
-        rows = [origin_row]
-        for i, t in ((1, 1.0 / 3.0), (2, 2.0 / 3.0)):
-            guess = (1 - t) * origin_row + t * ins
-            d = (1 - t) * odir + t * idir
-            d /= np.linalg.norm(d, axis=1, keepdims=True)
-            rows.append(_under_skin(guess - 6.0 * d, d, depth[i]))
-        return np.vstack(rows + [ins])
+        return _four_rows(origin_row, odir, ins, idir, depth)
 
     points = _lay_sheet(place, tris, 24, r, np.arange(18))
     t = np.repeat([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], 6)
@@ -266,13 +253,7 @@ def _trapezius():
         depth = depth.reshape(4, 6)
         origin_row = _under_skin(ostart, odir, depth[0])
         ins_row = _under_skin(ins_guess - 3.0 * idir, idir, depth[3])
-        rows = [origin_row]
-        for i, t in ((1, 1.0 / 3.0), (2, 2.0 / 3.0)):
-            guess = (1 - t) * origin_row + t * ins_row
-            d = (1 - t) * odir + t * idir
-            d /= np.linalg.norm(d, axis=1, keepdims=True)
-            rows.append(_under_skin(guess - 6.0 * d, d, depth[i]))
-        return np.vstack(rows + [ins_row])
+        return _four_rows(origin_row, odir, ins_row, idir, depth)
 
     points = _lay_sheet(place, tris, 24, r, np.arange(24))
     t = np.repeat([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], 6)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .muscles import _BICEPS, _BRACHIALIS, _BRACHIORADIALIS, _TRICEPS, THRESHOLD, _frame_from, _wyvill
+from .muscles import _BICEPS, _BRACHIALIS, _BRACHIORADIALIS, _TRICEPS, THRESHOLD, WYVILL, _frame_from
 from .skeleton import _GH, ANTERIOR, ARM_DISTAL, ARM_LATERAL, _arm
 
 _BIG = 1.0e3
@@ -225,7 +225,7 @@ def _knot_radius(r1, r2):
     lo, hi = 0.0, 2.0 * max(r1, r2)
     for _ in range(50):
         mid = 0.5 * (lo + hi)
-        if _wyvill(0.5 * mid / r1) + _wyvill(0.5 * mid / r2) > THRESHOLD:
+        if WYVILL.value(0.5 * mid / r1) + WYVILL.value(0.5 * mid / r2) > THRESHOLD:
             lo = mid
         else:
             hi = mid
