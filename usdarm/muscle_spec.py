@@ -34,8 +34,8 @@ def _array(value, dtype, shape=None):
 class MuscleSpec:
     """A muscle as stored, in bind space and stage units (arrays are float64, indices int64).
 
-    kind: "point", "segment" or "triangle"; path: the prim's path ("" until it is defined). Only the fields of that kind are used:
-    point -> axes (3,) iso-surface semi-axes (a along origin -> insertion), b_direction (3,),
+    kind: "point", "segment" or "triangle"; path: the prim's path ("" before it is authored).
+    Only the fields of that kind are used: point -> axes (3,) iso-surface semi-axes (a along origin -> insertion), b_direction (3,),
     center_fraction; segment -> points (n+1, 3), radii (n,); triangle -> points (m, 3),
     triangles (k, 3), radii (k,). Values are converted to those dtypes (and chains and sheets to
     those shapes) on construction; muscle_findings (usdarm.authoring) says what is wrong with them.

@@ -14,6 +14,10 @@ from .muscles import ARM_MUSCLES, FittedMuscle
 from .surface import _smooth
 from .target import Target
 
+#: A vertex whose UsdSkel weight on a muscle's joints is below 0.25 may not bind to it, above 0.75
+#: it fully may (a smooth step between): (start, width) of that ramp.
+ELIGIBLE_RAMP = (0.25, 0.5)
+
 
 def excluded_branches(target: Target) -> set[int]:
     """Joints of the other limbs and the head: branches off the spine below/beside the chosen arm."""
@@ -74,7 +78,8 @@ def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray
     total = np.maximum(w.sum(axis=1), 1e-12)
     e_arm = (w * arm_joints[skel_index]).sum(axis=1) / total
     e_girdle = (w * girdle_joints[skel_index]).sum(axis=1) / total
-    rows = [(_smooth((e_arm - 0.25) / 0.5) if fm.name in ARM_MUSCLES else _smooth((e_girdle - 0.25) / 0.5))
+    low, width = ELIGIBLE_RAMP
+    rows = [(_smooth((e_arm - low) / width) if fm.name in ARM_MUSCLES else _smooth((e_girdle - low) / width))
             for fm in muscles]
     return np.array(rows, dtype=np.float32)
 

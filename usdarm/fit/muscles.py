@@ -48,6 +48,19 @@ FIT_MAX_RESOLUTION = 96
 #: by the insertion's displacement, the belly slides up the front of the humerus as the muscle
 #: shortens and thickens (radii by the chain's volume rule), staying on the flexion side.
 TRANSLATE_CHAINS = ("brachialis",)
+#: fit_inside moves an ellipsoid or chain inward (keeping its size) by at most this fraction of
+#: its thinnest iso size before it shrinks it instead.
+FIT_MAX_MOVE = 0.35
+#: Each inward step overshoots the measured overreach by this factor (ellipsoids and chains), so
+#: a fit settles in a few rounds rather than creeping up on the clearance.
+FIT_STEP_OVERSHOOT = 1.2
+#: The same for sheets, whose vertices are pushed per triangle (a neighbour's push is not shared).
+FIT_SHEET_OVERSHOOT = 1.5
+#: The most one round may shrink an iso size (a factor), so one bad vertex cannot collapse a muscle.
+FIT_MIN_SHRINK = 0.8
+#: In its last FIT_SHEET_SHRINK_ROUNDS rounds a sheet that still reaches out also thins by this factor.
+FIT_SHEET_SHRINK = 0.9
+FIT_SHEET_SHRINK_ROUNDS = 3
 
 
 @dataclass
@@ -165,7 +178,7 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
 
     resolution: polygonization grid; by default one that resolves the muscle's thinnest part
     (as the previews do, at most FIT_MAX_RESOLUTION): a coarse grid over a thin sheet overshoots
-    its surface and made the fit shrink sheets that were inside.
+    its surface, so the fit would shrink sheets that are inside.
     """
     from ..binding import preview_resolution_for
     from ..kernels import volume as kvolume
@@ -185,27 +198,27 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
             worst = int(np.argmax(over))
             if fm.spec.kind == KIND_POINT:
                 # first move it inward (keeps its size), then shrink b and c
-                if moved < 0.35 * min(fm.spec.axes[1], fm.spec.axes[2]):
-                    step = 1.2 * over[worst] * normal[worst]
+                if moved < FIT_MAX_MOVE * min(fm.spec.axes[1], fm.spec.axes[2]):
+                    step = FIT_STEP_OVERSHOOT * over[worst] * normal[worst]
                     fm.spec.origin_point = fm.spec.origin_point - step
                     fm.spec.insertion_point = fm.spec.insertion_point - step
                     moved += float(np.linalg.norm(step))
                 else:
-                    factor = max(0.8, 1.0 - over.max() / min(fm.spec.axes[1], fm.spec.axes[2]))
+                    factor = max(FIT_MIN_SHRINK, 1.0 - over.max() / min(fm.spec.axes[1], fm.spec.axes[2]))
                     fm.spec.axes = fm.spec.axes * np.array([1.0, factor, factor])
                     fm.shrink *= factor
             elif fm.spec.kind == KIND_SEGMENT:
                 bad = over > 0
-                if moved < 0.35 * fm.spec.radii.min():
+                if moved < FIT_MAX_MOVE * fm.spec.radii.min():
                     push = np.zeros(len(fm.spec.points))
                     nearest = np.linalg.norm(verts[bad][:, None, :] - fm.spec.points[None], axis=2).argmin(axis=1)
-                    np.maximum.at(push, nearest, 1.2 * over[bad])
+                    np.maximum.at(push, nearest, FIT_STEP_OVERSHOOT * over[bad])
                     _, _, n_pts = target.surface.signed_distance(fm.spec.points)
                     fm.spec.points = fm.spec.points - push[:, None] * n_pts
                     fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
                     moved += float(push.max())
                 else:
-                    factor = max(0.8, 1.0 - over.max() / fm.spec.radii.min())
+                    factor = max(FIT_MIN_SHRINK, 1.0 - over.max() / fm.spec.radii.min())
                     fm.spec.radii = fm.spec.radii * factor
                     fm.shrink *= factor
             else:
@@ -215,11 +228,11 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
                 centroids = fm.spec.points[fm.spec.triangles].mean(axis=1)
                 tri = np.linalg.norm(verts[bad][:, None, :] - centroids[None, :, :], axis=2).argmin(axis=1)
                 for c in range(3):
-                    np.maximum.at(push, fm.spec.triangles[tri, c], 1.5 * over[bad])
+                    np.maximum.at(push, fm.spec.triangles[tri, c], FIT_SHEET_OVERSHOOT * over[bad])
                 _, _, n_pts = target.surface.signed_distance(fm.spec.points)
                 fm.spec.points = fm.spec.points - push[:, None] * n_pts
-                if round_ >= max_rounds - 3:
-                    fm.spec.radii = fm.spec.radii * 0.9
-                    fm.shrink *= 0.9
+                if round_ >= max_rounds - FIT_SHEET_SHRINK_ROUNDS:
+                    fm.spec.radii = fm.spec.radii * FIT_SHEET_SHRINK
+                    fm.shrink *= FIT_SHEET_SHRINK
         if fm.clearance < 0:
             log.warning("%s: still reaches %.3g outside the skin after shrinking", fm.name, -fm.clearance)

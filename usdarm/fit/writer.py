@@ -32,6 +32,11 @@ ELIGIBILITY = tokens.PV_MUSCLE_ELIGIBILITY
 SLIDE_MAX_EDGE = 0.05
 #: ... and how many iterations.
 SLIDE_ITERATIONS = 60
+#: Weight smoothing for the paper's binding (--rebind, or a skin without weights): passes spread a
+#: joint's transition over about sqrt(passes) edges, and the sample's 40 passes over 0.55 cm edges
+#: spread it over ~12 % of its humerus; so passes = (SMOOTHING_SPREAD humerus / edge)^2, clipped.
+SMOOTHING_SPREAD = 0.116
+SMOOTHING_PASSES = (4, 200)
 
 
 def slide_iterations_for(median_edge: float, target) -> int:
@@ -104,11 +109,9 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
         prim.SetDocumentation(f"usdarm rig: the sample's {fm.name} transferred to this body")
         paths.append(path)
     skin0 = rig0.skins[target.skin_index]
-    # weight smoothing for the paper's binding (--rebind, or a skin without weights): the sample's
-    # 40 passes over 0.55 cm edges spread a joint's transition over ~12 % of the humerus
     edges = kmeshes.unique_edges(skin0.face_vertex_counts, skin0.face_vertex_indices)
     edge = float(np.median(np.linalg.norm(skin0.bind_points[edges[:, 0]] - skin0.bind_points[edges[:, 1]], axis=1)))
-    smoothing = int(np.clip(round((0.116 * target.frames.humerus / max(edge, 1e-12)) ** 2), 4, 200))
+    smoothing = int(np.clip(round((SMOOTHING_SPREAD * target.frames.humerus / max(edge, 1e-12)) ** 2), *SMOOTHING_PASSES))
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_muscles.ALPHA,
                                   blend_band=sample_muscles.BLEND_BAND, projection_target="restValue",
                                   weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target))

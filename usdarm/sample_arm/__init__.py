@@ -1,8 +1,13 @@
 """The built-in sample arm: skeleton, skin, muscles and animation as plain numpy data.
 
-This module is pure numpy (no ``pxr``); the authoring layer turns it into a USD stage. It is the
-embedded default input of every command, so it is built to look like an arm and to be
-anatomically sensible (Min et al. 2000, DESIGN.md §2-§4).
+Modules: skeleton (joints, bind pose, binding offsets), motion (the animation), muscles (the
+ellipsoids and chains, binding thresholds, ``MUSCLES``), sheets (the three sheet muscles laid
+under the skin), skin (the implicit skin and its mesh), stage (authoring all of it as a USD
+stage through usdarm.authoring: ``build_sample``, ``write_sample``).
+
+All but stage are pure numpy (no ``pxr``). The sample is the embedded default input of every
+command, so it is built to look like an arm and to be anatomically sensible (Min et al. 2000;
+docs/DESIGN.md sections 2-4).
 
 Conventions (docs/CONTRACTS.md)
 -------------------------------
@@ -12,17 +17,17 @@ Conventions (docs/CONTRACTS.md)
 * 4x4 transforms are row-vector matrices, ``p' = [p, 1] @ M`` (translation in the last row), as
   in USD / Gf. Rows 0-2 of a joint's world matrix are its local X, Y, Z axes in world space.
 * Quaternions are (w, x, y, z) and mean what ``Gf.Quatd`` means: ``Gf.Matrix4d().SetRotate(q)``
-  is the row-vector matrix ``quat_to_matrix(q)``.
+  is the row-vector matrix ``usdarm.kernels.rotations.quat_to_matrix(q)``.
 * Times are USD time codes (frames) at ``FPS = 24``.
 
 What is here
 ------------
-``JOINTS``, ``JOINT_PATHS``, ``JOINT_ROLES``, ``PARENTS``   the skeleton (parent before child)
-``bind_transforms()``, ``rest_local_transforms()``          (J, 4, 4) world / local bind matrices
-``animation()``, ``local_transforms_at(frame)``             the sample motion (frames 0..48)
-``skin_mesh(resolution)``                                   closed triangle skin (points, counts, indices)
-``MUSCLES``                                                 seven muscles as plain dicts
-``BINDING_OFFSETS``, ``binding_offsets()``, ``ALPHA``       skin binding settings
+``skeleton.JOINTS``, ``JOINT_PATHS``, ``JOINT_ROLES``, ``PARENTS``  the skeleton (parent before child)
+``skeleton.bind_transforms()``, ``rest_local_transforms()``        (J, 4, 4) world / local bind matrices
+``motion.animation()``, ``local_transforms_at(frame)``             the sample motion (frames 0..48)
+``skin.skin_mesh(resolution)``                                     closed triangle skin (points, counts, indices)
+``muscles.MUSCLES``                                                seven muscles as plain dicts
+``skeleton.BINDING_OFFSETS``, ``binding_offsets()``, ``muscles.ALPHA``  skin binding settings
 
 Joint local axes (the same at every joint's bind pose; see ``bind_transforms``)
 -------------------------------------------------------------------------------

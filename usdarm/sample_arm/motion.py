@@ -18,8 +18,7 @@ LAST_FRAME = 48
 
 ELBOW_FLEXION_DEG = 130.0
 PRONATION_DEG = 70.0
-#: The arm's abduction from hanging at FULL_ABDUCTION_FRAME: 13 degrees above horizontal (the pose
-#: the sample has always ended in).
+#: The arm's abduction from hanging at FULL_ABDUCTION_FRAME: 13 degrees above horizontal.
 FINAL_ARM_ABDUCTION_DEG = 103.0
 #: The shoulder's abduction from the bind pose to there (73 degrees), split in scapulohumeral rhythm
 #: 2:1: gleno-humeral two thirds, scapulo-thoracic one third = clavicle elevation at SC + scapular

@@ -1,11 +1,12 @@
 """The sample's muscles: two ellipsoids and two chains on the arm; the three sheets come from sheets.py.
 
-Muscles (``MUSCLES``, plain dicts; keys follow authoring.MuscleSpec)
---------------------------------------------------------------------
+Muscle records (``MUSCLES``: plain dicts whose keys follow usdarm.muscle_spec.MuscleSpec)
+----------------------------------------------------------------------------------------
+stage.spec_of turns a record into the MuscleSpec that is authored.
 Every dict has: name, kind ("point" S^P | "segment" S^L | "triangle" S^T), origin_role /
 origin_joint (role and joint path token), origin_point (3,), insertion_role / insertion_joint,
 insertion_point (3,) (bind space, cm), field_function "wyvill", threshold 0.5, approx_volume
-(cm^3, the paper's formula) and a note. Sizes are ISO-SURFACE sizes (CONTRACTS.md).
+(cm^3, the paper's formula) and a note. Sizes are ISO-SURFACE sizes (docs/CONTRACTS.md).
   point    : center_fraction (centre = origin + f (insertion - origin)), axes (a, b, c) with a
              along origin -> insertion, b_direction (3,) unit and perpendicular to it. Note that
              a is the belly's semi-axis, not |insertion - origin|: scale it by L'/L when the

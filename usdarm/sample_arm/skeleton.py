@@ -28,10 +28,9 @@ PARENTS: np.ndarray = np.array([-1, 0, 1, 2, 3, 4, 5, 6], dtype=np.int64)
 _J = {role: i for i, role in enumerate(JOINT_ROLES)}
 
 #: Bind pose: the arm is abducted this much (degrees, in the frontal plane), an A-pose as modellers
-#: bind in; elbow straight; forearm in neutral rotation. Why not the arm hanging (13 degrees, until
-#: session 3): the armpit's skin has no slack at rest, and raising the arm to 103 degrees from 13
-#: spanned a web across the opening armpit that enclosed 3.7 % more volume (plain LBS 3.8 %) and
-#: stretched 3.4x; from 30, +2.3 % and 2.1x, for the same final pose.
+#: bind in; elbow straight; forearm in neutral rotation. Not the arm hanging (13 degrees): the
+#: armpit's skin has no slack at rest, and raising the arm to 103 degrees from 13 spans a web across
+#: the opening armpit (+3.7 % enclosed volume, 3.4x stretch; from 30: +2.3 % and 2.1x).
 BIND_ABDUCTION_DEG = 30.0
 HUMERUS_LENGTH = 30.0  # GH -> UH (centre of the humeral head -> elbow flexion axis)
 FOREARM_LENGTH = 25.0  # UH -> RA (elbow axis -> wrist centre)

@@ -1,9 +1,10 @@
 """The sample's skin: an implicit surface of tapered capsules, ellipsoids and two lofts, polygonized.
 
-polygonized by marching cubes and Taubin-smoothed: ~30k vertices in ~0.4 s. The torso runs from
-the waist (flat, rounded cut at y = 103) to a neck stub (y = 152.5); the right shoulder is rounded
-off like a mannequin's; the left arm (in an A-pose) stands clear of the chest below the armpit (the
-arm and the torso blend only above y = 125-133), the hand is a mitten with a thumb. The skin over the biceps,
+The implicit surface (approximate signed distances, negative inside, cm; smooth-min blended) is
+polygonized by marching cubes and Taubin-smoothed: ~30k vertices. The torso runs from the waist
+(flat, rounded cut at y = 103) to a neck stub (y = 152.5); the right shoulder is rounded off like a
+mannequin's; the left arm (in an A-pose) stands clear of the chest below the armpit (the arm and
+the torso blend only above y = 125-133), the hand is a mitten with a thumb. The skin over the biceps,
 triceps, brachialis and brachioradialis is their own iso-surface grown by a thin fat layer, so
 it bulges where they are; the sheets are laid a few mm under the skin.
 """

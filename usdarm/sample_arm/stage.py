@@ -33,9 +33,8 @@ BLEND_BAND = 0.1
 #: Delta-Mush passes over the deformed skin (elbow: worst edge stretch 6.8x -> 2.2x at 130 deg).
 RELAX_ITERATIONS = 20
 #: Skin-sliding iterations after it (worst edge squash over the animation 38x -> 1.7x, stretch
-#: 7.9x -> 2.4x). 80, not 60: the upper arm's hold (arm:limbHold) keeps the crease's upper side in
-#: place, so the crease starts squashed 14x instead of 8x (60 of the old, smaller steps left one
-#: edge at 2.9x, frame 31), and 60 leave the armpit at 2.6x stretch (80: 2.39x).
+#: 7.9x -> 2.4x). The upper arm's hold (arm:limbHold) keeps the crease's upper side in place, so
+#: the crease starts squashed 14x; 60 iterations leave the armpit at 2.6x stretch, 80 at 2.39x.
 SLIDE_ITERATIONS = 80
 
 
