@@ -105,3 +105,27 @@ def test_landmarks_fit_skeleton_and_rig(tmp_path):
     assert abs(np.linalg.norm(uh - gh) - humanoid.HUMERUS) < 0.03  # bone length from the skin
     anim = UsdSkel.Animation(stage.GetPrimAtPath("/Arm/Skeleton/Motion"))
     assert len(anim.GetRotationsAttr().GetTimeSamples()) == 49
+
+
+def test_scan_motion_on_the_samples_own_joints_is_the_sample_motion():
+    """import-scan drives its fitted joints with the sample's motion: on the sample's own bind pose
+    (a left arm) it gives the sample's animation exactly, and a right arm's girdle and forearm
+    turn the other way about the same axes."""
+    from usdarm.kernels.rotations import quat_to_matrix
+    from usdarm.sample_arm import motion, skeleton
+
+    frames = range(motion.FIRST_FRAME, motion.LAST_FRAME + 1)
+    times, rotations, translations = scan.motion_on_joints(skeleton.bind_transforms(), skeleton.PARENTS, "L", frames)
+    sample_times, sample_rotations, sample_translations = motion.animation()
+    np.testing.assert_array_equal(times, sample_times)
+    np.testing.assert_allclose(rotations, sample_rotations, atol=1e-12)
+    np.testing.assert_allclose(translations, sample_translations[0], atol=1e-12)
+    _, right, _ = scan.motion_on_joints(skeleton.bind_transforms(), skeleton.PARENTS, "R", frames)
+    rest = skeleton.rest_local_transforms()[:, :3, :3]
+    flex = motion.FULL_FLEXION_FRAME
+    delta_left = quat_to_matrix(rotations[flex]) @ np.linalg.inv(rest)
+    delta_right = quat_to_matrix(right[flex]) @ np.linalg.inv(rest)
+    ur = skeleton.JOINT_ROLES.index("UR")
+    uh = skeleton.JOINT_ROLES.index("UH")
+    np.testing.assert_allclose(delta_right[ur], delta_left[ur].T, atol=1e-12)  # pronation mirrored
+    np.testing.assert_allclose(delta_right[uh], delta_left[uh], atol=1e-12)  # elbow flexion kept
