@@ -205,16 +205,16 @@ def test_template_onto_the_sample_is_nearly_identity():
     fitted = transfer_muscles(target, TemplateMap(sample_frames(), target.frames))
     fit_inside(target, fitted)
     for fm, m in zip(fitted, sample_muscles.MUSCLES):
-        assert fm.spec.origin_joint == m["origin_joint"] and fm.spec.insertion_joint == m["insertion_joint"], fm.name
+        assert fm.spec.origin_joint == m.spec.origin_joint and fm.spec.insertion_joint == m.spec.insertion_joint, fm.name
         tol = 0.3 if fm.spec.kind != "triangle" else 1.2  # cm; sheets are re-laid under the polygonized skin
-        assert np.linalg.norm(fm.spec.origin_point - m["origin_point"]) < tol, fm.name
-        assert np.linalg.norm(fm.spec.insertion_point - m["insertion_point"]) < tol, fm.name
+        assert np.linalg.norm(fm.spec.origin_point - m.spec.origin_point) < tol, fm.name
+        assert np.linalg.norm(fm.spec.insertion_point - m.spec.insertion_point) < tol, fm.name
         if fm.spec.kind == "point":
-            np.testing.assert_allclose(fm.spec.axes, m["axes"], rtol=0.02)
+            np.testing.assert_allclose(fm.spec.axes, m.spec.axes, rtol=0.02)
         else:
             # sheets are re-laid under the skin: the pectoralis' corner in the armpit's fold 8 %
-            np.testing.assert_allclose(fm.spec.radii, m["radii"], rtol=0.05 if fm.spec.kind == "segment" else 0.1)
-            assert np.abs(fm.spec.points - m["points"]).max() < (0.3 if fm.spec.kind == "segment" else 2.5), fm.name
+            np.testing.assert_allclose(fm.spec.radii, m.spec.radii, rtol=0.05 if fm.spec.kind == "segment" else 0.1)
+            assert np.abs(fm.spec.points - m.spec.points).max() < (0.3 if fm.spec.kind == "segment" else 2.5), fm.name
         assert fm.clearance > 0, fm.name
 
 

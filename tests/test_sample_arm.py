@@ -96,44 +96,44 @@ def _triangle_distance(x, a, b, c):
 
 
 def _ellipsoid(m):
-    o, i = m["origin_point"], m["insertion_point"]
+    o, i = m.spec.origin_point, m.spec.insertion_point
     a = (i - o) / np.linalg.norm(i - o)
-    b = m["b_direction"] - (m["b_direction"] @ a) * a
+    b = m.spec.b_direction - (m.spec.b_direction @ a) * a
     b = b / np.linalg.norm(b)
-    return o + m["center_fraction"] * (i - o), np.stack([a, b, np.cross(a, b)]), np.asarray(m["axes"])
+    return o + m.spec.center_fraction * (i - o), np.stack([a, b, np.cross(a, b)]), np.asarray(m.spec.axes)
 
 
 def _field(m, x):
-    """Summed Wyvill field of a muscle dict at points x (n, 3); surface f = 0.5 (s_T = 0.5)."""
+    """Summed Wyvill field of a sample muscle at points x (n, 3); surface f = 0.5 (s_T = 0.5)."""
     x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
-    if m["kind"] == "point":
+    if m.spec.kind == "point":
         center, frame, axes = _ellipsoid(m)
         return _wyvill(0.5 * np.linalg.norm((x - center) @ frame.T / axes, axis=1))
     f = np.zeros(len(x))
-    p, r = m["points"], m["radii"]
-    if m["kind"] == "segment":
+    p, r = m.spec.points, m.spec.radii
+    if m.spec.kind == "segment":
         for j in range(len(r)):
             f += _wyvill(0.5 * _segment_distance(x, p[j], p[j + 1]) / r[j])
     else:
-        for k, (i0, i1, i2) in enumerate(m["triangles"]):
+        for k, (i0, i1, i2) in enumerate(m.spec.triangles):
             f += _wyvill(0.5 * _triangle_distance(x, p[i0], p[i1], p[i2]) / r[k])
     return f
 
 
 def _iso_surface(m, h=0.4):
     """(vertices, outward unit normals) of the muscle's true iso-surface f = T (marching cubes)."""
-    if m["kind"] == "point":
+    if m.spec.kind == "point":
         center, frame, axes = _ellipsoid(m)
         half = np.sqrt(((frame * axes[:, None]) ** 2).sum(0))
         lo, hi = center - half, center + half
     else:
-        r = 2.0 * np.max(m["radii"])
-        lo, hi = m["points"].min(0) - r, m["points"].max(0) + r
+        r = 2.0 * np.max(m.spec.radii)
+        lo, hi = m.spec.points.min(0) - r, m.spec.points.max(0) + r
     lo, hi = lo - 2 * h, hi + 2 * h
     axes = [np.arange(lo[k], hi[k] + h, h) for k in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
     values = _field(m, grid.reshape(-1, 3)).reshape(grid.shape[:3])
-    verts, _, normals, _ = marching_cubes(values, m["threshold"], spacing=(h, h, h))
+    verts, _, normals, _ = marching_cubes(values, m.spec.threshold, spacing=(h, h, h))
     normals = -normals / np.linalg.norm(normals, axis=1, keepdims=True)  # field decreases outward
     return verts + lo, normals
 
@@ -393,30 +393,30 @@ EXPECTED_VOLUMES = {
 
 
 def test_muscle_specs():
-    assert [m["name"] for m in sample_muscles.MUSCLES] == list(EXPECTED_ATTACHMENTS)
+    assert [m.name for m in sample_muscles.MUSCLES] == list(EXPECTED_ATTACHMENTS)
     for m in sample_muscles.MUSCLES:
-        kind, origin, insertion = EXPECTED_ATTACHMENTS[m["name"]]
-        assert (m["kind"], m["origin_role"], m["insertion_role"]) == (kind, origin, insertion)
-        assert m["origin_joint"] == sample_skeleton.JOINT_PATHS[ROLE[origin]]
-        assert m["insertion_joint"] == sample_skeleton.JOINT_PATHS[ROLE[insertion]]
-        assert m["field_function"] == "wyvill" and m["threshold"] == 0.5
-        assert m["origin_point"].shape == m["insertion_point"].shape == (3,)
+        kind, origin, insertion = EXPECTED_ATTACHMENTS[m.name]
+        assert (m.spec.kind, m.origin_role, m.insertion_role) == (kind, origin, insertion)
+        assert m.spec.origin_joint == sample_skeleton.JOINT_PATHS[ROLE[origin]]
+        assert m.spec.insertion_joint == sample_skeleton.JOINT_PATHS[ROLE[insertion]]
+        assert m.spec.field_function == "wyvill" and m.spec.threshold == 0.5
+        assert m.spec.origin_point.shape == m.spec.insertion_point.shape == (3,)
         if kind == "point":
-            a = m["insertion_point"] - m["origin_point"]
-            assert abs(m["b_direction"] @ a) < 1e-9 * np.linalg.norm(a)
-            assert 0.0 < m["center_fraction"] < 1.0 and np.all(m["axes"] > 0)
+            a = m.spec.insertion_point - m.spec.origin_point
+            assert abs(m.spec.b_direction @ a) < 1e-9 * np.linalg.norm(a)
+            assert 0.0 < m.spec.center_fraction < 1.0 and np.all(m.spec.axes > 0)
             continue
-        assert np.all(m["radii"] > 0) and np.all(np.diff(m["t"]) >= 0) if kind == "segment" else True
-        assert m["t"].shape == (len(m["points"]),) and m["t"].min() == 0.0 and m["t"].max() == 1.0
+        assert np.all(m.spec.radii > 0) and np.all(np.diff(m.t) >= 0) if kind == "segment" else True
+        assert m.t.shape == (len(m.spec.points),) and m.t.min() == 0.0 and m.t.max() == 1.0
         if kind == "segment":
-            assert len(m["radii"]) == len(m["points"]) - 1
-            assert np.array_equal(m["points"][0], m["origin_point"])
-            assert np.array_equal(m["points"][-1], m["insertion_point"])
+            assert len(m.spec.radii) == len(m.spec.points) - 1
+            assert np.array_equal(m.spec.points[0], m.spec.origin_point)
+            assert np.array_equal(m.spec.points[-1], m.spec.insertion_point)
         else:
-            tris = m["triangles"]
-            assert 10 <= len(tris) <= 40 and len(m["radii"]) == len(tris)
-            assert tris.min() == 0 and tris.max() == len(m["points"]) - 1
-            corners = m["points"][tris]
+            tris = m.spec.triangles
+            assert 10 <= len(tris) <= 40 and len(m.spec.radii) == len(tris)
+            assert tris.min() == 0 and tris.max() == len(m.spec.points) - 1
+            corners = m.spec.points[tris]
             areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
             assert areas.min() > 0.5
             # a coherent sheet: neighbouring triangles face the same way (each inner edge used
@@ -432,13 +432,13 @@ def test_sheet_normals_face_the_skin(skin_trimesh):
 
     tree = cKDTree(skin_trimesh.vertices)
     for m in sample_muscles.MUSCLES:
-        if m["kind"] != "triangle":
+        if m.spec.kind != "triangle":
             continue
-        c = m["points"][m["triangles"]]
+        c = m.spec.points[m.spec.triangles]
         n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
         _, nearest = tree.query(c.mean(axis=1))
         toward = skin_trimesh.vertices[nearest] - c.mean(axis=1)
-        assert np.all(np.einsum("ij,ij->i", n, toward) > 0.0), m["name"]
+        assert np.all(np.einsum("ij,ij->i", n, toward) > 0.0), m.name
 
 
 def test_muscle_volumes_are_adult():
@@ -447,20 +447,20 @@ def test_muscle_volumes_are_adult():
 
     true = {}
     for m in sample_muscles.MUSCLES:
-        if m["kind"] == "point":
-            v = 4.0 / 3.0 * np.pi * np.prod(m["axes"])
-            shape = km.EllipsoidShape(center=m["origin_point"], frame=np.eye(3), axes=m["axes"])
-        elif m["kind"] == "segment":
-            v = np.pi * np.sum(m["radii"] ** 2 * np.linalg.norm(np.diff(m["points"], axis=0), axis=1))
-            shape = km.ChainShape(points=m["points"], radii=m["radii"])
+        if m.spec.kind == "point":
+            v = 4.0 / 3.0 * np.pi * np.prod(m.spec.axes)
+            shape = km.EllipsoidShape(center=m.spec.origin_point, frame=np.eye(3), axes=m.spec.axes)
+        elif m.spec.kind == "segment":
+            v = np.pi * np.sum(m.spec.radii ** 2 * np.linalg.norm(np.diff(m.spec.points, axis=0), axis=1))
+            shape = km.ChainShape(points=m.spec.points, radii=m.spec.radii)
         else:
-            c = m["points"][m["triangles"]]
-            v = np.sum(np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1) * m["radii"])
-            shape = km.TriangleMeshShape(points=m["points"], triangles=m["triangles"], radii=m["radii"])
-        assert v == pytest.approx(m["approx_volume"])  # the paper's formula, as documented
-        true[m["name"]] = kv.true_volume(shape, 64)
-        lo, hi = EXPECTED_VOLUMES[m["name"]]
-        assert lo <= true[m["name"]] <= hi, (m["name"], true[m["name"]])
+            c = m.spec.points[m.spec.triangles]
+            v = np.sum(np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1) * m.spec.radii)
+            shape = km.TriangleMeshShape(points=m.spec.points, triangles=m.spec.triangles, radii=m.spec.radii)
+        assert v == pytest.approx(m.approx_volume)  # the paper's formula, as documented
+        true[m.name] = kv.true_volume(shape, 64)
+        lo, hi = EXPECTED_VOLUMES[m.name]
+        assert lo <= true[m.name] <= hi, (m.name, true[m.name])
     assert 0.13 <= true["deltoid"] / sum(true.values()) <= 0.17
 
 
@@ -468,7 +468,7 @@ def _nominal_surface_samples(m):
     """The brief's sampling: (points, outward normals) on the ellipsoid, at distance r around the
     chain's segments and on both sides of the sheet's triangles (their nominal surfaces)."""
     rng = np.random.default_rng(0)
-    if m["kind"] == "point":
+    if m.spec.kind == "point":
         center, frame, axes = _ellipsoid(m)
         d = rng.normal(size=(3000, 3))
         d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -476,8 +476,8 @@ def _nominal_surface_samples(m):
         grad = local / axes**2
         return center + local @ frame, (grad / np.linalg.norm(grad, axis=1, keepdims=True)) @ frame
     pts, nrm = [], []
-    p, r = m["points"], m["radii"]
-    if m["kind"] == "segment":
+    p, r = m.spec.points, m.spec.radii
+    if m.spec.kind == "segment":
         for j in range(len(r)):
             axis = p[j + 1] - p[j]
             u = np.cross(axis, [0.3, 0.5, 0.8])
@@ -489,7 +489,7 @@ def _nominal_surface_samples(m):
                     pts.append(p[j] + t * axis + r[j] * n)
                     nrm.append(n)
         return np.array(pts), np.array(nrm)
-    for k, (i0, i1, i2) in enumerate(m["triangles"]):
+    for k, (i0, i1, i2) in enumerate(m.spec.triangles):
         n = np.cross(p[i1] - p[i0], p[i2] - p[i0])
         n /= np.linalg.norm(n)
         for w in rng.dirichlet([1, 1, 1], 30):
@@ -512,7 +512,7 @@ def test_every_muscle_true_iso_surface_lies_inside_the_skin(inside):
     primitives meet) clears the skin: by 3 mm (ellipsoids, chains) and 1.5 mm (sheets)."""
     for m in sample_muscles.MUSCLES:
         verts, normals = _iso_surface(m)
-        clearance = 0.15 if m["kind"] == "triangle" else 0.3
+        clearance = 0.15 if m.spec.kind == "triangle" else 0.3
         inside_ = inside(verts + clearance * normals)
         assert inside_.all(), f"{m['name']}: {np.count_nonzero(~inside_)} iso points closer than {clearance} cm"
 
@@ -525,16 +525,16 @@ def test_muscles_do_not_run_through_the_long_bones():
     shaft = p[ROLE["GH"]] + 3.0 * sample_skeleton.ARM_DISTAL + t * (p[ROLE["UH"]] - p[ROLE["GH"]] - 4.0 * sample_skeleton.ARM_DISTAL)
     forearm = p[ROLE["UH"]] + t * (p[ROLE["RA"]] - p[ROLE["UH"]])
     for m in sample_muscles.MUSCLES:
-        attach = [m["origin_point"], m["insertion_point"]]
-        if m["kind"] != "point":
-            attach += list(m["points"][(m["t"] == 0.0) | (m["t"] == 1.0)])
+        attach = [m.spec.origin_point, m.spec.insertion_point]
+        if m.spec.kind != "point":
+            attach += list(m.spec.points[(m.t == 0.0) | (m.t == 1.0)])
         for axis, radius in ((shaft, 0.8), (forearm, 0.0)):
             far = np.min([np.linalg.norm(axis - a, axis=1) for a in attach], axis=0) > 3.0
             samples = axis[far]
             if radius > 0:  # a ring of the bone's surface around the axis
                 ring = [np.cos(f) * sample_skeleton.ARM_LATERAL + np.sin(f) * sample_skeleton.ANTERIOR for f in np.linspace(0, 2 * np.pi, 12)]
                 samples = np.concatenate([samples + radius * r for r in ring])
-            assert np.all(_field(m, samples) < m["threshold"]), m["name"]
+            assert np.all(_field(m, samples) < m.spec.threshold), m.name
 
 
 def test_alpha_binds_the_skin_over_the_arm_muscles(skin):
@@ -545,7 +545,7 @@ def test_alpha_binds_the_skin_over_the_arm_muscles(skin):
     near = (s > 5.0) & (s < 30.0)
     fields = np.stack([_field(m, points[near]) for m in sample_muscles.MUSCLES], 1)
     assert fields.max() < 0.5, "a skin vertex lies inside a muscle"
-    best = np.array([m["name"] for m in sample_muscles.MUSCLES])[fields.argmax(1)]
+    best = np.array([m.name for m in sample_muscles.MUSCLES])[fields.argmax(1)]
     bound = fields.max(1) > sample_muscles.ALPHA
     assert np.count_nonzero(bound & (best == "bicepsBrachii")) > 200
     assert np.count_nonzero(bound & (best == "tricepsBrachii")) > 500

@@ -109,28 +109,28 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
     mirror = target.side == "R"
     out = []
     for m in sample_muscles.MUSCLES:
-        on_arm = m["name"] in ARM_MUSCLES
-        o = template_map.map(m["origin_point"], arm=on_arm)[0]
-        i = template_map.map(m["insertion_point"], arm=on_arm)[0]
-        fm = FittedMuscle(name=m["name"], spec=MuscleSpec(
-            kind=m["kind"], skeleton="",
-            origin_joint=joints[_attach_joint(target, m["origin_role"], o)], origin_point=o,
-            insertion_joint=joints[_attach_joint(target, m["insertion_role"], i)], insertion_point=i,
+        on_arm = m.name in ARM_MUSCLES
+        o = template_map.map(m.spec.origin_point, arm=on_arm)[0]
+        i = template_map.map(m.spec.insertion_point, arm=on_arm)[0]
+        fm = FittedMuscle(name=m.name, spec=MuscleSpec(
+            kind=m.spec.kind, skeleton="",
+            origin_joint=joints[_attach_joint(target, m.origin_role, o)], origin_point=o,
+            insertion_joint=joints[_attach_joint(target, m.insertion_role, i)], insertion_point=i,
         ))
-        if m["kind"] == KIND_POINT:
-            so, si = m["origin_point"], m["insertion_point"]
+        if m.spec.kind == KIND_POINT:
+            so, si = m.spec.origin_point, m.spec.insertion_point
             a_dir = _unit(si - so)
-            b_dir = _perp(m["b_direction"], a_dir)
+            b_dir = _perp(m.spec.b_direction, a_dir)
             c_dir = np.cross(a_dir, b_dir)
-            center = so + m["center_fraction"] * (si - so)
-            a, b, c = m["axes"]
+            center = so + m.spec.center_fraction * (si - so)
+            a, b, c = m.spec.axes
             kb = template_map.stretch(center, b_dir, arm=True)[0]
             kc = template_map.stretch(center, c_dir, arm=True)[0]
             fm.spec.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
             fm.spec.b_direction = template_map.direction(center, b_dir, arm=True)[0]
-            fm.spec.center_fraction = float(m["center_fraction"])
-        elif m["kind"] == KIND_SEGMENT:
-            pts = m["points"]
+            fm.spec.center_fraction = float(m.spec.center_fraction)
+        elif m.spec.kind == KIND_SEGMENT:
+            pts = m.spec.points
             fm.spec.points = template_map.map(pts, arm=True)
             fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
             mids = 0.5 * (pts[1:] + pts[:-1])
@@ -138,17 +138,17 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             n1 = _unit(np.cross(axis, np.tile(sample_skeleton.ANTERIOR, (len(axis), 1))))
             n2 = np.cross(axis, n1)
             k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
-            fm.spec.radii = m["radii"] * k
-            if m["name"] in TRANSLATE_CHAINS:
+            fm.spec.radii = m.spec.radii * k
+            if m.name in TRANSLATE_CHAINS:
                 fm.spec.interpolation = "translate"
         else:
-            pts, tris = m["points"], m["triangles"]
+            pts, tris = m.spec.points, m.spec.triangles
             mapped = template_map.map(pts)
             corners = pts[tris]
             normals = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
             k = template_map.stretch(corners.mean(axis=1), normals)
-            fm.spec.radii = m["radii"] * k
-            fm.spec.points = _relay_sheet(target, pts, mapped, m["radii"], template_map)
+            fm.spec.radii = m.spec.radii * k
+            fm.spec.points = _relay_sheet(target, pts, mapped, m.spec.radii, template_map)
             fm.spec.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
         out.append(fm)
     return out

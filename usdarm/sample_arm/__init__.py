@@ -26,7 +26,7 @@ What is here
 ``skeleton.bind_transforms()``, ``rest_local_transforms()``        (J, 4, 4) world / local bind matrices
 ``motion.animation()``, ``local_transforms_at(frame)``             the sample motion (frames 0..48)
 ``skin.skin_mesh(resolution)``                                     closed triangle skin (points, counts, indices)
-``muscles.MUSCLES``                                                seven muscles as plain dicts
+``muscles.MUSCLES``                                                seven muscles (SampleMuscle: a MuscleSpec and its roles)
 ``skeleton.BINDING_OFFSETS``, ``binding_offsets()``, ``muscles.ALPHA``  skin binding settings
 
 Joint local axes (the same at every joint's bind pose; see ``bind_transforms``)

@@ -1,21 +1,19 @@
 """The sample's muscles: two ellipsoids and two chains on the arm; the three sheets come from sheets.py.
 
-Muscle records (``MUSCLES``: plain dicts whose keys follow usdarm.muscle_spec.MuscleSpec)
+Muscle records (``MUSCLES``: SampleMuscle, each wrapping the MuscleSpec that is authored)
 ----------------------------------------------------------------------------------------
-stage.spec_of turns a record into the MuscleSpec that is authored.
-Every dict has: name, kind ("point" S^P | "segment" S^L | "triangle" S^T), origin_role /
-origin_joint (role and joint path token), origin_point (3,), insertion_role / insertion_joint,
-insertion_point (3,) (bind space, cm), field_function "wyvill", threshold 0.5, approx_volume
-(cm^3, the paper's formula) and a note. Sizes are ISO-SURFACE sizes (docs/CONTRACTS.md).
+Every record has: name, spec (kind "point" S^P | "segment" S^L | "triangle" S^T; origin_joint,
+origin_point (3,), insertion_joint, insertion_point (3,), bind space, cm; field_function "wyvill",
+threshold 0.5), origin_role / insertion_role, approx_volume (cm^3, the paper's formula) and a note. Sizes are ISO-SURFACE sizes (docs/CONTRACTS.md).
   point    : center_fraction (centre = origin + f (insertion - origin)), axes (a, b, c) with a
              along origin -> insertion, b_direction (3,) unit and perpendicular to it. Note that
              a is the belly's semi-axis, not |insertion - origin|: scale it by L'/L when the
              muscle's length changes.
   segment  : points (n+1, 3) from origin to insertion (points[0] = origin_point, points[-1] =
-             insertion_point), radii (n,), t (n+1,) arc-length fractions.
+             insertion_point), radii (n,); the record's t (n+1,) arc-length fractions.
   triangle : points (m, 3), triangles (k, 3) int64 wound counter-clockwise seen from outside
-             (normals toward the skin), radii (k,), t (m,) row fractions (0 on the origin line,
-             1 on the insertion).
+             (normals toward the skin), radii (k,); the record's t (m,) row fractions (0 on the
+             origin line, 1 on the insertion).
 
 Volumes (cm^3): paper's approximation (4/3 pi a b c; sum pi r^2 L; sum 2 A r) and, measured by
 marching cubes, the true volume inside f = T of the summed Wyvill field:
@@ -35,9 +33,12 @@ triangles meet, so the iso-surface lies at up to 1.62 r over a shared vertex.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..kernels.fields import field_function
+from ..muscle_spec import KIND_POINT, KIND_SEGMENT, MuscleSpec
 from .skeleton import _J, JOINT_PATHS, _arm, ARM_LATERAL
 
 FIELD_FUNCTION = "wyvill"
@@ -68,28 +69,46 @@ def _frame_from(axis, hint):
     return np.stack([a, b, np.cross(a, b)])
 
 
+@dataclass
+class SampleMuscle:
+    """One muscle of the sample: its MuscleSpec (bind space, cm; path and skeleton are set when the
+    stage is authored) and what the sample knows about it beyond what is stored.
+
+    origin_role, insertion_role: the roles of its attachment joints (the template's fit maps them
+    to another skeleton's joints); approx_volume: the paper's volume formula, cm^3; note: where its
+    size comes from; t: control-point fractions from origin (0) to insertion (1), None for an
+    ellipsoid.
+    """
+
+    name: str
+    spec: MuscleSpec
+    origin_role: str
+    insertion_role: str
+    approx_volume: float
+    note: str
+    t: np.ndarray | None = None
+
+
+def sample_muscle(name, kind, origin_role, origin_point, insertion_role, insertion_point, *, approx_volume, note,
+                  t=None, **fields) -> SampleMuscle:
+    """A SampleMuscle attached to the sample's joints of those roles; fields: those of its kind."""
+    spec = MuscleSpec(
+        kind=kind, skeleton="", origin_joint=JOINT_PATHS[_J[origin_role]], origin_point=origin_point,
+        insertion_joint=JOINT_PATHS[_J[insertion_role]], insertion_point=insertion_point,
+        field_function=FIELD_FUNCTION, threshold=THRESHOLD, **fields,
+    )
+    return SampleMuscle(name, spec, origin_role, insertion_role, float(approx_volume), note,
+                        None if t is None else np.asarray(t, dtype=np.float64))
+
+
 def _point_muscle(name, origin_role, origin, insertion_role, insertion, center_fraction, axes, b_hint, note):
     origin = np.asarray(origin, dtype=np.float64)
     insertion = np.asarray(insertion, dtype=np.float64)
     frame = _frame_from(insertion - origin, b_hint)
     a, b, c = axes
-    return {
-        "name": name,
-        "kind": "point",
-        "origin_role": origin_role,
-        "origin_joint": JOINT_PATHS[_J[origin_role]],
-        "origin_point": origin,
-        "insertion_role": insertion_role,
-        "insertion_joint": JOINT_PATHS[_J[insertion_role]],
-        "insertion_point": insertion,
-        "center_fraction": float(center_fraction),
-        "axes": np.array(axes, dtype=np.float64),
-        "b_direction": frame[1],
-        "field_function": FIELD_FUNCTION,
-        "threshold": THRESHOLD,
-        "approx_volume": float(4.0 / 3.0 * np.pi * a * b * c),
-        "note": note,
-    }
+    return sample_muscle(name, KIND_POINT, origin_role, origin, insertion_role, insertion,
+                         center_fraction=float(center_fraction), axes=np.array(axes, dtype=np.float64),
+                         b_direction=frame[1], approx_volume=4.0 / 3.0 * np.pi * a * b * c, note=note)
 
 
 def _chain_muscle(name, origin_role, insertion_role, points, radii, note):
@@ -97,23 +116,9 @@ def _chain_muscle(name, origin_role, insertion_role, points, radii, note):
     radii = np.asarray(radii, dtype=np.float64)
     lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
     cum = np.r_[0.0, np.cumsum(lengths)]
-    return {
-        "name": name,
-        "kind": "segment",
-        "origin_role": origin_role,
-        "origin_joint": JOINT_PATHS[_J[origin_role]],
-        "origin_point": points[0].copy(),
-        "insertion_role": insertion_role,
-        "insertion_joint": JOINT_PATHS[_J[insertion_role]],
-        "insertion_point": points[-1].copy(),
-        "points": points,
-        "radii": radii,
-        "t": cum / cum[-1],
-        "field_function": FIELD_FUNCTION,
-        "threshold": THRESHOLD,
-        "approx_volume": float(np.pi * (radii**2 * lengths).sum()),
-        "note": note,
-    }
+    return sample_muscle(name, KIND_SEGMENT, origin_role, points[0].copy(), insertion_role, points[-1].copy(),
+                         points=points, radii=radii, t=cum / cum[-1],
+                         approx_volume=np.pi * (radii**2 * lengths).sum(), note=note)
 
 
 _BICEPS = _point_muscle(
@@ -176,10 +181,10 @@ def _build_muscles():
     return [_BICEPS, _TRICEPS, _BRACHIALIS, _BRACHIORADIALIS, _deltoid(), _pectoralis(), _trapezius()]
 
 
-def muscle(name: str) -> dict:
+def muscle(name: str) -> SampleMuscle:
     """The ``MUSCLES`` entry called ``name`` (KeyError if there is none)."""
     for m in __getattr__("MUSCLES"):
-        if m["name"] == name:
+        if m.name == name:
             return m
     raise KeyError(name)
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels.primitives import triangles_field
-from .muscles import FIELD_FUNCTION, THRESHOLD, WYVILL, _wyvill_inverse
-from .skeleton import _J, ANTERIOR, ARM_DISTAL, ARM_LATERAL, JOINT_PATHS, _arm
+from ..muscle_spec import KIND_TRIANGLE
+from .muscles import THRESHOLD, WYVILL, _wyvill_inverse, sample_muscle
+from .skeleton import ANTERIOR, ARM_DISTAL, ARM_LATERAL, _arm
 from .skin import skin_signed_distance
 
 #: Clearance (cm) kept between a sheet muscle's iso-surface and the skin at rest: small, so that
@@ -149,24 +150,9 @@ def _sheet_muscle(name, origin_role, origin_point, insertion_role, insertion_poi
     corners = points[tris]
     areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
     radii = np.full(len(tris), float(radius))
-    return {
-        "name": name,
-        "kind": "triangle",
-        "origin_role": origin_role,
-        "origin_joint": JOINT_PATHS[_J[origin_role]],
-        "origin_point": np.asarray(origin_point, dtype=np.float64),
-        "insertion_role": insertion_role,
-        "insertion_joint": JOINT_PATHS[_J[insertion_role]],
-        "insertion_point": np.asarray(insertion_point, dtype=np.float64),
-        "points": points,
-        "triangles": tris,
-        "radii": radii,
-        "t": np.asarray(t, dtype=np.float64),
-        "field_function": FIELD_FUNCTION,
-        "threshold": THRESHOLD,
-        "approx_volume": float((2.0 * areas * radii).sum()),
-        "note": note,
-    }
+    return sample_muscle(name, KIND_TRIANGLE, origin_role, origin_point, insertion_role, insertion_point,
+                         points=points, triangles=tris, radii=radii, t=t,
+                         approx_volume=(2.0 * areas * radii).sum(), note=note)
 
 
 _DELTOID_RADIUS = 0.52

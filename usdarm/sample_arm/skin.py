@@ -237,12 +237,12 @@ def _muscle_bulges():
     """Skin primitives that wrap the point and chain muscles of the arm with a thin fat layer."""
     prims = []
     for m in (_BICEPS, _TRICEPS):
-        o, i = m["origin_point"], m["insertion_point"]
-        frame = _frame_from(i - o, m["b_direction"])
-        center = o + m["center_fraction"] * (i - o)
-        prims.append(_ellipsoid_prim(center, frame, m["axes"], blend=_BULGE_BLEND, grow=_FAT))
+        o, i = m.spec.origin_point, m.spec.insertion_point
+        frame = _frame_from(i - o, m.spec.b_direction)
+        center = o + m.spec.center_fraction * (i - o)
+        prims.append(_ellipsoid_prim(center, frame, m.spec.axes, blend=_BULGE_BLEND, grow=_FAT))
     for m in (_BRACHIALIS, _BRACHIORADIALIS):  # thinner fat over these, a narrower blend
-        pts, radii = m["points"], m["radii"]
+        pts, radii = m.spec.points, m.spec.radii
         n = len(radii)
         knots = [radii[0]] + [_knot_radius(radii[j - 1], radii[j]) for j in range(1, n)] + [radii[-1]]
         for j in range(n):

@@ -8,13 +8,14 @@ come out on every run.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from .. import authoring
-from ..muscle_spec import MuscleSpec, shape_of
+from ..muscle_spec import shape_of
 from . import motion, muscles, skeleton, skin
 
 ROOT = "/Arm"
@@ -41,17 +42,6 @@ SLIDE_ITERATIONS = 80
 def muscle_prim_name(name: str) -> str:
     """'bicepsBrachii' -> 'BicepsBrachii': prim names say what each thing is."""
     return name[:1].upper() + name[1:]
-
-
-def spec_of(muscle: dict, *, skeleton: str, path: str = "") -> MuscleSpec:
-    """The MuscleSpec of a sample muscle record (muscles.MUSCLES), attached to ``skeleton``."""
-    fields = {name: muscle[name] for _, name, *_ in authoring.KIND_ATTRIBUTES[muscle["kind"]]}
-    return MuscleSpec(
-        kind=muscle["kind"], path=path, skeleton=skeleton,
-        origin_joint=muscle["origin_joint"], origin_point=muscle["origin_point"],
-        insertion_joint=muscle["insertion_joint"], insertion_point=muscle["insertion_point"],
-        field_function=muscle.get("field_function", "wyvill"), threshold=muscle.get("threshold", 0.5), **fields,
-    )
 
 
 def _matrices(values: np.ndarray) -> Vt.Matrix4dArray:
@@ -102,9 +92,9 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     UsdGeom.Scope.Define(stage, MUSCLES)
     muscle_paths = []
     for muscle in muscles.MUSCLES:
-        path = f"{MUSCLES}/{muscle_prim_name(muscle['name'])}"
-        prim = authoring.define_muscle(stage, path, spec_of(muscle, skeleton=SKELETON))
-        note = muscle.get("note")
+        path = f"{MUSCLES}/{muscle_prim_name(muscle.name)}"
+        prim = authoring.define_muscle(stage, path, replace(muscle.spec, skeleton=SKELETON))
+        note = muscle.note
         if note:
             prim.SetDocumentation(str(note))
         muscle_paths.append(path)
