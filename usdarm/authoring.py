@@ -34,6 +34,9 @@ TYPE_OF_KIND = {kind: type_name for type_name, kind in KIND_OF_TYPE.items()}
 # Below this a length, area or direction counts as zero (relative to the
 # muscle's own size, so the test holds in any stage unit).
 DEGENERATE_RELATIVE = 1e-6
+# Below this sine of the angle between arm:bDirection and origin -> insertion (0.06 degrees) the
+# ellipsoid's b axis is undefined.
+PARALLEL_SINE = 1e-3
 
 
 @dataclass
@@ -114,7 +117,7 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
             bad(tokens.B_DIRECTION, f"must be a finite non-zero vector, got {b_dir.tolist()}")
         elif ends_ok and np.linalg.norm(insertion - origin) > 0:
             a_dir = (insertion - origin) / np.linalg.norm(insertion - origin)
-            if np.linalg.norm(np.cross(a_dir, b_dir / np.linalg.norm(b_dir))) < 1e-3:
+            if np.linalg.norm(np.cross(a_dir, b_dir / np.linalg.norm(b_dir))) < PARALLEL_SINE:
                 bad(tokens.B_DIRECTION, "is parallel to origin->insertion; it must point across the muscle")
         if not (math.isfinite(spec.center_fraction) and 0.0 <= spec.center_fraction <= 1.0):
             bad(tokens.CENTER_FRACTION, f"is {spec.center_fraction}; it must lie in [0, 1]")

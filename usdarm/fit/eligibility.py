@@ -17,6 +17,11 @@ from .target import Target
 #: A vertex whose UsdSkel weight on a muscle's joints is below 0.25 may not bind to it, above 0.75
 #: it fully may (a smooth step between): (start, width) of that ramp.
 ELIGIBLE_RAMP = (0.25, 0.5)
+#: A branch off the spine is another limb or the head (its skin may not bind to the sheets) when it
+#: has at least this many joints and reaches this far (fraction of the humerus); a short branch
+#: (a breast joint, a helper) is not one.
+LIMB_MIN_JOINTS = 3
+LIMB_MIN_EXTENT = 0.3
 
 
 def excluded_branches(target: Target) -> set[int]:
@@ -49,7 +54,7 @@ def excluded_branches(target: Target) -> set[int]:
                 continue
             sub = subtree(c)
             extent = np.linalg.norm(target.positions[sub] - target.positions[c], axis=1).max()
-            if len(sub) >= 3 and extent > 0.3 * scale:
+            if len(sub) >= LIMB_MIN_JOINTS and extent > LIMB_MIN_EXTENT * scale:
                 excluded.update(sub)
     return excluded
 

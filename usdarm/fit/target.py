@@ -13,6 +13,10 @@ from ..kernels import meshes as kmeshes
 from .surface import SkinSurface, _unit
 from .template import Frames
 
+#: The skin that carries the arm has the most points within this distance (fraction of the
+#: humerus) of the humerus and forearm bones: a full arm's radius, not a neighbouring body part's.
+ARM_SKIN_REACH = 0.3
+
 
 @dataclass
 class Target:
@@ -79,7 +83,7 @@ def build_target(rig, roles: dict[str, str], side: str) -> Target:
     best, best_count = -1, 0
     for s, skin in enumerate(rig.skins):
         d = np.minimum(segment_distance(skin.bind_points, gh, uh), segment_distance(skin.bind_points, uh, ra))
-        count = int((d < 0.3 * frames.humerus).sum())
+        count = int((d < ARM_SKIN_REACH * frames.humerus).sum())
         if count > best_count:
             best, best_count = s, count
     if best < 0:

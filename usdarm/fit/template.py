@@ -37,6 +37,13 @@ FOREARM_STATIONS = np.linspace(0.05, 0.95, 13)
 DIRECTIONS = 16
 #: Torso depth stations: heights below GH as fractions of the shoulder half width.
 TORSO_HEIGHTS = (0.1, 0.25, 0.4)
+#: How much a sample point follows the arm rather than the body: a smooth step along the humerus,
+#: from 0 at 0.07 humerus lengths above GH to 1 over 0.33 of its length (across the humeral head) ...
+ARM_RAMP_ALONG = (0.07, 0.33)
+#: ... times a smooth step across it, from 1 within ARM_RAMP_RADIAL - ARM_RAMP_RADIAL_WIDTH of the
+#: skin's radius to 0 beyond ARM_RAMP_RADIAL of it (points far from the arm's axis are the torso's).
+ARM_RAMP_RADIAL = 2.0
+ARM_RAMP_RADIAL_WIDTH = 0.8
 
 
 def _sample_first_hit(origin, directions, max_length, step=0.1):
@@ -195,7 +202,8 @@ class TemplateMap:
         ant = np.where(on_fore[:, None], t.ant2, t.ant1)
         q = base + (k * u)[:, None] * lat + (k * v)[:, None] * ant
         # arm weight: 1 on the arm below the shoulder, 0 on the torso and above the humeral head
-        w = _smooth((along / s.humerus + 0.07) / 0.33) * _smooth((2.0 - rho / r_s) / 0.8)
+        start, width = ARM_RAMP_ALONG
+        w = _smooth((along / s.humerus + start) / width) * _smooth((ARM_RAMP_RADIAL - rho / r_s) / ARM_RAMP_RADIAL_WIDTH)
         return q, w
 
     def _body(self, p):

@@ -42,8 +42,9 @@ SMOOTHING_PASSES = (4, 200)
 def slide_iterations_for(median_edge: float, target) -> int:
     """arm:slideIterations for a body: sliding spreads the crease's stretch over a fine mesh
     (MakeHuman, edges 0.025 humerus lengths: worst arm stretch at full flexion 3.0x without
-    sliding, 1.3x / 1.6x with it (default / Mixamo rig), plain skinning 2.1x / 2.3x), but on a coarse one a vertex slides off the surface along facets a
-    third of the arm's radius long (the test humanoid, 0.09-0.10: 2.0x -> 3.4x), so those keep 0."""
+    sliding, 1.3x / 1.6x with it (default / Mixamo rig), plain skinning 2.1x / 2.3x), but on a
+    coarse one a vertex slides off the surface along facets a third of the arm's radius long (the
+    test humanoid, 0.09-0.10: 2.0x -> 3.4x), so those keep 0."""
     return SLIDE_ITERATIONS if median_edge <= SLIDE_MAX_EDGE * target.frames.humerus else 0
 
 
