@@ -101,22 +101,22 @@ def make_tube_rig(path=None, *, frames=5, flex_deg=90.0, muscles=True, weights=F
         binding.CreateJointWeightsPrimvar(False, 2).Set(Vt.FloatArray.FromNumpy(wts.reshape(-1)))
         binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1.0))
     if muscles:
-        authoring.define_muscle(
-            stage, "/Arm/Muscles/Biceps", authoring.MuscleSpec("point", skeleton="/Arm/Skel", origin_joint="Shoulder", origin_point=(0, -2, 2.8),
+        authoring.define_muscle(stage, "/Arm/Muscles/Biceps", authoring.MuscleSpec(
+            "point", skeleton="/Arm/Skel", origin_joint="Shoulder", origin_point=(0, -2, 2.8),
             insertion_joint="Shoulder/Elbow", insertion_point=(0, -29, 2.6), axes=(10.0, 2.2, 1.4),
-            b_direction=(1, 0, 0)),
-        )
-        authoring.define_muscle(
-            stage, "/Arm/Muscles/Chain", authoring.MuscleSpec("segment", skeleton="/Arm/Skel", origin_joint="Shoulder", origin_point=(2.5, -15, 0),
+            b_direction=(1, 0, 0),
+        ))
+        authoring.define_muscle(stage, "/Arm/Muscles/Chain", authoring.MuscleSpec(
+            "segment", skeleton="/Arm/Skel", origin_joint="Shoulder", origin_point=(2.5, -15, 0),
             insertion_joint="Shoulder/Elbow", insertion_point=(2.5, -45, 0),
-            points=[(2.5, -15, 0), (2.8, -25, 0), (2.5, -35, 0), (2.0, -45, 0)], radii=[1.2, 1.4, 1.0]),
-        )
-        authoring.define_muscle(
-            stage, "/Arm/Muscles/Sheet", authoring.MuscleSpec("triangle", skeleton="/Arm/Skel", origin_joint="Shoulder", origin_point=(0, 0, -3.4),
+            points=[(2.5, -15, 0), (2.8, -25, 0), (2.5, -35, 0), (2.0, -45, 0)], radii=[1.2, 1.4, 1.0],
+        ))
+        authoring.define_muscle(stage, "/Arm/Muscles/Sheet", authoring.MuscleSpec(
+            "triangle", skeleton="/Arm/Skel", origin_joint="Shoulder", origin_point=(0, 0, -3.4),
             insertion_joint="Shoulder/Elbow", insertion_point=(0, -20, -3.4),
-            points=[(-2, -2, -3.4), (2, -2, -3.4), (-2, -18, -3.4), (2, -18, -3.4)], triangles=[(0, 2, 1), (1, 2, 3)],
-            radii=[0.9, 0.9]),
-        )
+            points=[(-2, -2, -3.4), (2, -2, -3.4), (-2, -18, -3.4), (2, -18, -3.4)],
+            triangles=[(0, 2, 1), (1, 2, 3)], radii=[0.9, 0.9],
+        ))
         authoring.apply_skin_settings(
             mesh.GetPrim(), muscles=["/Arm/Muscles/Biceps", "/Arm/Muscles/Chain", "/Arm/Muscles/Sheet"],
             alpha=0.15, blend_band=0.1, weight_smoothing=8,

@@ -37,16 +37,16 @@ def _point(stage, **overrides):
 def test_round_trip_through_usda(tmp_path):
     stage, skel, mesh = _stage()
     _point(stage, field_function="nishimura", volume_mode="paperRule")
-    authoring.define_muscle(
-        stage, "/Arm/Muscles/Chain", authoring.MuscleSpec("segment", skeleton="/Arm/Skel", origin_joint="Root/Upper", origin_point=(1, 5, 0),
+    authoring.define_muscle(stage, "/Arm/Muscles/Chain", authoring.MuscleSpec(
+        "segment", skeleton="/Arm/Skel", origin_joint="Root/Upper", origin_point=(1, 5, 0),
         insertion_joint="Root/Upper/Lower", insertion_point=(1, -20, 0),
-        points=[(1, 5, 0), (1.5, -5, 0), (1, -20, 0)], radii=[1.0, 0.5], interpolation="translate"),
-    )
-    authoring.define_muscle(
-        stage, "/Arm/Muscles/Sheet", authoring.MuscleSpec("triangle", skeleton="/Arm/Skel", origin_joint="Root", origin_point=(0, 0, 0),
+        points=[(1, 5, 0), (1.5, -5, 0), (1, -20, 0)], radii=[1.0, 0.5], interpolation="translate",
+    ))
+    authoring.define_muscle(stage, "/Arm/Muscles/Sheet", authoring.MuscleSpec(
+        "triangle", skeleton="/Arm/Skel", origin_joint="Root", origin_point=(0, 0, 0),
         insertion_joint="Root/Upper", insertion_point=(0, 5, 5),
-        points=[(0, 0, 0), (4, 0, 0), (0, 4, 0), (4, 4, 1)], triangles=[(0, 1, 2), (1, 3, 2)], radii=[0.5, 0.7]),
-    )
+        points=[(0, 0, 0), (4, 0, 0), (0, 4, 0), (4, 4, 1)], triangles=[(0, 1, 2), (1, 3, 2)], radii=[0.5, 0.7],
+    ))
     authoring.apply_skeleton_settings(skel.GetPrim(), roles={"GH": "Root/Upper", "UH": "Root/Upper/Lower"},
                                       binding_offsets=[0.0, 2.5, -1.0])
     authoring.apply_skin_settings(mesh.GetPrim(), muscles=["/Arm/Muscles/Biceps", "/Arm/Muscles/Sheet"],
@@ -109,17 +109,25 @@ def test_bad_chain_and_sheet_arguments():
     common = dict(skeleton="/Arm/Skel", origin_joint="Root", origin_point=(0, 0, 0),
                   insertion_joint="Root/Upper", insertion_point=(0, 5, 0))
     with pytest.raises(UsdArmError, match=r"/Arm/C\.arm:radii: has 1 values for 2 segments"):
-        authoring.define_muscle(stage, "/Arm/C", authoring.MuscleSpec("segment", points=[(0, 0, 0), (0, 1, 0), (0, 2, 0)], radii=[1], **common))
+        authoring.define_muscle(stage, "/Arm/C", authoring.MuscleSpec(
+            "segment", points=[(0, 0, 0), (0, 1, 0), (0, 2, 0)], radii=[1], **common,
+        ))
     with pytest.raises(UsdArmError, match=r"/Arm/C\.arm:points: segment 0 has zero length"):
-        authoring.define_muscle(stage, "/Arm/C", authoring.MuscleSpec("segment", points=[(0, 0, 0), (0, 0, 0), (0, 2, 0)], radii=[1, 1], **common))
+        authoring.define_muscle(stage, "/Arm/C", authoring.MuscleSpec(
+            "segment", points=[(0, 0, 0), (0, 0, 0), (0, 2, 0)], radii=[1, 1], **common,
+        ))
     with pytest.raises(UsdArmError, match=r"/Arm/C\.arm:radii: must be finite and > 0"):
-        authoring.define_muscle(stage, "/Arm/C", authoring.MuscleSpec("segment", points=[(0, 0, 0), (0, 2, 0)], radii=[0.0], **common))
+        authoring.define_muscle(stage, "/Arm/C", authoring.MuscleSpec(
+            "segment", points=[(0, 0, 0), (0, 2, 0)], radii=[0.0], **common,
+        ))
     with pytest.raises(UsdArmError, match=r"/Arm/T\.arm:triangleIndices: holds indices outside"):
-        authoring.define_muscle(stage, "/Arm/T", authoring.MuscleSpec("triangle", points=[(0, 0, 0), (1, 0, 0), (0, 1, 0)],
-                                         triangles=[(0, 1, 3)], radii=[1], **common))
+        authoring.define_muscle(stage, "/Arm/T", authoring.MuscleSpec(
+            "triangle", points=[(0, 0, 0), (1, 0, 0), (0, 1, 0)], triangles=[(0, 1, 3)], radii=[1], **common,
+        ))
     with pytest.raises(UsdArmError, match=r"/Arm/T\.arm:triangleIndices: triangle 0 is degenerate"):
-        authoring.define_muscle(stage, "/Arm/T", authoring.MuscleSpec("triangle", points=[(0, 0, 0), (1, 0, 0), (2, 0, 0)],
-                                         triangles=[(0, 1, 2)], radii=[1], **common))
+        authoring.define_muscle(stage, "/Arm/T", authoring.MuscleSpec(
+            "triangle", points=[(0, 0, 0), (1, 0, 0), (2, 0, 0)], triangles=[(0, 1, 2)], radii=[1], **common,
+        ))
 
 
 def test_bad_settings_name_prim_and_attribute():

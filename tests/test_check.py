@@ -145,10 +145,10 @@ def test_a_muscle_that_binds_no_skin_is_a_warning(tmp_path, capsys):
     path = tmp_path / "far.usda"
     stage = make_tube_rig(path)
     for name, x in (("Far", 80.0), ("Unlisted", 0.0)):
-        authoring.define_muscle(
-            stage, f"/Arm/Muscles/{name}", authoring.MuscleSpec("point", skeleton=SKEL, origin_joint="Shoulder", origin_point=(x, -5, 0),
-            insertion_joint="Shoulder/Elbow", insertion_point=(x, -20, 0), axes=(6.0, 1.0, 1.0)),
-        )
+        authoring.define_muscle(stage, f"/Arm/Muscles/{name}", authoring.MuscleSpec(
+            "point", skeleton=SKEL, origin_joint="Shoulder", origin_point=(x, -5, 0),
+            insertion_joint="Shoulder/Elbow", insertion_point=(x, -20, 0), axes=(6.0, 1.0, 1.0),
+        ))
     listed = [BICEPS, CHAIN, "/Arm/Muscles/Sheet", "/Arm/Muscles/Far"]
     authoring.apply_skin_settings(stage.GetPrimAtPath(SKIN), muscles=listed, weight_smoothing=8)
     stage.Save()

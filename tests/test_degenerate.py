@@ -89,9 +89,10 @@ def add_skin_settings(stage, muscles=()):
 
 
 def biceps(stage, *, origin="Shoulder", insertion="Shoulder/Elbow", path="/Arm/Muscles/Biceps", **options):
-    authoring.define_muscle(stage, path, authoring.MuscleSpec("point", skeleton=SKEL, origin_joint=origin, origin_point=(0, -2, 2.8),
-                                  insertion_joint=insertion, insertion_point=(0, -29, 2.6), axes=(10.0, 2.2, 1.4),
-                                  b_direction=(1, 0, 0), **options))
+    authoring.define_muscle(stage, path, authoring.MuscleSpec(
+        "point", skeleton=SKEL, origin_joint=origin, origin_point=(0, -2, 2.8), insertion_joint=insertion,
+        insertion_point=(0, -29, 2.6), axes=(10.0, 2.2, 1.4), b_direction=(1, 0, 0), **options,
+    ))
     return path
 
 
@@ -146,9 +147,11 @@ def test_a_muscle_that_binds_no_vertex_bakes_and_check_warns(tmp_path, capsys):
     stage = make_tube_rig(frames=3, muscles=False)
     biceps(stage)
     # deep inside the arm: its field never reaches arm:alpha at the skin
-    authoring.define_muscle(stage, "/Arm/Muscles/Deep", authoring.MuscleSpec("segment", skeleton=SKEL, origin_joint="Shoulder",
-                                    origin_point=(0, -10, 0), insertion_joint="Shoulder/Elbow",
-                                    insertion_point=(0, -40, 0), points=[(0, -10, 0), (0, -40, 0)], radii=[0.3]))
+    authoring.define_muscle(stage, "/Arm/Muscles/Deep", authoring.MuscleSpec(
+        "segment", skeleton=SKEL, origin_joint="Shoulder", origin_point=(0, -10, 0),
+        insertion_joint="Shoulder/Elbow", insertion_point=(0, -40, 0), points=[(0, -10, 0), (0, -40, 0)],
+        radii=[0.3],
+    ))
     add_skin_settings(stage)
     rig = _bound(stage)
     index = rig.skins[0].binding.muscle_index
@@ -196,9 +199,10 @@ def test_vertices_bound_to_no_muscle_follow_the_joints_only():
 
 def test_a_skin_whose_muscles_bind_nothing_is_plain_skinning():
     stage = make_tube_rig(frames=3, muscles=False, weights=True)
-    authoring.define_muscle(stage, "/Arm/Muscles/Far", authoring.MuscleSpec("point", skeleton=SKEL, origin_joint="Shoulder",
-                                  origin_point=(40, 0, 0), insertion_joint="Shoulder/Elbow",
-                                  insertion_point=(40, -30, 0), axes=(12, 2, 2)))
+    authoring.define_muscle(stage, "/Arm/Muscles/Far", authoring.MuscleSpec(
+        "point", skeleton=SKEL, origin_joint="Shoulder", origin_point=(40, 0, 0),
+        insertion_joint="Shoulder/Elbow", insertion_point=(40, -30, 0), axes=(12, 2, 2),
+    ))
     add_skin_settings(stage)
     rig = _bound(stage)
     assert np.all(rig.skins[0].binding.muscle_index == -1)
@@ -240,11 +244,11 @@ def test_coincident_joints_bind_and_bake_finite(joints, heights, animate, tmp_pa
     stage = chain_rig(joints, heights, animate=animate)
     # a muscle from the shoulder to the last joint, one between the two joints nearest the elbow
     biceps(stage, origin=joints[0], insertion=joints[-1])
-    authoring.define_muscle(stage, "/Arm/Muscles/Chain", authoring.MuscleSpec("segment", skeleton=SKEL, origin_joint=joints[1],
-                                    origin_point=(2.5, -15, 0), insertion_joint=joints[2],
-                                    insertion_point=(2.5, -45, 0),
-                                    points=[(2.5, -15, 0), (2.8, -25, 0), (2.5, -35, 0), (2.0, -45, 0)],
-                                    radii=[1.2, 1.4, 1.0]))
+    authoring.define_muscle(stage, "/Arm/Muscles/Chain", authoring.MuscleSpec(
+        "segment", skeleton=SKEL, origin_joint=joints[1], origin_point=(2.5, -15, 0), insertion_joint=joints[2],
+        insertion_point=(2.5, -45, 0), points=[(2.5, -15, 0), (2.8, -25, 0), (2.5, -35, 0), (2.0, -45, 0)],
+        radii=[1.2, 1.4, 1.0],
+    ))
     add_skin_settings(stage)
     rig = _bound(stage)
     _assert_weights_valid(rig)
@@ -273,9 +277,11 @@ def test_faces_at_coincident_joints_go_to_the_deeper_joint():
 def test_a_muscle_on_a_single_joint_moves_rigidly_with_it():
     stage = make_tube_rig(frames=3, muscles=False, flex_deg=120)
     path = "/Arm/Muscles/Forearm"
-    authoring.define_muscle(stage, path, authoring.MuscleSpec("point", skeleton=SKEL, origin_joint="Shoulder/Elbow",
-                                  origin_point=(0, -29, 2.5), insertion_joint="Shoulder/Elbow",
-                                  insertion_point=(0, -46, 2.5), axes=(7, 2, 1.5), volume_mode="paperRule"))
+    authoring.define_muscle(stage, path, authoring.MuscleSpec(
+        "point", skeleton=SKEL, origin_joint="Shoulder/Elbow", origin_point=(0, -29, 2.5),
+        insertion_joint="Shoulder/Elbow", insertion_point=(0, -46, 2.5), axes=(7, 2, 1.5),
+        volume_mode="paperRule",
+    ))
     add_skin_settings(stage)
     rig = _bound(stage)
     frames = _all_frames(rig)
@@ -305,19 +311,21 @@ def _assert_binds_and_holds(stage, tmp_path, name):
 
 def test_a_two_point_chain(tmp_path):
     stage = make_tube_rig(frames=3, muscles=False, flex_deg=120)
-    authoring.define_muscle(stage, "/Arm/Muscles/Line", authoring.MuscleSpec("segment", skeleton=SKEL, origin_joint="Shoulder",
-                                    origin_point=(2.5, -15, 0), insertion_joint="Shoulder/Elbow",
-                                    insertion_point=(2.5, -40, 0), points=[(2.5, -15, 0), (2.5, -40, 0)], radii=[1.5]))
+    authoring.define_muscle(stage, "/Arm/Muscles/Line", authoring.MuscleSpec(
+        "segment", skeleton=SKEL, origin_joint="Shoulder", origin_point=(2.5, -15, 0),
+        insertion_joint="Shoulder/Elbow", insertion_point=(2.5, -40, 0), points=[(2.5, -15, 0), (2.5, -40, 0)],
+        radii=[1.5],
+    ))
     _assert_binds_and_holds(stage, tmp_path, "Line")
 
 
 def test_a_single_triangle_sheet(tmp_path):
     stage = make_tube_rig(frames=3, muscles=False, flex_deg=120)
-    authoring.define_muscle(stage, "/Arm/Muscles/Patch", authoring.MuscleSpec("triangle", skeleton=SKEL, origin_joint="Shoulder",
-                                     origin_point=(0, -2, -3.4), insertion_joint="Shoulder/Elbow",
-                                     insertion_point=(0, -30, -3.4),
-                                     points=[(-2, -2, -3.4), (2, -2, -3.4), (0, -30, -3.4)], triangles=[(0, 2, 1)],
-                                     radii=[0.9]))
+    authoring.define_muscle(stage, "/Arm/Muscles/Patch", authoring.MuscleSpec(
+        "triangle", skeleton=SKEL, origin_joint="Shoulder", origin_point=(0, -2, -3.4),
+        insertion_joint="Shoulder/Elbow", insertion_point=(0, -30, -3.4),
+        points=[(-2, -2, -3.4), (2, -2, -3.4), (0, -30, -3.4)], triangles=[(0, 2, 1)], radii=[0.9],
+    ))
     _assert_binds_and_holds(stage, tmp_path, "Patch")
 
 
