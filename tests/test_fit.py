@@ -241,8 +241,7 @@ def test_rig_arm_stretch_not_worse_than_lbs_and_front_holds_better(rigged):
         a, b = full.evaluate(t).skin_points[0], lbs.evaluate(t).skin_points[0]
         worst_ua = max(worst_ua, float(np.nanmax(kmeshes.edge_length_ratios(skin.points, a, arm_edges))))
         worst_lbs = max(worst_lbs, float(np.nanmax(kmeshes.edge_length_ratios(skin.points, b, arm_edges))))
-    # 1 %: on this coarse (3 cm cell) body one crease edge ends 0.6 % past LBS's worst; the
-    # unsmoothed push-out was 24 % past it on the MakeHuman body
+    # 1 %: on this coarse (3 cm cell) body one crease edge ends 0.6 % past LBS's worst
     assert worst_ua <= worst_lbs * 1.01, (worst_ua, worst_lbs)
     # front of the lower upper arm (this body faces -Y) at full flexion: farther out than LBS
     front = metrics.front_of_upper_arm(x, gh, uh, np.array([0.0, -1.0, 0.0]), max_radius=0.08)

@@ -314,11 +314,10 @@ SEGMENTS_FAR_FROM_REST = {
         0.641633975421559, "rigidBlend",
         dict(elbow_flexion=132.95837385479177, shoulder_abduction=10.2, shoulder_flexion=49.53049431001749,
              shoulder_twist=34.116118551624695, wrist_flexion=-55.2331902581932, wrist_deviation=18.764418399881237)),
-    # on the upper arm, inserted on the elbow joint 9 cm above it, 7 cm -> 13 cm: true volume +1.21 %
-    # measured in place on the world lattice; since its state is computed in its origin's frame
-    # (whose float-authored rotation was not taken for rigid before session 4) +0.58 %, within
-    # the bound, so it is no longer expected to fail (the limitation is the same: a lattice 2.5
-    # to 5 cells across, whose error depends on how the muscle lies in it)
+    # on the upper arm, inserted on the elbow joint 9 cm above it, 7 cm -> 13 cm: true volume +0.58 %
+    # with its state computed in its origin's frame (+1.21 % measured in place on the world
+    # lattice), within the bound; the limit is a lattice 2.5 to 5 cells across, whose error depends
+    # on how the muscle lies in it
     "stretched-1.9x": (
         [(-1.46447296, -8.99124985, -1.92749525e-03), (-1.22185070, -16.0, 9.05466237e-03)], 0.8, "nishimura",
         0.5786083741361336, "translate",
@@ -391,7 +390,7 @@ def test_a_rigid_motion_of_the_whole_skeleton_moves_skin_and_muscles_rigidly(vol
 
 def test_translate_attachments_move_a_sheet_rigidly_with_the_whole_skeleton():
     """translate works in the origin joint's frame, so turning the whole skeleton turns the muscle
-    (the design's skeleton-space formula slid it: a sheet's width did not turn with the limb)."""
+    (a skeleton-space formula would slide it: a sheet's width would not turn with the limb)."""
     sheet = dict(kind="triangle", origin_joint=JOINTS[0], origin_point=(0.0, -2.0, 3.0), insertion_joint=JOINTS[1],
                  insertion_point=(0.0, -20.0, 3.0),
                  points=[(-2.0, -2.0, 3.0), (2.0, -2.0, 3.0), (-2.0, -20.0, 3.0), (2.0, -20.0, 3.0)],

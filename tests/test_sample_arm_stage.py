@@ -127,8 +127,8 @@ def test_shoulder_abduction_within_issue_4_bounds(rig):
 
 
 def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
-    """Issue 3's bound, at every frame of the sample: the preview mesh (what a viewer shows),
-    not only the held true volume. Its worst today: brachialis -0.92 % at frame 19."""
+    """The 1 % volume bound at every frame of the sample, on the preview mesh (what a viewer
+    shows), not only the held true volume (the worst: brachialis -0.92 % at frame 19)."""
     evaluator = Evaluator(rig)
     for time in range(sample_motion.FIRST_FRAME, sample_motion.LAST_FRAME + 1):
         frame = evaluator.evaluate(time)
