@@ -95,25 +95,21 @@ def author_skin(stage: Usd.Stage, skel: UsdSkel.Skeleton) -> Usd.Prim:
 # muscle's surface lies exactly at its radii / semi-axes.
 # ----------------------------------------------------------------------------------------------
 def author_muscles(stage: Usd.Stage, skin: Usd.Prim) -> None:
-    authoring.define_point_muscle(  # ellipsoid: semi-axes (a, b, c), a along origin -> insertion
-        stage, "/Arm/Muscles/Biceps", skeleton="/Arm/Skel",
-        origin_joint="Shoulder", origin_point=(0, -2, 2.4),
-        insertion_joint="Shoulder/Elbow", insertion_point=(0, -29, 2.2),
-        axes=(10.0, 2.0, 1.4), b_direction=(1, 0, 0),
-    )
-    authoring.define_segment_muscle(  # linked segments: n + 1 points, one radius per segment
-        stage, "/Arm/Muscles/Brachioradialis", skeleton="/Arm/Skel",
-        origin_joint="Shoulder", origin_point=(2.4, -17, 0),
-        insertion_joint="Shoulder/Elbow", insertion_point=(2.2, -45, 0),
-        points=[(2.4, -17, 0), (2.8, -25, 0), (2.6, -35, 0), (2.2, -45, 0)], radii=[1.2, 1.4, 1.0],
-    )
-    authoring.define_triangle_muscle(  # sheet: points, triangles, one radius per triangle
-        stage, "/Arm/Muscles/Triceps", skeleton="/Arm/Skel",
-        origin_joint="Shoulder", origin_point=(0, -2, -3.0),
-        insertion_joint="Shoulder/Elbow", insertion_point=(0, -24, -3.0),
+    MuscleSpec = authoring.MuscleSpec
+    common = dict(skeleton="/Arm/Skel", origin_joint="Shoulder", insertion_joint="Shoulder/Elbow")
+    authoring.define_muscle(stage, "/Arm/Muscles/Biceps", MuscleSpec(
+        # ellipsoid: semi-axes (a, b, c), a along origin -> insertion
+        "point", origin_point=(0, -2, 2.4), insertion_point=(0, -29, 2.2),
+        axes=(10.0, 2.0, 1.4), b_direction=(1, 0, 0), **common))
+    authoring.define_muscle(stage, "/Arm/Muscles/Brachioradialis", MuscleSpec(
+        # linked segments: n + 1 points, one radius per segment
+        "segment", origin_point=(2.4, -17, 0), insertion_point=(2.2, -45, 0),
+        points=[(2.4, -17, 0), (2.8, -25, 0), (2.6, -35, 0), (2.2, -45, 0)], radii=[1.2, 1.4, 1.0], **common))
+    authoring.define_muscle(stage, "/Arm/Muscles/Triceps", MuscleSpec(
+        # sheet: points, triangles, one radius per triangle
+        "triangle", origin_point=(0, -2, -3.0), insertion_point=(0, -24, -3.0),
         points=[(-2, -2, -3.0), (2, -2, -3.0), (-2, -22, -3.0), (2, -22, -3.0)],
-        triangles=[(0, 2, 1), (1, 2, 3)], radii=[1.0, 1.0],
-    )
+        triangles=[(0, 2, 1), (1, 2, 3)], radii=[1.0, 1.0], **common))
     authoring.apply_skin_settings(  # ArmSkinAPI: which muscles move this skin, and how it binds to them
         skin, muscles=["/Arm/Muscles/Biceps", "/Arm/Muscles/Brachioradialis", "/Arm/Muscles/Triceps"],
         alpha=0.15, blend_band=0.1, weight_smoothing=8,

@@ -33,6 +33,7 @@ from .kernels import muscles as kmuscles
 from .kernels import skinning as kskinning
 from .kernels import preview as kpreview
 from .kernels.parameterize import parameterize
+from .muscle_spec import control_fractions, shape_of
 from .rig import Muscle, MuscleBinding, Rig, Skin
 
 log = logging.getLogger("usdarm")
@@ -45,36 +46,6 @@ MAX_INFLUENCES = 4
 DEFAULT_WEIGHT_SMOOTHING = 12
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
-
-
-def rest_shape(muscle: Muscle):
-    """The kernel shape of a muscle at rest, in bind space."""
-    spec = muscle.spec
-    common = dict(field_function=spec.field_function, threshold=spec.threshold)
-    if spec.kind == "point":
-        a_dir = _unit(spec.insertion_point - spec.origin_point)
-        b_dir = spec.b_direction - (spec.b_direction @ a_dir) * a_dir
-        b_dir = _unit(b_dir)
-        c_dir = np.cross(a_dir, b_dir)
-        center = spec.origin_point + spec.center_fraction * (spec.insertion_point - spec.origin_point)
-        return kmuscles.EllipsoidShape(center=center, frame=np.stack([a_dir, b_dir, c_dir]), axes=spec.axes, **common)
-    if spec.kind == "segment":
-        return kmuscles.ChainShape(points=spec.points, radii=spec.radii, **common)
-    return kmuscles.TriangleMeshShape(points=spec.points, triangles=spec.triangles, radii=spec.radii, **common)
-
-
-def control_fractions(muscle: Muscle, shape) -> np.ndarray | None:
-    """Fraction t of each control point from origin (0) to insertion (1); None for an ellipsoid."""
-    spec = muscle.spec
-    if spec.kind == "segment":
-        return kmuscles.chain_fractions(shape.points)
-    if spec.kind == "triangle":
-        return kmuscles.mesh_fractions(shape.points, spec.origin_point, spec.insertion_point)
-    return None
-
-
 #: Finest preview grid (cells along the muscle's longest side), to bound bind and hold time.
 PREVIEW_MAX_RESOLUTION = 160
 #: Grid cells across the thinnest part of a muscle: fewer and a thin tendon end breaks up.
@@ -84,8 +55,6 @@ PREVIEW_CELLS_ACROSS = 2.5
 #: the true volume at rest and 0.3 % of rest over the animation (2.5 gives a rigged MakeHuman
 #: pectoralis 4x that body's skin in vertices).
 PREVIEW_SHEET_CELLS_ACROSS = 1.6
-#: arm:weightSmoothing for a skin without ArmSkinAPI: umbrella passes over the paper's weights.
-DEFAULT_WEIGHT_SMOOTHING = 12
 
 
 def preview_resolution_for(shape) -> int:
@@ -195,8 +164,8 @@ class BoundRig:
 def bind_muscle(muscle: Muscle, *, preview_resolution: int | None = None) -> BoundMuscle:
     """The rest state of one muscle: shape, control fractions, preview mesh (resolution by default
     preview_resolution_for the shape)."""
-    shape = rest_shape(muscle)
-    fractions = control_fractions(muscle, shape)
+    shape = shape_of(muscle.spec)
+    fractions = control_fractions(muscle.spec, shape)
     resolution = preview_resolution or preview_resolution_for(shape)
     return BoundMuscle(muscle=muscle, shape=shape, fractions=fractions,
                        preview=kpreview.make_preview(shape, resolution))

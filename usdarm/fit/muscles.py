@@ -1,0 +1,238 @@
+"""The template's muscles on a target body: transferred by the template map, then fitted inside its skin.
+
+Sizes (transfer_muscles): an ellipsoid's a scales with its length, b and c with the map's stretch
+across it; chain radii with the stretch across each segment; sheet radii with the stretch along the
+skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
+(whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb. A right
+arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the sample's skin are
+re-laid under the target's skin at the mapped depth.
+
+Inside the skin (fit_inside): each muscle's iso-surface is polygonized and its vertices' signed
+distances to the target skin measured (closest point, sign by the interpolated vertex normal); a
+muscle reaching closer than a clearance to the skin is shrunk (ellipsoid b, c; chain radii) or
+pushed deeper (sheets) until it is inside.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..sample_arm import muscles as sample_muscles
+from ..sample_arm import skeleton as sample_skeleton
+from ..sample_arm import skin as sample_skin
+from ..muscle_spec import KIND_POINT, KIND_SEGMENT, MuscleSpec, shape_of
+from .roles import ARM_ROLES
+from .surface import _perp, _unit
+from .target import Target
+from .template import TemplateMap
+
+log = logging.getLogger("usdarm")
+
+#: Muscles of the template that lie on the arm (their skin: the arm's joints); the rest are sheets
+#: of the shoulder girdle (their skin: the whole body but the other limbs and the head).
+ARM_MUSCLES = ("bicepsBrachii", "tricepsBrachii", "brachialis", "brachioradialis")
+#: Muscles stay this far inside the skin (fraction of the humerus length: 0.9 mm on a 30 cm one; the
+#: sample has 1-3 mm of fat over its arm muscles).
+CLEARANCE = 0.003
+#: Finest grid fit_inside polygonizes a muscle on (cells along its longest side).
+FIT_MAX_RESOLUTION = 96
+#: Chains whose control points follow the attachments' displacements ("translate") instead of
+#: blending the two joints' transforms ("rigidBlend", the default). The brachialis spans the elbow
+#: from the front of the distal humerus to the ulna's coronoid, both anterior to the flexion axis;
+#: blended transforms turn its middle point (0.93 down the humerus, t ~ 0.7) about the elbow with
+#: the forearm, so at full flexion it folds through the joint to BEHIND the humerus axis (as
+#: linear blend skinning folds the skin), and the skin bound to it loses its support. Translated
+#: by the insertion's displacement, the belly slides up the front of the humerus as the muscle
+#: shortens and thickens (radii by the chain's volume rule), staying on the flexion side.
+TRANSLATE_CHAINS = ("brachialis",)
+#: fit_inside moves an ellipsoid or chain inward (keeping its size) by at most this fraction of
+#: its thinnest iso size before it shrinks it instead.
+FIT_MAX_MOVE = 0.35
+#: Each inward step overshoots the measured overreach by this factor (ellipsoids and chains), so
+#: a fit settles in a few rounds rather than creeping up on the clearance.
+FIT_STEP_OVERSHOOT = 1.2
+#: The same for sheets, whose vertices are pushed per triangle (a neighbour's push is not shared).
+FIT_SHEET_OVERSHOOT = 1.5
+#: The most one round may shrink an iso size (a factor), so one bad vertex cannot collapse a muscle.
+FIT_MIN_SHRINK = 0.8
+#: In its last FIT_SHEET_SHRINK_ROUNDS rounds a sheet that still reaches out also thins by this factor.
+FIT_SHEET_SHRINK = 0.9
+FIT_SHEET_SHRINK_ROUNDS = 3
+
+
+@dataclass
+class FittedMuscle:
+    """A template muscle re-expressed on the target (target units), ready to author.
+
+    spec: its MuscleSpec (path and skeleton are filled in when it is authored); shrink: how much
+    fit_inside shrank it (1: not at all); clearance: the smallest distance of its iso-surface
+    inside the skin, target units.
+    """
+
+    name: str
+    spec: MuscleSpec
+    shrink: float = 1.0
+    clearance: float = 0.0
+
+    def shape(self):
+        """Its kernel shape now (the spec changes while fit_inside works on it)."""
+        return shape_of(self.spec)
+
+
+def _attach_joint(target: Target, role: str, point: np.ndarray) -> int:
+    """The joint a landmark follows: its role's joint; on the arm, the bone of the chain at or below
+    the role's joint that holds the point (twist helpers: a point halfway down the forearm
+    follows the forearm's twist joint). A landmark never moves up the chain: the olecranon lies
+    above the elbow axis but is the ulna's (UH)."""
+    if role not in ARM_ROLES:
+        return target.roles[role]
+    chain = target.chain[target.chain.index(target.roles[role]):]
+    others = {target.roles[r] for r in ARM_ROLES} - {target.roles[role]}
+    for k, j in enumerate(chain):  # up to the next joint that has a role of its own
+        if j in others:
+            chain = chain[:k]
+            break
+    pos = target.positions[chain]
+    for k in range(len(chain) - 1, 0, -1):
+        ab = pos[k] - pos[k - 1]
+        if (point - pos[k]) @ ab >= 0:
+            return chain[k]
+    return chain[0]
+
+
+def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMuscle]:
+    """Every muscle of the sample template mapped onto the target (no inside check yet)."""
+    joints = target.joints
+    mirror = target.side == "R"
+    out = []
+    for m in sample_muscles.MUSCLES:
+        on_arm = m.name in ARM_MUSCLES
+        o = template_map.map(m.spec.origin_point, arm=on_arm)[0]
+        i = template_map.map(m.spec.insertion_point, arm=on_arm)[0]
+        fm = FittedMuscle(name=m.name, spec=MuscleSpec(
+            kind=m.spec.kind, skeleton="",
+            origin_joint=joints[_attach_joint(target, m.origin_role, o)], origin_point=o,
+            insertion_joint=joints[_attach_joint(target, m.insertion_role, i)], insertion_point=i,
+        ))
+        if m.spec.kind == KIND_POINT:
+            so, si = m.spec.origin_point, m.spec.insertion_point
+            a_dir = _unit(si - so)
+            b_dir = _perp(m.spec.b_direction, a_dir)
+            c_dir = np.cross(a_dir, b_dir)
+            center = so + m.spec.center_fraction * (si - so)
+            a, b, c = m.spec.axes
+            kb = template_map.stretch(center, b_dir, arm=True)[0]
+            kc = template_map.stretch(center, c_dir, arm=True)[0]
+            fm.spec.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
+            fm.spec.b_direction = template_map.direction(center, b_dir, arm=True)[0]
+            fm.spec.center_fraction = float(m.spec.center_fraction)
+        elif m.spec.kind == KIND_SEGMENT:
+            pts = m.spec.points
+            fm.spec.points = template_map.map(pts, arm=True)
+            fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
+            mids = 0.5 * (pts[1:] + pts[:-1])
+            axis = _unit(pts[1:] - pts[:-1])
+            n1 = _unit(np.cross(axis, np.tile(sample_skeleton.ANTERIOR, (len(axis), 1))))
+            n2 = np.cross(axis, n1)
+            k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
+            fm.spec.radii = m.spec.radii * k
+            if m.name in TRANSLATE_CHAINS:
+                fm.spec.interpolation = "translate"
+        else:
+            pts, tris = m.spec.points, m.spec.triangles
+            mapped = template_map.map(pts)
+            corners = pts[tris]
+            normals = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
+            k = template_map.stretch(corners.mean(axis=1), normals)
+            fm.spec.radii = m.spec.radii * k
+            fm.spec.points = _relay_sheet(target, pts, mapped, m.spec.radii, template_map)
+            fm.spec.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
+        out.append(fm)
+    return out
+
+
+def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap) -> np.ndarray:
+    """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth."""
+    depth_s = -sample_skin.skin_signed_distance(source_points)
+    e = 1e-3
+    grad = np.stack([
+        sample_skin.skin_signed_distance(source_points + e * np.eye(3)[k])
+        - sample_skin.skin_signed_distance(source_points - e * np.eye(3)[k]) for k in range(3)], axis=1) / (2 * e)
+    normal_s = _unit(grad)
+    laid = (depth_s > 0) & (depth_s < 2.0 * float(np.max(radii)) + 1.0)
+    out = mapped.copy()
+    if laid.any():
+        depth_t = depth_s[laid] * template_map.stretch(source_points[laid], normal_s[laid])
+        _, closest, normal = target.surface.signed_distance(mapped[laid])
+        out[laid] = closest - depth_t[:, None] * normal
+    return out
+
+
+def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float | None = None,
+               resolution: int | None = None, max_rounds: int = 16) -> None:
+    """Shrink (ellipsoids, chains) or deepen (sheets) each muscle until its iso-surface is inside
+    the target skin by ``clearance`` (default CLEARANCE x humerus length).
+
+    resolution: polygonization grid; by default one that resolves the muscle's thinnest part
+    (as the previews do, at most FIT_MAX_RESOLUTION): a coarse grid over a thin sheet overshoots
+    its surface, so the fit would shrink sheets that are inside.
+    """
+    from ..binding import preview_resolution_for
+    from ..kernels import polygonize as kpolygonize
+
+    if clearance is None:
+        clearance = CLEARANCE * target.frames.humerus
+    for fm in muscles:
+        moved = 0.0
+        grid = resolution or min(preview_resolution_for(fm.shape()), FIT_MAX_RESOLUTION)
+        for round_ in range(max_rounds + 1):
+            verts, _ = kpolygonize.polygonize(fm.shape(), grid, snap=False)
+            sd, closest, normal = target.surface.signed_distance(verts)
+            fm.clearance = float(-sd.max())
+            over = sd + clearance
+            if over.max() <= 0 or round_ == max_rounds:
+                break
+            worst = int(np.argmax(over))
+            if fm.spec.kind == KIND_POINT:
+                # first move it inward (keeps its size), then shrink b and c
+                if moved < FIT_MAX_MOVE * min(fm.spec.axes[1], fm.spec.axes[2]):
+                    step = FIT_STEP_OVERSHOOT * over[worst] * normal[worst]
+                    fm.spec.origin_point = fm.spec.origin_point - step
+                    fm.spec.insertion_point = fm.spec.insertion_point - step
+                    moved += float(np.linalg.norm(step))
+                else:
+                    factor = max(FIT_MIN_SHRINK, 1.0 - over.max() / min(fm.spec.axes[1], fm.spec.axes[2]))
+                    fm.spec.axes = fm.spec.axes * np.array([1.0, factor, factor])
+                    fm.shrink *= factor
+            elif fm.spec.kind == KIND_SEGMENT:
+                bad = over > 0
+                if moved < FIT_MAX_MOVE * fm.spec.radii.min():
+                    push = np.zeros(len(fm.spec.points))
+                    nearest = np.linalg.norm(verts[bad][:, None, :] - fm.spec.points[None], axis=2).argmin(axis=1)
+                    np.maximum.at(push, nearest, FIT_STEP_OVERSHOOT * over[bad])
+                    _, _, n_pts = target.surface.signed_distance(fm.spec.points)
+                    fm.spec.points = fm.spec.points - push[:, None] * n_pts
+                    fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
+                    moved += float(push.max())
+                else:
+                    factor = max(FIT_MIN_SHRINK, 1.0 - over.max() / fm.spec.radii.min())
+                    fm.spec.radii = fm.spec.radii * factor
+                    fm.shrink *= factor
+            else:
+                # push the triangles under each offending surface point deeper along the skin normal
+                bad = over > 0
+                push = np.zeros(len(fm.spec.points))
+                centroids = fm.spec.points[fm.spec.triangles].mean(axis=1)
+                tri = np.linalg.norm(verts[bad][:, None, :] - centroids[None, :, :], axis=2).argmin(axis=1)
+                for c in range(3):
+                    np.maximum.at(push, fm.spec.triangles[tri, c], FIT_SHEET_OVERSHOOT * over[bad])
+                _, _, n_pts = target.surface.signed_distance(fm.spec.points)
+                fm.spec.points = fm.spec.points - push[:, None] * n_pts
+                if round_ >= max_rounds - FIT_SHEET_SHRINK_ROUNDS:
+                    fm.spec.radii = fm.spec.radii * FIT_SHEET_SHRINK
+                    fm.shrink *= FIT_SHEET_SHRINK
+        if fm.clearance < 0:
+            log.warning("%s: still reaches %.3g outside the skin after shrinking", fm.name, -fm.clearance)
