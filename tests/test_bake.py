@@ -39,8 +39,8 @@ def test_bake_round_trip_plays_the_evaluated_points(tube, tmp_path, suffix):
     rig = binding.bind_rig(Rig(Usd.Stage.Open(str(tube))))
     evaluator = Evaluator(rig)
     baked = Usd.Stage.Open(str(out))
-    assert baked.GetPrimAtPath("/Arm").GetTypeName() == "Xform", "SkelRoot retyped so nothing skins twice"
-    assert not baked.GetPrimAtPath("/Arm/Skel").IsActive(), "skeleton off: Blender binds skins regardless of the root"
+    assert baked.GetPrimAtPath("/Arm").GetTypeName() == "SkelRoot", "the binding API stays under a SkelRoot"
+    assert not baked.GetPrimAtPath("/Arm/Skel").IsActive(), "skeleton off: nothing skins the baked points again"
     assert UsdGeom.GetStageUpAxis(baked) == "Y" and UsdGeom.GetStageMetersPerUnit(baked) == pytest.approx(0.01)
     assert baked.GetTimeCodesPerSecond() == 24
     assert baked.GetRootLayer().customLayerData["creator"].startswith("usdarm")

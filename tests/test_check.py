@@ -13,7 +13,7 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 from small_rigs import make_tube_rig
-from usdarm import authoring, bake, check, cli, tokens
+from usdarm import authoring, bake, baked, check, cli, tokens
 from usdarm.errors import ERROR, WARNING
 
 SKIN, SKEL, ANIM = "/Arm/Skin", "/Arm/Skel", "/Arm/Skel/Anim"
@@ -75,12 +75,12 @@ def test_clean_bake_through_the_command(tube_files):
 
 def test_baked_stage_is_recognised(tube_files):
     stage = Usd.Stage.Open(str(tube_files["baked"]))
-    assert check.retyped_skel_roots(stage) == [Sdf.Path("/Arm")]
-    assert check.retyped_skel_roots(Usd.Stage.Open(str(tube_files["rig"]))) == []
+    assert baked.baked_skel_roots(stage) == [Sdf.Path("/Arm")]
+    assert baked.baked_skel_roots(Usd.Stage.Open(str(tube_files["rig"]))) == []
 
 
 def test_skel_binding_outside_a_skel_root_is_reported_unless_baked():
-    """The one validator finding dropped on bakes is kept where no layer ever made the root a SkelRoot."""
+    """usd-core's validator finding is reported where the skinned prims are not under a SkelRoot."""
     stage = make_tube_rig()
     stage.GetPrimAtPath("/Arm").SetTypeName("Xform")
     findings = check.check_stage(stage)

@@ -60,8 +60,8 @@ def assert_plays_like(stitched: Path, serial: Path, *, times=None):
             np.testing.assert_array_equal(_points(b, path, t), _points(a, path, t), err_msg=f"{path} at {t}")
         assert b.GetPrimAtPath(MUSCLE).GetAttribute("arm:volume").Get(t) == a.GetPrimAtPath(MUSCLE).GetAttribute(
             "arm:volume").Get(t)
-    # non-animated data: the baked topology, the retype, the input's own prims
-    assert b.GetPrimAtPath("/Arm").GetTypeName() == "Xform"
+    # non-animated data: the baked topology, the root (still a SkelRoot), the input's own prims
+    assert b.GetPrimAtPath("/Arm").GetTypeName() == "SkelRoot"
     # the input's skeleton is there, deactivated as in the serial bake (so no client skins twice)
     assert b.GetPrimAtPath("/Arm/Skel") and not b.GetPrimAtPath("/Arm/Skel").IsActive()
     assert a.GetPrimAtPath("/Arm/Skel") and not a.GetPrimAtPath("/Arm/Skel").IsActive()

@@ -8,7 +8,9 @@ an output that is one of the input's layers is refused.
 
 Output layers sublayer the input (by a path relative to the output), copy its
 upAxis, metersPerUnit and time-code metadata, stamp customLayerData creator,
-and (for bakes) retype the SkelRoot to Xform so that no client skins twice.
+and (for bakes) deactivate every Skeleton under the baked SkelRoot so that no client skins
+twice (usdarm/baked.py); the root's other skinned prims get UsdSkel's own result
+(usdarm/other_prims.py).
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
-from . import __version__, tokens
+from . import __version__, baked, tokens
 from .errors import UsdArmError
+from .other_prims import OtherPrims
 from .rig import Rig, layer_stack_paths, open_stage
 
 log = logging.getLogger("usdarm")
@@ -333,7 +336,7 @@ def _preview_path(rig: Rig, muscle_index: int) -> str:
     return f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}/{rig.muscles[muscle_index].spec.name}"
 
 
-def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = True) -> BakeReport:
+def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = True, others=None) -> BakeReport:
     """Author every frame's skin points, previews and volumes into ``layer`` (Sdf only).
 
     frames: evaluate.FrameResult in time order, a list or any iterable (bake_frames streams
@@ -341,7 +344,8 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
     authored first, then each frame's time samples as it arrives, in one Sdf.ChangeBlock per
     frame: the output layer is in no stage, so no one waits on its notices, and the frames may
     be evaluated (through the Usd API, on the input stage) between two blocks. Frames without
-    muscle points (Evaluator(muscles=False)) write no muscle previews or volumes.
+    muscle points (Evaluator(muscles=False)) write no muscle previews or volumes. ``others``
+    (other_prims.OtherPrims) are the root's other skinned prims, evaluated and written per frame.
     Returns the BakeReport of the frames written.
     """
     from .evaluate import preview_topology
@@ -352,12 +356,13 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
     with Sdf.ChangeBlock():
         if write_binding_too:
             write_binding(layer, rig)
-        root = _over(layer, str(rig.skel_root.GetPath()))
-        root.typeName = "Xform"  # nothing skins twice: the points below are final
-        # ... and the skeleton is deactivated too: Blender's importer ignores the retype and
-        # binds any mesh with UsdSkelBindingAPI to an armature built from the Skeleton, which
-        # skinned the baked points a second time (tools/check_blender.py measured it).
-        _over(layer, str(rig.skeleton.GetPath())).active = False
+        # Nothing skins twice: every Skeleton under the root is deactivated, so UsdSkel (and
+        # Blender's importer, which binds any mesh with SkelBindingAPI to an armature built from
+        # a Skeleton) finds none to skin with; the root stays a SkelRoot so that the prims keep
+        # their SkelBindingAPI where usd-core's validators want it (usdarm/baked.py).
+        for skeleton in baked.skeletons_under(rig.skel_root):
+            _over(layer, str(skeleton.GetPath())).active = False
+        other_paths = _define_other_prims(layer, others)
 
         skin_paths = []
         for skin in rig.skins:
@@ -399,7 +404,10 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
     frame = first
     while frame is not None:
         t = frame.time
+        other = others.evaluate(t) if others is not None and others.prims else None
         with Sdf.ChangeBlock():
+            if other is not None:
+                _write_other_frame(layer, other_paths, other, t)
             for s, (points_path, extent_path, normals_path) in enumerate(skin_paths):
                 points, extent = _points_and_extent(frame.skin_points[s])
                 layer.SetTimeSample(points_path, t, points)
@@ -423,6 +431,41 @@ def write_bake(layer: Sdf.Layer, rig: Rig, frames, *, write_binding_too: bool = 
         rest_volumes=np.array([m.rest_volume for m in rig.muscles]) if n else np.zeros(0),
         paper_volumes=np.array(paper_volumes).reshape(len(times), n) if n else np.zeros((len(times), 0)),
     )
+
+
+
+def _define_other_prims(layer: Sdf.Layer, others) -> list[tuple]:
+    """Author the attributes every other skinned prim gets time samples of (other_prims.OtherPrims).
+
+    Per prim (points, extent, normals) attribute paths, or the xformOp:transform path of a rigid one.
+    """
+    paths = []
+    for prim in () if others is None else others.prims:
+        spec = _over(layer, prim.path)
+        points = extent = normals = xform = None
+        if prim.writes_points:
+            points = _attribute(spec, "points", Sdf.ValueTypeNames.Point3fArray).path
+            extent = _attribute(spec, "extent", Sdf.ValueTypeNames.Float3Array).path
+            if prim.normals:
+                normals = _attribute(spec, "normals", Sdf.ValueTypeNames.Normal3fArray).path
+        if prim.rigid:
+            xform = _attribute(spec, "xformOp:transform", Sdf.ValueTypeNames.Matrix4d).path
+            order = _attribute(spec, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, uniform=True)
+            order.default = Vt.TokenArray(["xformOp:transform"])
+        paths.append((points, extent, normals, xform))
+    return paths
+
+
+def _write_other_frame(layer: Sdf.Layer, paths: list[tuple], frame, t: float) -> None:
+    """One time's samples of the other skinned prims (other_prims.OtherFrame), inside a change block."""
+    for i, (points, extent, normals, xform) in enumerate(paths):
+        if points is not None:
+            layer.SetTimeSample(points, t, _vec3f(frame.points[i]))
+            layer.SetTimeSample(extent, t, Vt.Vec3fArray.FromNumpy(frame.extents[i]))
+        if normals is not None and frame.normals[i] is not None:
+            layer.SetTimeSample(normals, t, _vec3f(frame.normals[i]))
+        if xform is not None:
+            layer.SetTimeSample(xform, t, Gf.Matrix4d(*frame.xforms[i].reshape(-1).tolist()))
 
 
 def bake_threads() -> int:
@@ -531,12 +574,14 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
     binding.bind_rig(rig)
+    others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
         if clip_range:  # value-clip chunks carry their own range (UsdUtils.StitchClips needs it)
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            report = write_bake(layer, rig, bake_frames(rig, times, volume_mode=volume_mode, progress=bar.advance))
+            report = write_bake(layer, rig, bake_frames(rig, times, volume_mode=volume_mode, progress=bar.advance),
+                                others=others)
         layer.Save()
     return report

@@ -7,8 +7,8 @@ Three kinds of stage are checked, each as far as it can be:
   then the Rig is built and bound (usdarm.binding.bind_rig) so that whatever
   the bake would refuse is reported too, and a muscle that binds no skin
   vertex is a WARNING;
-- a baked stage (``usdarm bake`` output, where the SkelRoot is retyped to
-  Xform so the Rig cannot be built): the spec-level checks, the usd-core
+- a baked stage (``usdarm bake`` output, whose Skeletons are deactivated so
+  the Rig cannot be built): the spec-level checks, the usd-core
   validators, non-finite values in every time sample (the baked points) and
   the closedness of the muscle preview meshes (ArmMusclePreviewAPI);
 - anything that is not a readable stage: check_file raises UsdArmError (the
@@ -22,13 +22,9 @@ muscle sizes are positive and finite (authoring.muscle_findings), skins and
 previews are closed manifolds, and no floating-point value anywhere (default
 or time sample) is NaN or infinite.
 
-One usd-core finding is dropped as noise: ``SkelBindingApiValidator``'s
-InvalidSkelBindingAPIApply on prims below a SkelRoot that a bake retyped to
-Xform. UsdSkel's own bake (UsdSkelBakeSkinning, bakeSkinning.cpp,
-_ConvertSkelRootsToXforms) leaves stages in exactly that state: the binding
-API stays on the skin and skeleton, and with no SkelRoot above them nothing
-skins twice, which is the point of the retyping. Removing the API instead
-would trip SkelBindingApiAppliedValidator, since the skel:* properties stay.
+usd-core's findings are reported as they are, none filtered, each naming the validator it
+came from (``[validatorName.errorName]``). A bake leaves the SkelRoot a SkelRoot with its
+Skeletons deactivated (usdarm/baked.py), which those validators pass.
 """
 
 from __future__ import annotations
@@ -39,15 +35,12 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
 
-from . import authoring, tokens
+from . import authoring, baked, tokens
 from .errors import ERROR, WARNING, Finding, UsdArmError
 from .kernels import meshes as kmeshes
 from .rig import Rig, open_stage
 
 log = logging.getLogger("usdarm")
-
-#: usd-core validation errors that are expected on a baked stage (see the module docstring).
-BAKED_NOISE = ("usdSkelValidators:SkelBindingApiValidator.InvalidSkelBindingAPIApply",)
 
 _SEVERITY = {
     UsdValidation.ValidationErrorType.Error: ERROR,
@@ -103,9 +96,9 @@ def check_file(path: str | Path) -> list[Finding]:
 def check_stage(stage: Usd.Stage, *, file: str | None = None) -> list[Finding]:
     """Every finding about an open stage (in memory or not): usd-core's validators first, then usdarm's."""
     found = _Findings()
-    baked_roots = retyped_skel_roots(stage)
+    baked_roots = baked.baked_skel_roots(stage)
     # usd-core's findings are kept as they are; the de-duplication is among usdarm's own checks.
-    found.extend(usd_validation_findings(stage, baked_roots=baked_roots))
+    found.extend(usd_validation_findings(stage))
     _check_time_range(stage, found)
     skeletons = [p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
     joints_of = {}
@@ -132,17 +125,6 @@ def _validation_context() -> UsdValidation.ValidationContext:
     return _CONTEXT
 
 
-def retyped_skel_roots(stage: Usd.Stage) -> list[Sdf.Path]:
-    """Prims that some layer types SkelRoot while the composed stage does not: a bake retyped them."""
-    roots = []
-    for prim in stage.Traverse():
-        if prim.IsA(UsdSkel.Root):
-            continue
-        if any(spec.typeName == "SkelRoot" for spec in prim.GetPrimStack()):
-            roots.append(prim.GetPath())
-    return roots
-
-
 def _site_location(site) -> tuple[str, str]:
     """(prim path, property name) of a validation error site; ("", "") for the stage or a layer."""
     if site.IsProperty():
@@ -159,9 +141,8 @@ def _site_location(site) -> tuple[str, str]:
     return "", ""
 
 
-def usd_validation_findings(stage: Usd.Stage, *, baked_roots: list[Sdf.Path] | None = None) -> list[Finding]:
-    """Run every validator usd-core registers on ``stage``; one Finding per error site."""
-    baked_roots = retyped_skel_roots(stage) if baked_roots is None else baked_roots
+def usd_validation_findings(stage: Usd.Stage) -> list[Finding]:
+    """Run every validator usd-core registers on ``stage``; one Finding per error site, none filtered."""
     findings = []
     for error in _validation_context().Validate(stage):
         if error.HasNoError():
@@ -174,8 +155,6 @@ def usd_validation_findings(stage: Usd.Stage, *, baked_roots: list[Sdf.Path] | N
         sites = list(error.GetSites()) or [None]
         for site in sites:
             prim, attribute = _site_location(site) if site is not None and site.IsValid() else ("", "")
-            if identifier in BAKED_NOISE and prim and any(Sdf.Path(prim).HasPrefix(r) for r in baked_roots):
-                continue
             findings.append(Finding(severity, prim, attribute, message))
     return findings
 

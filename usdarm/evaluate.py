@@ -30,6 +30,7 @@ from .kernels import relax as krelax
 from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
+from .global_skinning import GlobalSkinning
 from .kernels.parameterize import project_to_level, reconstruct
 from .rig import Muscle, Rig, Skin
 
@@ -84,6 +85,8 @@ class _SkinEvaluator:
         binding = skin.binding
         self.skin = skin
         self.prepared = kskinning.prepare_lbs(skin.points, binding.joint_indices, binding.joint_weights, skin.geom_bind)
+        # blend shapes and dual quaternions where the prim asks for them (None: plain LBS)
+        self.global_skinning = GlobalSkinning.for_skin(rig, skin)
         self.mapper = skin.joint_mapper
         self.identity_mapper = np.array_equal(self.mapper, np.arange(len(rig.joints)))
         self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
@@ -168,10 +171,13 @@ class _SkinEvaluator:
         bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
         return kskinning.displacement_smoothing(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES)
 
-    def points(self, skinning: np.ndarray, shapes: list) -> np.ndarray:
+    def points(self, skinning: np.ndarray, shapes: list, time: float = 0.0) -> np.ndarray:
         """(n, 3) skeleton-space points: global skinning blended with the muscles' local motion."""
         xforms = skinning if self.identity_mapper else skinning[self.mapper]
-        points = kskinning.skin_prepared_lbs(self.prepared, xforms)
+        if self.global_skinning is None:
+            points = kskinning.skin_prepared_lbs(self.prepared, xforms)
+        else:
+            points = self.global_skinning.points(xforms, time)
         if self.hold is not None:
             # Before the muscles: they add their bulge to the upper arm's held shape. The hold's
             # move is averaged over a rest-space neighbourhood like the muscles' (below): each
@@ -331,7 +337,7 @@ class Evaluator:
             scales.append(scale)
         skin_points, skin_normals = [], []
         for evaluator in self.skins:
-            skel_points = evaluator.points(skinning, shapes)
+            skel_points = evaluator.points(skinning, shapes, time)
             local = _transform(skel_points, evaluator.skin.skel_to_local)
             skin_points.append(local)
             if evaluator.skin.has_normals:

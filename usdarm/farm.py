@@ -34,9 +34,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pxr import Gf, Sdf, Tf, UsdUtils, Vt
+from pxr import Gf, Sdf, Tf, Usd, UsdUtils, Vt
 
-from . import __version__, tokens
+from . import __version__, baked, tokens
 from .errors import UsdArmError
 
 log = logging.getLogger("usdarm")
@@ -324,7 +324,7 @@ class _ChunkInfo:
 
 
 def _open_chunk(path: Path) -> _ChunkInfo:
-    """Open one chunk layer and check that it is a usdarm bake: creator, samples, retyped SkelRoot."""
+    """Open one chunk layer and check that it is a usdarm bake: creator, samples, baked SkelRoot."""
     path = Path(path)
     file = str(path)
     if not path.exists():
@@ -350,24 +350,17 @@ def _open_chunk(path: Path) -> _ChunkInfo:
     if not source.is_file():
         raise UsdArmError("", "", f"sublayers {layer.subLayerPaths[0]}, which does not exist", file=file)
 
-    # The clip prim: the baked SkelRoot, i.e. the nearest prim retyped to Xform
-    # that holds every time-sampled attribute of the chunk.
-    common = None
+    # The clip prim: the baked SkelRoot (usdarm/baked.py) that holds every time-sampled
+    # attribute of the chunk, found on the chunk composed over its input.
     sampled = []
     layer.Traverse(Sdf.Path.absoluteRootPath,
                    lambda p: sampled.append(p) if p.IsPropertyPath() and layer.GetNumTimeSamplesForPath(p) else None)
-    for p in sampled:
-        prim_path = p.GetPrimPath()
-        common = prim_path if common is None else common.GetCommonPrefix(prim_path)
-    clip = common
-    while clip is not None and clip != Sdf.Path.absoluteRootPath:
-        spec = layer.GetPrimAtPath(clip)
-        if spec is not None and spec.typeName == "Xform":
-            break
-        clip = clip.GetParentPath()
-    if clip is None or clip == Sdf.Path.absoluteRootPath:
-        raise UsdArmError("", "", "is not a usdarm bake: no baked SkelRoot (retyped to Xform) holds its "
-                          "time samples", file=file)
+    stage = Usd.Stage.Open(layer, Usd.Stage.LoadNone)
+    holding = [root for root in baked.baked_skel_roots(stage) if all(p.HasPrefix(root) for p in sampled)]
+    if not holding:
+        raise UsdArmError("", "", "is not a usdarm bake: no baked SkelRoot (a SkelRoot whose Skeletons the bake "
+                          "deactivated) holds its time samples", file=file)
+    clip = holding[-1]
     return _ChunkInfo(Chunk(path, float(min(samples)), float(max(samples))), layer, clip, source.resolve())
 
 

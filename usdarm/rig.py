@@ -274,6 +274,9 @@ class Rig:
                 continue
             if tokens.MUSCLE_PREVIEW_API in prim.GetAppliedSchemas():
                 continue
+            query = self._cache.GetSkinningQuery(prim)
+            if query and query.HasJointInfluences() and query.IsRigidlyDeformed():
+                continue  # rigidly skinned (constant influences): the bake writes UsdSkel's transform (other_prims.py)
             bound = UsdSkel.BindingAPI(prim).GetInheritedSkeleton()
             if bound and bound.GetPrim().GetPath() == skel_path:
                 found.append(prim)
@@ -391,8 +394,6 @@ class Rig:
         if indices_pv and indices_pv.HasAuthoredValue() and weights_pv and weights_pv.HasAuthoredValue():
             raw_i = np.array(indices_pv.Get(), dtype=np.int32)
             raw_w = np.array(weights_pv.Get(), dtype=np.float32)
-            if indices_pv.GetInterpolation() == UsdGeom.Tokens.constant:
-                raise self._error(prim, "primvars:skel:jointIndices", "constant (rigid) influences are not supported; use vertex interpolation")
             k = indices_pv.GetElementSize()
             if raw_i.size != n * k or raw_w.size != raw_i.size:
                 raise self._error(
