@@ -88,8 +88,11 @@ def _shapes(binding, names, paths):
     binding.CreateBlendShapeTargetsRel().SetTargets([Sdf.Path(p) for p in paths])
 
 
-def make_character(path, *, skin_method: str = "classicLinear"):
-    """Write the character (module docstring) to ``path``; returns the stage."""
+def make_character(path, *, skin_method: str = "classicLinear", tail_normals: str = "vertex"):
+    """Write the character (module docstring) to ``path``; returns the stage.
+
+    tail_normals: "vertex" or "faceVarying" (one normal per face corner) on /Arm/Tail.
+    """
     stage = Usd.Stage.CreateNew(str(path))
     make_tube_rig(stage=stage, frames=FRAMES, flex_deg=110.0, muscles=True, weights=True)
     skel_path = Sdf.Path("/Arm/Skel")
@@ -168,8 +171,12 @@ def make_character(path, *, skin_method: str = "classicLinear"):
     tail_faces = [[4 * i + a, 4 * i + (a + 1) % 4, 4 * (i + 1) + (a + 1) % 4, 4 * (i + 1) + a] for i in range(9) for a in range(4)]
     tail_faces += [[1, 0, 3, 2], [36, 37, 38, 39]]  # capped: a closed skin
     tail = _mesh(stage, "/Arm/Tail", tail_points, tail_faces)
-    tail.GetNormalsAttr().Set(_vec3f((tail_points - (10.0, 0.0, 0.0)) * (1.0, 0.0, 1.0) / np.sqrt(2.0)))
-    tail.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    tail_normals_values = (tail_points - (10.0, 0.0, 0.0)) * (1.0, 0.0, 1.0) / np.sqrt(2.0)
+    if tail_normals == "faceVarying":
+        corners = np.concatenate(tail_faces)
+        tail_normals_values = tail_normals_values[corners] + 0.1 * np.arange(len(corners))[:, None] % 1.0
+    tail.GetNormalsAttr().Set(_vec3f(tail_normals_values))
+    tail.SetNormalsInterpolation(tail_normals)
     w_tip = np.clip((-tail_points[:, 1] - 6.0) / 8.0, 0, 1)
     _bind(tail.GetPrim(), Sdf.Path("/Arm/Skel2"), np.stack([np.zeros(len(w_tip)), np.ones(len(w_tip))], 1),
           np.stack([1 - w_tip, w_tip], 1))

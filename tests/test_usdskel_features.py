@@ -17,6 +17,7 @@ from usdarm import bake, baked, binding, check
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import blend_shapes as kblend
 from usdarm.kernels import dual_quaternion as kdqs
+from usdarm.other_prims import OtherPrims
 from usdarm.rig import Rig
 
 
@@ -235,3 +236,19 @@ def test_the_bake_is_validator_clean_and_skins_nothing_twice(character):
     assert list(cache.ComputeSkelBindings(root, Usd.PrimDefaultPredicate)) == [], "UsdSkel finds nothing to skin"
     findings = check.check_file(out)
     assert [f for f in findings if f.severity == "ERROR"] == [], findings
+
+
+def test_face_varying_normals_of_other_prims_are_usdskels(tmp_path):
+    path = tmp_path / "character.usda"
+    make_character(path, tail_normals="faceVarying")
+    stage = Usd.Stage.Open(str(path))
+    others = OtherPrims(stage.GetPrimAtPath("/Arm"), exclude=["/Arm/Skin", "/Arm/Garment"])
+    tail = [p.path for p in others.prims].index("/Arm/Tail")
+    assert others.prims[tail].normals == "faceVarying"
+    theirs = _usdskel_baked(path)
+    for t in range(FRAMES):
+        frame = others.evaluate(t)
+        expected = np.array(UsdGeom.Mesh(theirs.GetPrimAtPath("/Arm/Tail")).GetNormalsAttr().Get(t))
+        assert len(expected) == 4 * 38
+        np.testing.assert_allclose(frame.normals[tail], expected, atol=1e-5)
+        np.testing.assert_allclose(frame.points[tail], _points(theirs, "/Arm/Tail", t), atol=1e-5 * 20.0)

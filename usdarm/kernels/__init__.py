@@ -7,4 +7,6 @@ Topic modules:
     parameterize  skin / preview-mesh coordinates on a muscle, reconstruction, projection
     volume        polygonization, mesh and true volumes, preview meshes, volume holding
     tolerances    every numerical tolerance of the kernels, in one place
+    dual_quaternion  UsdSkel's dual-quaternion skinning (skel:skinningMethod "dualQuaternion")
+    blend_shapes  UsdSkel blend shapes: inbetween sub-shape weights, sparse offsets
 """
