@@ -131,7 +131,9 @@ class _Skinned:
             if not self.blend_query.ComputeDeformedPoints(sub_weights, shape_indices, sub_indices,
                                                          self.point_indices, self.offsets, points):
                 raise UsdArmError(path, "skel:blendShapeTargets", "UsdSkel could not apply the blend shapes", file=self.file)
-            if normals is not None and any(any(o is not None for o in s.normal_offsets) for s in self.shapes):
+            # (UsdSkel moves vertex and varying normals by normal offsets, not faceVarying ones)
+            if normals is not None and self.spec.normals != "faceVarying" and any(
+                    any(o is not None for o in s.normal_offsets) for s in self.shapes):
                 normals = self._blend_normals(normals, sub_shapes)
         if self.skins_points:
             if not self.query.ComputeSkinnedPoints(skinning, points, time):
