@@ -8,6 +8,7 @@ Under one SkelRoot /Arm (the tube rig of small_rigs, its skin with ArmSkinAPI an
   order, a geomBindTransform, a translate of its own, vertex normals, a sparse blend shape with
   two inbetweens (one below 0) and normal offsets;
 - /Arm/Hair: BasisCurves with widths, skinned to the elbow and wrist;
+- /Arm/Dots: Points with widths, dual-quaternion skinned across the elbow;
 - /Arm/Prop: an Xform binding constant influences (the wrist), which the cube under it inherits:
   a rigidly skinned prop;
 - /Arm/Skel2 with its own animation and /Arm/Tail, a mesh with vertex normals skinned to it.
@@ -148,6 +149,13 @@ def make_character(path, *, skin_method: str = "classicLinear", tail_normals: st
     indices, weights = _elbow_weights(curve_points)
     _bind(hair.GetPrim(), skel_path, indices + 1, weights)  # elbow and wrist
 
+    dots = UsdGeom.Points.Define(stage, "/Arm/Dots")
+    dot_points = np.array([[4.5 * np.cos(a), -26.0 - 3.0 * np.sin(3 * a), 4.5 * np.sin(a)] for a in np.linspace(0, 6, 9)])
+    dots.GetPointsAttr().Set(_vec3f(dot_points))
+    dots.GetWidthsAttr().Set(Vt.FloatArray([0.6] * len(dot_points)))
+    indices, weights = _elbow_weights(dot_points)
+    _bind(dots.GetPrim(), skel_path, indices, weights, method="dualQuaternion")
+
     prop = UsdGeom.Xform.Define(stage, "/Arm/Prop")
     UsdGeom.XformCommonAPI(prop).SetTranslate((0.0, -50.0, 0.0))
     cube = trimesh_cube()
@@ -192,5 +200,5 @@ def trimesh_cube():
 
 
 #: The prims whose baked values must equal UsdSkel.BakeSkinning's (the muscle skin only without muscles).
-OTHER_POINT_PRIMS = ["/Arm/Garment", "/Arm/Hair", "/Arm/Tail"]
+OTHER_POINT_PRIMS = ["/Arm/Garment", "/Arm/Hair", "/Arm/Dots", "/Arm/Tail"]
 RIGID_PRIMS = ["/Arm/Prop/Cube"]  # the Xform is no skinnable prim: its cube inherits its constant influences

@@ -8,17 +8,29 @@ disabled equals UsdSkel for both skinning methods, and the bake passes every usd
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom, UsdSkel, UsdValidation, Vt
 
 from skel_character import FRAMES, OTHER_POINT_PRIMS, RIGID_PRIMS, make_character
-from usdarm import bake, baked, binding, check
+from usdarm import bake, baked, binding, check, cli
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import blend_shapes as kblend
 from usdarm.kernels import dual_quaternion as kdqs
 from usdarm.other_prims import OtherPrims
 from usdarm.rig import Rig
+
+
+@pytest.fixture(autouse=True)
+def _keep_logging():
+    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(level)
 
 
 def _rotation(axis, degrees) -> np.ndarray:
@@ -252,3 +264,25 @@ def test_face_varying_normals_of_other_prims_are_usdskels(tmp_path):
         assert len(expected) == 4 * 38
         np.testing.assert_allclose(frame.normals[tail], expected, atol=1e-5)
         np.testing.assert_allclose(frame.points[tail], _points(theirs, "/Arm/Tail", t), atol=1e-5 * 20.0)
+
+
+@pytest.mark.parametrize("planted, where", [
+    ("method", "/Arm/Skin.skel:skinningMethod"),
+    ("target", "/Arm/Garment.skel:blendShapeTargets"),
+    ("offsets", "/Arm/Garment/Sag.offsets"),
+])
+def test_bad_usdskel_input_exits_2_naming_prim_and_attribute(tmp_path, capsys, planted, where):
+    path = tmp_path / "character.usda"
+    stage = make_character(path)
+    if planted == "method":
+        UsdSkel.BindingAPI(stage.GetPrimAtPath("/Arm/Skin")).GetSkinningMethodAttr().Set("quadratic")
+    elif planted == "target":
+        UsdSkel.BindingAPI(stage.GetPrimAtPath("/Arm/Garment")).GetBlendShapeTargetsRel().SetTargets(["/Arm/Hair"])
+    else:
+        UsdSkel.BlendShape(stage.GetPrimAtPath("/Arm/Garment/Sag")).GetOffsetsAttr().Set(Vt.Vec3fArray(3))
+    stage.Save()
+    out = tmp_path / "baked.usda"
+    assert cli.main(["bake", str(path), "-o", str(out), "-q"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and where in error[0] and str(path) in error[0], error
+    assert not out.exists()

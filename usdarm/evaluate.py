@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .global_skinning import GlobalSkinning
 from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
 from .kernels import muscles as kmuscles
@@ -30,7 +31,6 @@ from .kernels import relax as krelax
 from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
 from .kernels import volume as kvolume
-from .global_skinning import GlobalSkinning
 from .kernels.parameterize import project_to_level, reconstruct
 from .rig import Muscle, Rig, Skin
 
