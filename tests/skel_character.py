@@ -158,7 +158,7 @@ def make_character(path, *, skin_method: str = "classicLinear", tail_normals: st
 
     prop = UsdGeom.Xform.Define(stage, "/Arm/Prop")
     UsdGeom.XformCommonAPI(prop).SetTranslate((0.0, -50.0, 0.0))
-    cube = trimesh_cube()
+    cube = unit_cube()
     _mesh(stage, "/Arm/Prop/Cube", cube[0] * 2.0, cube[1])
     _bind(prop.GetPrim(), skel_path, np.array([0]), np.array([1.0]), joints=[JOINTS[2]],
           geom_bind=_matrix((0.0, -50.0, 0.0)), interpolation="constant")
@@ -192,7 +192,7 @@ def make_character(path, *, skin_method: str = "classicLinear", tail_normals: st
     return stage
 
 
-def trimesh_cube():
+def unit_cube():
     """(points (8, 3), quads (6, 4)) of a unit cube centred on the origin, outward winding."""
     points = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
     quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
