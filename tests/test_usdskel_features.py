@@ -286,3 +286,23 @@ def test_bad_usdskel_input_exits_2_naming_prim_and_attribute(tmp_path, capsys, p
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and where in error[0] and str(path) in error[0], error
     assert not out.exists()
+
+
+def test_blend_shape_weights_between_frames_are_baked(tmp_path):
+    path = tmp_path / "character.usda"
+    stage = make_character(path)
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/Arm/Skel/Anim"))
+    anim.GetBlendShapeWeightsAttr().Set(Vt.FloatArray([0.0, 2.0, 0.0]), 1.5)  # a swell between frames 1 and 2
+    stage.Save()
+    rig = Rig(Usd.Stage.Open(str(path)))
+    assert 1.5 in rig.time_codes()
+    out = tmp_path / "baked.usda"
+    bake.bake_file(path, out, progress=False)
+    ours, theirs = Usd.Stage.Open(str(out)), _usdskel_baked(path)
+    samples = UsdGeom.Mesh(ours.GetPrimAtPath("/Arm/Garment")).GetPointsAttr().GetTimeSamples()
+    assert 1.5 in samples
+    skin = _points(ours, "/Arm/Skin", 1.5)
+    assert np.abs(skin - (_points(ours, "/Arm/Skin", 1) + _points(ours, "/Arm/Skin", 2)) / 2).max() > 0.2
+    for prim in ("/Arm/Garment", "/Arm/Hair"):
+        expected = _points(theirs, prim, 1.5)
+        np.testing.assert_allclose(_points(ours, prim, 1.5), expected, atol=1e-5 * _size(expected))

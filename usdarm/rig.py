@@ -141,10 +141,13 @@ class Rig:
         return _np_matrices(self.skel_query.ComputeJointSkelTransforms(Usd.TimeCode(time)))
 
     def animation_times(self) -> list[float]:
-        """Authored time samples of the skeleton's animation (empty when static)."""
+        """Authored time samples of the skeleton's animation, joint transforms and blend-shape
+        weights (empty when static)."""
         if not self.anim_query:
             return []
-        return [float(t) for t in self.anim_query.GetJointTransformTimeSamples()]
+        times = set(self.anim_query.GetJointTransformTimeSamples())
+        times.update(self.anim_query.GetBlendShapeWeightTimeSamples())
+        return sorted(float(t) for t in times)
 
     def time_codes(self, start: float | None = None, end: float | None = None) -> list[float]:
         """Times to evaluate in [start, end]: the union of authored samples and whole frames.
