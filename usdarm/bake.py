@@ -8,8 +8,10 @@ are never opened for writing, and an output that is one of the input's layers
 is refused.
 
 Output layers sublayer the input (files.new_layer_over: a path relative to the
-output, its upAxis, metersPerUnit and time-code metadata, the creator stamp),
-and bakes retype the SkelRoot to Xform so that no client skins twice.
+output, its upAxis, metersPerUnit and time-code metadata, the creator stamp);
+bakes deactivate every Skeleton under the baked SkelRoot so that no client skins
+twice (usdarm/baked.py), and the root's other skinned prims get UsdSkel's own
+result (usdarm/other_prims.py).
 """
 
 from __future__ import annotations
@@ -23,10 +25,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pxr import Sdf, Vt
+from pxr import Gf, Sdf, Vt
 
-from . import tokens
+from . import baked, tokens
 from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt
+from .other_prims import OtherPrims
 from .rig import Rig, layer_stack_paths, open_stage
 
 if TYPE_CHECKING:
@@ -191,7 +194,7 @@ def _preview_path(rig: Rig, muscle_index: int) -> str:
     return f"{rig.skel_root.GetPath()}/{PREVIEW_SCOPE}/{rig.muscles[muscle_index].spec.name}"
 
 
-def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: bool = True) -> BakeReport:
+def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: bool = True, others=None) -> BakeReport:
     """Author every frame's skin points, previews and volumes into ``layer`` (Sdf only).
 
     frames: evaluate.FrameResult in time order, a list or any iterable (bake_frames streams
@@ -199,7 +202,8 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
     authored first, then each frame's time samples as it arrives, in one Sdf.ChangeBlock per
     frame: the output layer is in no stage, so no one waits on its notices, and the frames may
     be evaluated (through the Usd API, on the input stage) between two blocks. Frames without
-    muscle points (Evaluator(muscles=False)) write no muscle previews or volumes.
+    muscle points (Evaluator(muscles=False)) write no muscle previews or volumes. ``others``
+    (other_prims.OtherPrims) are the root's other skinned prims, evaluated and written per frame.
     Returns the BakeReport of the frames written.
     """
     from .evaluate import preview_topology
@@ -211,12 +215,13 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
     with Sdf.ChangeBlock():
         if write_binding_too:
             write_binding(layer, bound)
-        root = _over(layer, str(rig.skel_root.GetPath()))
-        root.typeName = "Xform"  # nothing skins twice: the points below are final
-        # ... and the skeleton is deactivated too: Blender's importer ignores the retype and
-        # binds any mesh with UsdSkelBindingAPI to an armature built from the Skeleton, which
-        # would skin the baked points a second time (tools/check_blender.py checks this).
-        _over(layer, str(rig.skeleton.GetPath())).active = False
+        # Nothing skins twice: every Skeleton under the root is deactivated, so UsdSkel (and
+        # Blender's importer, which binds any mesh with SkelBindingAPI to an armature built from
+        # a Skeleton) finds none to skin with; the root stays a SkelRoot so that the prims keep
+        # their SkelBindingAPI where usd-core's validators want it (usdarm/baked.py).
+        for skeleton in baked.skeletons_under(rig.skel_root):
+            _over(layer, str(skeleton.GetPath())).active = False
+        other_paths = _define_other_prims(layer, others)
 
         skin_paths = []
         for skin in rig.skins:
@@ -258,7 +263,10 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
     frame = first
     while frame is not None:
         t = frame.time
+        other = others.evaluate(t) if others is not None and others.prims else None
         with Sdf.ChangeBlock():
+            if other is not None:
+                _write_other_frame(layer, other_paths, other, t)
             for s, (points_path, extent_path, normals_path) in enumerate(skin_paths):
                 points, extent = _points_and_extent(frame.skin_points[s])
                 layer.SetTimeSample(points_path, t, points)
@@ -282,6 +290,41 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
         rest_volumes=np.array([m.rest_volume for m in bound.muscles]) if n else np.zeros(0),
         paper_volumes=np.array(paper_volumes).reshape(len(times), n) if n else np.zeros((len(times), 0)),
     )
+
+
+
+def _define_other_prims(layer: Sdf.Layer, others) -> list[tuple]:
+    """Author the attributes every other skinned prim gets time samples of (other_prims.OtherPrims).
+
+    Per prim (points, extent, normals) attribute paths, or the xformOp:transform path of a rigid one.
+    """
+    paths = []
+    for prim in () if others is None else others.prims:
+        spec = _over(layer, prim.path)
+        points = extent = normals = xform = None
+        if prim.writes_points:
+            points = _attribute(spec, "points", Sdf.ValueTypeNames.Point3fArray).path
+            extent = _attribute(spec, "extent", Sdf.ValueTypeNames.Float3Array).path
+            if prim.normals:
+                normals = _attribute(spec, "normals", Sdf.ValueTypeNames.Normal3fArray).path
+        if prim.rigid:
+            xform = _attribute(spec, "xformOp:transform", Sdf.ValueTypeNames.Matrix4d).path
+            order = _attribute(spec, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, uniform=True)
+            order.default = Vt.TokenArray(["xformOp:transform"])
+        paths.append((points, extent, normals, xform))
+    return paths
+
+
+def _write_other_frame(layer: Sdf.Layer, paths: list[tuple], frame, t: float) -> None:
+    """One time's samples of the other skinned prims (other_prims.OtherFrame), inside a change block."""
+    for i, (points, extent, normals, xform) in enumerate(paths):
+        if points is not None:
+            layer.SetTimeSample(points, t, _vec3f(frame.points[i]))
+            layer.SetTimeSample(extent, t, Vt.Vec3fArray.FromNumpy(frame.extents[i]))
+        if normals is not None and frame.normals[i] is not None:
+            layer.SetTimeSample(normals, t, _vec3f(frame.normals[i]))
+        if xform is not None:
+            layer.SetTimeSample(xform, t, Gf.Matrix4d(*frame.xforms[i].reshape(-1).tolist()))
 
 
 def bake_threads() -> int:
@@ -390,12 +433,14 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
     bound = binding.bind(rig)
+    others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
         if clip_range:  # value-clip chunks carry their own range (UsdUtils.StitchClips needs it)
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            report = write_bake(layer, bound, bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance))
+            report = write_bake(layer, bound, bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance),
+                                others=others)
         layer.Save()
     return report

@@ -149,10 +149,13 @@ class Rig:
         return _np_matrices(self.skel_query.ComputeJointSkelTransforms(Usd.TimeCode(time)))
 
     def animation_times(self) -> list[float]:
-        """Authored time samples of the skeleton's animation (empty when static)."""
+        """Authored time samples of the skeleton's animation, joint transforms and blend-shape
+        weights (empty when static)."""
         if not self.anim_query:
             return []
-        return [float(t) for t in self.anim_query.GetJointTransformTimeSamples()]
+        times = set(self.anim_query.GetJointTransformTimeSamples())
+        times.update(self.anim_query.GetBlendShapeWeightTimeSamples())
+        return sorted(float(t) for t in times)
 
     def time_codes(self, start: float | None = None, end: float | None = None) -> list[float]:
         """Times to evaluate in [start, end]: the union of authored samples and whole frames.
@@ -282,6 +285,9 @@ class Rig:
                 continue
             if tokens.MUSCLE_PREVIEW_API in prim.GetAppliedSchemas():
                 continue
+            query = self._cache.GetSkinningQuery(prim)
+            if query and query.HasJointInfluences() and query.IsRigidlyDeformed():
+                continue  # rigidly skinned (constant influences): the bake writes UsdSkel's transform (other_prims.py)
             bound = UsdSkel.BindingAPI(prim).GetInheritedSkeleton()
             if bound and bound.GetPrim().GetPath() == skel_path:
                 found.append(prim)
@@ -399,8 +405,6 @@ class Rig:
         if indices_pv and indices_pv.HasAuthoredValue() and weights_pv and weights_pv.HasAuthoredValue():
             raw_i = np.array(indices_pv.Get(), dtype=np.int32)
             raw_w = np.array(weights_pv.Get(), dtype=np.float32)
-            if indices_pv.GetInterpolation() == UsdGeom.Tokens.constant:
-                raise self._error(prim, "primvars:skel:jointIndices", "constant (rigid) influences are not supported; use vertex interpolation")
             k = indices_pv.GetElementSize()
             if raw_i.size != n * k or raw_w.size != raw_i.size:
                 raise self._error(

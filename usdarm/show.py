@@ -32,7 +32,7 @@ ANIMATION_SUFFIXES = (".gif", ".mp4")
 
 
 def is_unbaked_rig(stage: Usd.Stage) -> bool:
-    """True when a SkelRoot with a Skeleton is still there (a bake retypes it to Xform)."""
+    """True when a SkelRoot with an active Skeleton is there (a bake deactivates its Skeletons)."""
     return any(p.IsA(UsdSkel.Root) for p in stage.Traverse()) and any(p.IsA(UsdSkel.Skeleton) for p in stage.Traverse())
 
 

@@ -17,4 +17,6 @@ Modules, one line each (data flows roughly top to bottom):
     limb_hold       keeps the upper arm's skin outside the arm's rest volume at deep flexion
     delta_mush      Delta-Mush smoothing of the deformed skin (rest detail in smoothed frames)
     skin_slide      slides the skin over its deformed surface to spread stretch and squash
+    dual_quaternion UsdSkel's dual-quaternion skinning (skel:skinningMethod "dualQuaternion")
+    blend_shapes    UsdSkel blend shapes: inbetween sub-shape weights, sparse offsets
 """
