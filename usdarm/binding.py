@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import muscles as kmuscles
-from .kernels import skinning as kskinning
+from .kernels import joint_weights as kjoint_weights
 from .kernels import preview as kpreview
 from .kernels.parameterize import parameterize
 from .muscle_spec import control_fractions, shape_of
@@ -174,12 +174,12 @@ def bind_muscle(muscle: Muscle, *, preview_resolution: int | None = None) -> Bou
 def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:
     """The paper's face-to-joint binding (section 3.2) as UsdSkel influences, skeleton joint order."""
     joint_positions = rig.bind_transforms[:, 3, :3]
-    face_joint = kskinning.bind_faces_to_joints(
+    face_joint = kjoint_weights.bind_faces_to_joints(
         skin.bind_points, skin.face_vertex_counts, skin.face_vertex_indices, joint_positions,
         rig.parents, rig.skeleton_settings.binding_offsets,
     )
     smoothing = skin.settings.weight_smoothing if skin.settings is not None else DEFAULT_WEIGHT_SMOOTHING
-    indices, weights = kskinning.vertex_weights_from_faces(
+    indices, weights = kjoint_weights.vertex_weights_from_faces(
         len(skin.points), skin.face_vertex_counts, skin.face_vertex_indices, face_joint, len(rig.joints),
         max_influences=MAX_INFLUENCES, smoothing_iterations=smoothing,
     )

@@ -4,7 +4,8 @@ Modules, one line each (data flows roughly top to bottom):
     tolerances      every numerical tolerance of the kernels, in one place
     rotations       minimal and nearest rotations, perpendiculars, normalizing (row vectors)
     meshes          USD-style polygon topology: edges, triangulation, normals, volume, CSR tables
-    skinning        linear blend skinning as UsdSkel computes it, the paper's face-to-joint binding
+    skinning        linear blend skinning as UsdSkel computes it; rest-space displacement smoothing
+    joint_weights   the paper's face-to-joint binding: UsdSkel joint weights from skin polygons
     fields          field functions C(s) of soft objects and their iso-levels
     primitives      nearest points and summed fields of ellipsoids, segment chains, triangles
     muscles         muscle shapes, following the skeleton, the paper's volume rules
