@@ -22,7 +22,7 @@ from pxr import Gf, Sdf, Usd, UsdSkel, Vt
 
 from . import tokens
 from .errors import ERROR, Finding, UsdArmError
-from .muscle_spec import KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE, MuscleSpec
+from .muscle_spec import DEFAULT_MAX_SHORTENING, KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE, MuscleSpec
 
 KIND_OF_TYPE = {
     tokens.POINT_MUSCLE: KIND_POINT,
@@ -107,6 +107,8 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
         bad(tokens.INTERPOLATION, f"is {spec.interpolation!r}; allowed: {', '.join(tokens.INTERPOLATIONS)}")
     if spec.volume_mode not in tokens.VOLUME_MODES:
         bad(tokens.VOLUME_MODE, f"is {spec.volume_mode!r}; allowed: {', '.join(tokens.VOLUME_MODES)}")
+    if not (math.isfinite(spec.max_shortening) and 0.0 <= spec.max_shortening < 1.0):
+        bad(tokens.MAX_SHORTENING, f"is {spec.max_shortening}; it must lie in [0, 1)")
 
     if spec.kind == KIND_POINT:
         axes = np.asarray(spec.axes if spec.axes is not None else [], dtype=np.float64)
@@ -261,6 +263,8 @@ def define_muscle(stage: Usd.Stage, path: str, spec: MuscleSpec) -> Usd.Prim:
     prim.GetAttribute(tokens.THRESHOLD).Set(float(spec.threshold))
     prim.GetAttribute(tokens.INTERPOLATION).Set(spec.interpolation)
     prim.GetAttribute(tokens.VOLUME_MODE).Set(spec.volume_mode)
+    if spec.max_shortening != DEFAULT_MAX_SHORTENING:  # the fallback stays unauthored
+        prim.GetAttribute(tokens.MAX_SHORTENING).Set(float(spec.max_shortening))
     for attribute, name, write, _, _ in KIND_ATTRIBUTES[spec.kind]:
         prim.GetAttribute(attribute).Set(write(getattr(spec, name)))
     return prim
@@ -286,6 +290,7 @@ def read_muscle(prim: Usd.Prim) -> MuscleSpec:
         threshold=float(_get(prim, tokens.THRESHOLD, 0.5)),
         interpolation=str(_get(prim, tokens.INTERPOLATION, "rigidBlend")),
         volume_mode=str(_get(prim, tokens.VOLUME_MODE, "trueVolume")),
+        max_shortening=float(_get(prim, tokens.MAX_SHORTENING, DEFAULT_MAX_SHORTENING)),
         **own,
     )
 

@@ -18,7 +18,8 @@ Spec-level checks, on every Skeleton, muscle and skin of the stage whether or
 not it is under a SkelRoot: joint counts of bindTransforms / restTransforms /
 arm:bindingOffsets, the role map and the muscle attachments name existing
 joints, the animation source is a SkelAnimation with one value per joint,
-muscle sizes are positive and finite (authoring.muscle_findings), skins and
+muscle sizes are positive and finite (authoring.muscle_findings), every
+authored arm:activation lies in [0, 1] (activation.activation_findings), skins and
 previews are closed manifolds, and no floating-point value anywhere (default
 or time sample) is NaN or infinite.
 
@@ -39,7 +40,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
 
-from . import authoring, tokens
+from . import activation, authoring, tokens
 from .errors import ERROR, WARNING, Finding, UsdArmError
 from .kernels import meshes as kmeshes
 from .rig import Rig, open_stage
@@ -257,7 +258,7 @@ def _check_muscles(stage: Usd.Stage, joints_of: dict[str, list[str]], found: _Fi
         joints = joints_of.get(spec.skeleton)
         if spec.skeleton and joints is None and not _deactivated_by_bake(stage, spec.skeleton, baked_roots):
             found.error(prim, tokens.SKELETON, f"targets {spec.skeleton}, which is not a Skeleton on the stage")
-        for finding in authoring.muscle_findings(spec, joints):
+        for finding in authoring.muscle_findings(spec, joints) + activation.activation_findings(prim):
             found.add(finding)
 
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
+from .kernels import contraction as kcontraction
 from .kernels import muscles as kmuscles
 from .kernels import delta_mush as kdelta_mush
 from .kernels import skin_slide as kslide
@@ -257,8 +258,11 @@ class Evaluator:
     #: Relative transforms are rounded to this (translations: times the muscle's size) before a
     #: state is computed from them: 2^-40, about 1e-12.
     RELATIVE_QUANTUM = 2.0**-40
-    def muscle_state(self, muscle: BoundMuscle, skinning: np.ndarray):
+    def muscle_state(self, muscle: BoundMuscle, skinning: np.ndarray, activation: float = 0.0):
         """(shape_now, preview points (p, 3) skel space, volume, paper volume, scale) of one muscle.
+
+        activation: the muscle's arm:activation in [0, 1] at this time (0: shaped by the joints
+        alone); a state is kept per activation as well as per relative pose.
 
         With a rigid origin transform M_o, a muscle's deformation is a function of its
         insertion's transform relative to its origin, D = M_i M_o^-1, alone, carried by M_o:
@@ -285,7 +289,7 @@ class Evaluator:
             and bool(kdelta_mush.rigid_transforms(m_origin)[0])
         )
         if not rigid_origin:
-            return self._muscle_state_at(muscle, m_origin, m_insertion)
+            return self._muscle_state_at(muscle, m_origin, m_insertion, activation)
         inverse = np.eye(4)
         inverse[:3, :3] = rotation.T
         inverse[3, :3] = -m_origin[3, :3] @ rotation.T
@@ -293,28 +297,36 @@ class Evaluator:
         size = self._sizes[id(muscle)]
         quantum = np.array([[1.0] * 4] * 3 + [[size, size, size, 1.0]]) * self.RELATIVE_QUANTUM
         key = np.round(relative / quantum).astype(np.int64)
+        name = key.tobytes() if activation == 0.0 else key.tobytes() + np.float64(activation).tobytes()
         states = self._relative_states[id(muscle)]
-        state = states.get(key.tobytes())
+        state = states.get(name)
         if state is None:
-            state = self._muscle_state_at(muscle, np.eye(4), key * quantum)
-            states[key.tobytes()] = state
+            state = self._muscle_state_at(muscle, np.eye(4), key * quantum, activation)
+            states[name] = state
             while len(states) > self.RELATIVE_STATES_KEPT:
                 states.popitem(last=False)
         else:
-            states.move_to_end(key.tobytes())
+            states.move_to_end(name)
         shape, points, volume, paper_volume, scale = state
         return (
             kmuscles.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
             volume, paper_volume, scale,
         )
 
-    def _muscle_state_at(self, muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: np.ndarray):
+    def _muscle_state_at(self, muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: np.ndarray,
+                         activation: float = 0.0):
         """muscle_state for given origin and insertion skinning transforms."""
         spec = muscle.spec
         paper = kmuscles.deform_muscle(
             muscle.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
             mode=spec.interpolation, fractions=muscle.fractions,
         )
+        if activation > 0.0 and spec.max_shortening > 0.0:
+            # the belly shortens between attachments the joints hold (kernels/contraction.py)
+            paper = kcontraction.contract(
+                paper, spec.origin_point @ m_origin[:3, :3] + m_origin[3, :3],
+                spec.insertion_point @ m_insertion[:3, :3] + m_insertion[3, :3],
+                activation * spec.max_shortening)
         mode = self.volume_mode or spec.volume_mode
         if mode == "trueVolume":
             held = khold.hold_volume(muscle.preview, muscle.shape, paper)
@@ -326,9 +338,10 @@ class Evaluator:
         """The skin and muscle preview points at ``time`` (a time code); nothing is written."""
         rig = self.rig
         skinning = rig.skinning_transforms(time)
+        activations = rig.muscle_activations(time)
         shapes, muscle_points, volumes, paper_volumes, scales = [], [], [], [], []
-        for muscle in self.muscles if self.use_muscles else ():  # muscles=False: global only
-            shape_now, points, volume, paper_volume, scale = self.muscle_state(muscle, skinning)
+        for m, muscle in enumerate(self.muscles if self.use_muscles else ()):  # muscles=False: global only
+            shape_now, points, volume, paper_volume, scale = self.muscle_state(muscle, skinning, float(activations[m]))
             shapes.append((muscle.shape, shape_now))
             muscle_points.append(_transform(points, self.skel_to_root))
             volumes.append(volume)

@@ -21,6 +21,9 @@ KIND_TRIANGLE = "triangle"
 KINDS = (KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE)
 #: An ellipsoid's b axis where none is given: +X, as the schema's arm:bDirection fallback.
 DEFAULT_B_DIRECTION = (1.0, 0.0, 0.0)
+#: The belly's shortening at full activation, as the schema's arm:maxShortening fallback (its
+#: doc gives the source: Gordon, Huxley and Julian 1966).
+DEFAULT_MAX_SHORTENING = 0.3
 
 
 def _array(value, dtype, shape=None):
@@ -37,7 +40,9 @@ class MuscleSpec:
     kind: "point", "segment" or "triangle"; path: the prim's path ("" before it is authored).
     Only the fields of that kind are used: point -> axes (3,) iso-surface semi-axes (a along origin -> insertion), b_direction (3,),
     center_fraction; segment -> points (n+1, 3), radii (n,); triangle -> points (m, 3),
-    triangles (k, 3), radii (k,). Values are converted to those dtypes (and chains and sheets to
+    triangles (k, 3), radii (k,). max_shortening: the belly's shortening at full activation
+    (arm:maxShortening, a fraction in [0, 1)); the activation itself is animated, read from the
+    stage at each time (usdarm.rig.Rig.muscle_activations). Values are converted to those dtypes (and chains and sheets to
     those shapes) on construction; muscle_findings (usdarm.authoring) says what is wrong with them.
     """
 
@@ -58,6 +63,7 @@ class MuscleSpec:
     points: np.ndarray | None = None
     radii: np.ndarray | None = None
     triangles: np.ndarray | None = None
+    max_shortening: float = DEFAULT_MAX_SHORTENING
 
     def __post_init__(self):
         self.path, self.skeleton = str(self.path), str(self.skeleton)
@@ -69,6 +75,7 @@ class MuscleSpec:
             self.b_direction = DEFAULT_B_DIRECTION
         self.b_direction = _array(self.b_direction, np.float64)
         self.center_fraction = float(self.center_fraction)
+        self.max_shortening = float(self.max_shortening)
         self.points = _array(self.points, np.float64, (-1, 3))
         self.radii = _array(self.radii, np.float64, (-1,))
         self.triangles = _array(self.triangles, np.int64, (-1, 3))

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
-from . import authoring, tokens
+from . import activation, authoring, tokens
 from .authoring import MuscleSpec, SkinSettings
 from .errors import ERROR, UsdArmError
 
@@ -131,6 +131,7 @@ class Rig:
         self._validate_skeleton_settings()
         self.anim_query = self.skel_query.GetAnimQuery()
         self.muscles: list[Muscle] = self._read_muscles()
+        self.activations = activation.MuscleActivations([self.stage.GetPrimAtPath(m.spec.path) for m in self.muscles])
         self.skins: list[Skin] = self._read_skins()
         # Muscle previews live under the SkelRoot: skeleton space -> SkelRoot space.
         rest_xforms = UsdGeom.XformCache(Usd.TimeCode.EarliestTime())
@@ -143,6 +144,10 @@ class Rig:
     def skinning_transforms(self, time: float) -> np.ndarray:
         """(J, 4, 4) inverse(bind) * joint skel-space transform at ``time``, skeleton joint order."""
         return _np_matrices(self.skel_query.ComputeSkinningTransforms(Usd.TimeCode(time)))
+
+    def muscle_activations(self, time: float) -> np.ndarray:
+        """(M,) arm:activation of each muscle at ``time``, in [0, 1], rig muscle order (0: relaxed)."""
+        return self.activations.at(time)
 
     def joint_skel_transforms(self, time: float) -> np.ndarray:
         """(J, 4, 4) joint transforms in skeleton space at ``time``."""
@@ -258,7 +263,7 @@ class Rig:
             if spec.skeleton and spec.skeleton != str(self.skeleton.GetPath()):
                 continue  # belongs to another skeleton
             findings = authoring.muscle_findings(spec, self.joints)
-            errors = [f for f in findings if f.severity == ERROR]
+            errors = [f for f in findings + activation.activation_findings(prim) if f.severity == ERROR]
             if errors:
                 raise UsdArmError.from_finding(errors[0], file=self.file)
             muscles.append(

@@ -27,6 +27,8 @@ THRESHOLD = "arm:threshold"
 INTERPOLATION = "arm:interpolation"
 VOLUME_MODE = "arm:volumeMode"
 VOLUME = "arm:volume"
+ACTIVATION = "arm:activation"  # time-sampled, [0, 1]
+MAX_SHORTENING = "arm:maxShortening"
 # ArmPointMuscle
 AXES = "arm:axes"
 B_DIRECTION = "arm:bDirection"

@@ -8,6 +8,7 @@ Modules, one line each (data flows roughly top to bottom):
     fields          field functions C(s) of soft objects and their iso-levels
     primitives      nearest points and summed fields of ellipsoids, segment chains, triangles
     muscles         muscle shapes, following the skeleton, the paper's volume rules
+    contraction     an active muscle's belly shortened along its line of action and thickened
     parameterize    skin / preview-mesh coordinates on a muscle, reconstruction, projection
     polygonize      marching-cubes mesh of a muscle's iso-surface and the true volume inside it
     lattice_volume  V(s) of a chain or sheet with scaled radii, on the world lattice, no mesh

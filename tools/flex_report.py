@@ -1,0 +1,98 @@
+"""The bulge of a flex: biceps side of the lower upper arm at a held elbow, activation 0 to 1.
+
+    python tools/flex_report.py [RIG.usda] [--degrees 90] [--steps 4] [--export OUT.usda]
+
+RIG defaults to the built-in sample. The stage's animation is held (in its session layer) at
+the first time the elbow reaches --degrees of flexion, the rig's biceps gets arm:activation
+0 .. 1 in --steps steps, and for each activation it prints the mean and largest distance of
+the biceps-side skin (metrics.front_of_upper_arm: 50-95 % down the humerus, facing the side
+the forearm folds toward) from the humerus axis, relative to activation 0, and every muscle's
+true volume relative to rest. --png-prefix renders activation 0 and 1 (PREFIX_a0.png, _a1.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from pxr import Usd
+
+from usdarm import binding, flex, metrics
+from usdarm.activation import author_activation
+from usdarm.evaluate import Evaluator
+from usdarm.rig import Rig
+from usdarm.sample_arm.stage import build_sample
+
+
+def held_flex_stage(path: str | None, degrees: float, steps: int):
+    """(stage, times (steps+1,), activations (steps+1,)): the animation held at the flexion,
+    the biceps activation rising linearly over whole frames 0..steps."""
+    stage = Usd.Stage.Open(path) if path else build_sample(Usd.Stage.CreateInMemory())
+    rig = Rig(stage, file=path)
+    held = flex.time_at_flexion(rig, degrees)
+    stage.SetEditTarget(stage.GetSessionLayer())
+    flex.hold_pose(stage, rig, held)
+    times = stage.GetStartTimeCode() + np.arange(steps + 1, dtype=np.float64)
+    activations = np.linspace(0.0, 1.0, steps + 1)
+    for muscle in flex.elbow_flexor_paths(rig):
+        author_activation(stage.GetPrimAtPath(muscle), dict(zip(times.tolist(), activations.tolist())))
+    return stage, times, activations
+
+
+def front_rows(rig: Rig, skin, time: float) -> np.ndarray:
+    """Rest rows of the biceps side of the lower upper arm of ``skin`` (bind space)."""
+    g, u, r = flex._role_joints(rig)
+    bind = rig.bind_transforms[:, 3, :3]
+    now = rig.joint_skel_transforms(time)[:, 3, :3]
+    # the side the forearm folds toward, in the humerus's rest frame
+    rotation = rig.skinning_transforms(time)[g][:3, :3]
+    anterior = (now[r] - now[u]) @ np.linalg.inv(rotation)
+    x = skin.bind_points
+    radius = float(np.median(metrics.point_line_distance(x, bind[g], bind[u])[
+        np.abs((x - bind[g]) @ (bind[u] - bind[g]) / np.sum((bind[u] - bind[g]) ** 2) - 0.7) < 0.1]))
+    return metrics.front_of_upper_arm(x, bind[g], bind[u], anterior, max_radius=1.6 * radius)
+
+
+def measure(stage, times, *, file=None):
+    """Per time: (mean, largest) front distance from the humerus axis, and volumes / rest (M,)."""
+    bound = binding.bind(Rig(stage, file=file))
+    rig = bound.rig
+    s = next(i for i, sk in enumerate(rig.skins) if sk.settings is not None)
+    skin = rig.skins[s]
+    rows = front_rows(rig, skin, float(times[0]))
+    g, u, _ = flex._role_joints(rig)
+    evaluator = Evaluator(bound)
+    rest = np.array([m.preview.rest_volume for m in bound.muscles])
+    out = []
+    for t in times:
+        frame = evaluator.evaluate(float(t))
+        joints = rig.joint_skel_transforms(float(t))[:, 3, :3]
+        skel = frame.skin_points[s] @ np.linalg.inv(skin.skel_to_local)[:3, :3] + np.linalg.inv(skin.skel_to_local)[3, :3]
+        distance = metrics.point_line_distance(skel[rows], joints[g], joints[u])
+        out.append((distance, frame.muscle_volumes / rest, frame))
+    return bound, rows, out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("rig", nargs="?")
+    parser.add_argument("--degrees", type=float, default=flex.HELD_FLEXION_DEG)
+    parser.add_argument("--steps", type=int, default=4)
+    parser.add_argument("--export", help="write the held, activated stage (flattened) here")
+    args = parser.parse_args(argv)
+    stage, times, activations = held_flex_stage(args.rig, args.degrees, args.steps)
+    bound, rows, results = measure(stage, times, file=args.rig)
+    base = results[0][0]
+    print(f"{args.rig or 'sample'}: elbow held at {args.degrees:g} degrees, {len(rows)} biceps-side vertices, "
+          f"mean distance from the humerus axis {base.mean():.4g} at activation 0")
+    for a, (distance, volumes, _) in zip(activations, results):
+        change = distance / base - 1.0
+        print(f"  activation {a:.2f}: mean distance {distance.mean() / base.mean() - 1:+.2%}, "
+              f"largest vertex move {change.max():+.2%} of its distance; "
+              f"muscle volumes / rest {volumes.min():.4f} .. {volumes.max():.4f}")
+    if args.export:
+        stage.Flatten().Export(args.export)
+        print(f"  wrote {args.export} (activation 0 at time {times[0]:g}, 1 at time {times[-1]:g})")
+
+if __name__ == "__main__":
+    main()
