@@ -20,6 +20,7 @@ from pxr import Usd
 from usdarm import binding, flex, metrics
 from usdarm.activation import author_activation
 from usdarm.evaluate import Evaluator
+from usdarm.errors import UsdArmError
 from usdarm.rig import Rig
 from usdarm.sample_arm.stage import build_sample
 
@@ -29,9 +30,15 @@ def held_flex_stage(path: str | None, degrees: float, steps: int):
     the biceps activation rising linearly over whole frames 0..steps."""
     stage = Usd.Stage.Open(path) if path else build_sample(Usd.Stage.CreateInMemory())
     rig = Rig(stage, file=path)
-    held = flex.time_at_flexion(rig, degrees)
+    try:
+        held, bend = flex.time_at_flexion(rig, degrees), False
+    except UsdArmError:  # the animation never reaches it: hold the first pose and bend the elbow
+        held, bend = stage.GetStartTimeCode(), True
     stage.SetEditTarget(stage.GetSessionLayer())
     flex.hold_pose(stage, rig, held)
+    if bend:
+        flex.bend_elbow(stage, Rig(stage, file=path), degrees)
+        print(f"elbow bent to {flex.elbow_flexion(Rig(stage, file=path), held):.2f} degrees at the held first pose")
     times = stage.GetStartTimeCode() + np.arange(steps + 1, dtype=np.float64)
     activations = np.linspace(0.0, 1.0, steps + 1)
     for muscle in flex.elbow_flexor_paths(rig):

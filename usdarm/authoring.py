@@ -263,7 +263,7 @@ def define_muscle(stage: Usd.Stage, path: str, spec: MuscleSpec) -> Usd.Prim:
     prim.GetAttribute(tokens.THRESHOLD).Set(float(spec.threshold))
     prim.GetAttribute(tokens.INTERPOLATION).Set(spec.interpolation)
     prim.GetAttribute(tokens.VOLUME_MODE).Set(spec.volume_mode)
-    if spec.max_shortening != DEFAULT_MAX_SHORTENING:  # the fallback stays unauthored
+    if np.float32(spec.max_shortening) != np.float32(DEFAULT_MAX_SHORTENING):  # the (float) fallback stays unauthored
         prim.GetAttribute(tokens.MAX_SHORTENING).Set(float(spec.max_shortening))
     for attribute, name, write, _, _ in KIND_ATTRIBUTES[spec.kind]:
         prim.GetAttribute(attribute).Set(write(getattr(spec, name)))

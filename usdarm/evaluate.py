@@ -328,6 +328,12 @@ class Evaluator:
                 spec.insertion_point @ m_insertion[:3, :3] + m_insertion[3, :3],
                 activation * spec.max_shortening)
         mode = self.volume_mode or spec.volume_mode
+        if mode == "trueVolume" and activation > 0.0 and not isinstance(paper, kmuscles.EllipsoidShape):
+            # a contracted chain or sheet is far from the radii the lattice's volume ratios are
+            # accurate for (0.93 to 1.07 of rest; volume_hold.py): the true volume at the
+            # preview's spacing holds it (0.2 % at full activation where the lattice leaves 0.4 %)
+            held = khold.hold_volume(muscle.preview, muscle.shape, paper, method="polygonize")
+            return held.shape, held.points, held.volume, held.paper_volume, held.scale
         if mode == "trueVolume":
             held = khold.hold_volume(muscle.preview, muscle.shape, paper)
             return held.shape, held.points, held.volume, held.paper_volume, held.scale

@@ -6,13 +6,15 @@ and the tests build their held-elbow stages here, on any rig with GH, UH and RA 
     elbow_flexion(rig, time)             the elbow's flexion in degrees (0: straight)
     time_at_flexion(rig, degrees)        the first time the animation reaches that flexion
     hold_pose(stage, rig, time)          the skeleton's animation held at one time's pose
+    bend_elbow(stage, rig, degrees)      the held pose's elbow turned to that flexion (a rig whose
+                                         animation never reaches it)
     author_flex(stage, muscles, ...)     arm:activation 0 -> 1 -> 0 on the given muscles
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pxr import Usd, UsdSkel
+from pxr import Gf, Usd, UsdSkel
 
 from .activation import author_activation
 from .errors import UsdArmError
@@ -75,6 +77,73 @@ def hold_pose(stage: Usd.Stage, rig: Rig, time: float) -> None:
             continue
         attr.Clear()
         attr.Set(value, start)
+
+
+def _rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
+    """(3, 3) row-vector rotation by ``degrees`` about the unit ``axis`` (v' = v @ R)."""
+    x, y, z = axis
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    return (np.eye(3) + s * k + (1 - c) * (k @ k)).T
+
+
+def bend_elbow(stage: Usd.Stage, rig: Rig, degrees: float = HELD_FLEXION_DEG) -> None:
+    """Turn the elbow (UH) of a held pose (hold_pose) to ``degrees`` of flexion, toward the biceps.
+
+    The forearm turns about the axis across the humerus and the biceps side (the direction from
+    the humerus's axis to the biceps's centre: the side the forearm folds toward), about the
+    elbow, by the angle (found by bisection) that makes GH->UH and UH->RA ``degrees`` apart.
+    Written into the held sample of the animation's rotations (the stage's edit target).
+    """
+    g, u, r = _role_joints(rig)
+    flexors = [m for m in rig.muscles if m.spec.name.lower().startswith("biceps")]
+    if not flexors:
+        raise UsdArmError(str(rig.skel_root.GetPath()), "", "has no biceps muscle to bend the elbow toward", file=rig.file)
+    time = stage.GetStartTimeCode()
+    skel = rig.joint_skel_transforms(time)
+    bind = rig.bind_transforms[:, 3, :3]
+    humerus = bind[u] - bind[g]
+    centre = np.mean([m.spec.origin_point + 0.5 * (m.spec.insertion_point - m.spec.origin_point) for m in flexors], axis=0)
+    side = centre - bind[g]
+    side = side - (side @ humerus) / (humerus @ humerus) * humerus
+    rotation = rig.skinning_transforms(time)[g][:3, :3]
+    h, front = humerus @ rotation, side @ rotation
+    axis = np.cross(h, front)
+    axis /= np.linalg.norm(axis)
+    fore = skel[r, 3, :3] - skel[u, 3, :3]
+
+    def flexion(angle):
+        f = fore @ _rotation(axis, angle)
+        return float(np.degrees(np.arccos(np.clip(h @ f / (np.linalg.norm(h) * np.linalg.norm(f)), -1, 1))))
+
+    grid = np.linspace(-180.0, 180.0, 721)
+    values = np.array([flexion(a) for a in grid]) - degrees
+    crossings = np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:]))
+    if not crossings.size:
+        raise UsdArmError(str(rig.skeleton.GetPath()), "", f"cannot bend the elbow to {degrees:g} degrees", file=rig.file)
+    # the crossing that turns the forearm toward the biceps side: positive turns about axis
+    lo, hi = grid[crossings[np.argmin(np.abs(grid[crossings]))]], grid[crossings[np.argmin(np.abs(grid[crossings]))] + 1]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if np.sign(flexion(mid) - degrees) == np.sign(flexion(lo) - degrees):
+            lo = mid
+        else:
+            hi = mid
+    turn = np.eye(4)
+    turn[:3, :3] = _rotation(axis, lo)
+    pivot = skel[u, 3, :3]
+    turn[3, :3] = pivot - pivot @ turn[:3, :3]
+    parent = rig.parents[u]
+    local = (skel[u] @ turn) @ np.linalg.inv(skel[parent])
+    anim = UsdSkel.Animation(rig.anim_query.GetPrim())
+    joints = [str(j) for j in anim.GetJointsAttr().Get()]
+    if rig.joints[u] not in joints:
+        raise UsdArmError(str(anim.GetPrim().GetPath()), "joints", f"does not animate {rig.joints[u]}", file=rig.file)
+    attr = anim.GetRotationsAttr()
+    rotations = attr.Get(Usd.TimeCode(time))
+    matrix = Gf.Matrix4d(*[float(v) for v in local.reshape(-1)])
+    rotations[joints.index(rig.joints[u])] = Gf.Quatf(matrix.ExtractRotationQuat())
+    attr.Set(rotations, Usd.TimeCode(time))
 
 
 def flex_curve(times: np.ndarray, rise: tuple[float, float] = RISE, fall: float = FALL) -> np.ndarray:

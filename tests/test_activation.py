@@ -1,0 +1,177 @@
+"""Muscle activation (arm:activation, arm:maxShortening): a flex at a held elbow.
+
+The tube rig (small_rigs) holds its elbow at 90 degrees (its last frame) while its muscles
+activate; its biceps lies on the +Z side of the upper arm, which does not move.
+"""
+
+import numpy as np
+import pytest
+from pxr import Usd
+
+from usdarm import activation, authoring, binding, check, flex, tokens
+from usdarm.evaluate import Evaluator
+from usdarm.kernels import contraction, muscles as kmuscles
+from usdarm.kernels.polygonize import true_volume
+from usdarm.muscle_spec import DEFAULT_MAX_SHORTENING, MuscleSpec, shape_of
+from usdarm.rig import Rig
+
+from small_rigs import make_tube_rig
+
+MUSCLES = ["/Arm/Muscles/Biceps", "/Arm/Muscles/Chain", "/Arm/Muscles/Sheet"]
+LEVELS = [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def _held_tube(levels=LEVELS, muscles=MUSCLES):
+    """The tube rig held at 90 degrees, the given muscles' activation levels[f] at frame f."""
+    stage = make_tube_rig(frames=len(levels))
+    rig = Rig(stage)
+    flex.hold_pose(stage, rig, float(len(levels) - 1))
+    for path in muscles:
+        activation.author_activation(stage.GetPrimAtPath(path), {float(f): a for f, a in enumerate(levels)})
+    return stage
+
+
+@pytest.fixture(scope="module")
+def held():
+    stage = _held_tube()
+    bound = binding.bind(Rig(stage))
+    evaluator = Evaluator(bound)
+    return bound, [evaluator.evaluate(float(f)) for f in range(len(LEVELS))]
+
+
+def test_contract_keeps_the_ellipsoid_volume_and_shortens_only_its_belly():
+    rest = kmuscles.EllipsoidShape(center=(0, -15, 2), frame=np.eye(3)[[1, 0, 2]], axes=(10.0, 2.0, 1.5))
+    short = contraction.contract(rest, (0, 0, 2), (0, -30, 2), 0.3)
+    assert short.axes[0] == pytest.approx(7.0)
+    assert np.prod(short.axes) == pytest.approx(np.prod(rest.axes), rel=1e-12)
+    np.testing.assert_array_equal(short.center, rest.center)
+    assert contraction.contract(rest, (0, 0, 2), (0, -30, 2), 0.0) is rest
+    with pytest.raises(ValueError):
+        contraction.contract(rest, (0, 0, 2), (0, -30, 2), 1.0)
+
+
+def test_contract_pulls_a_chain_toward_its_centre_along_the_line_of_action_and_thickens_it():
+    rest = kmuscles.ChainShape(points=[(0, 0, 0), (0.3, -10, 0), (0, -20, 0)], radii=[1.0, 1.2])
+    short = contraction.contract(rest, (0, 0, 0), (0, -20, 0), 0.25)
+    centre = rest.points.mean(axis=0)
+    np.testing.assert_allclose(short.points[:, 1] - centre[1], 0.75 * (rest.points[:, 1] - centre[1]), atol=1e-12)
+    np.testing.assert_array_equal(short.points[:, [0, 2]], rest.points[:, [0, 2]])  # across the line: unmoved
+    assert np.all(short.radii > rest.radii)
+
+
+@pytest.mark.parametrize("kind", ["point", "segment", "triangle"])
+def test_contract_commutes_with_rigid_motion(kind):
+    stage = make_tube_rig()
+    spec = authoring.read_muscle(stage.GetPrimAtPath(MUSCLES[["point", "segment", "triangle"].index(kind)]))
+    rest = shape_of(spec)
+    angle = np.radians(37.0)
+    motion = np.eye(4)
+    motion[:3, :3] = [[np.cos(angle), np.sin(angle), 0], [-np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+    motion[3, :3] = (3.0, -4.0, 5.0)
+    move = lambda p: np.asarray(p) @ motion[:3, :3] + motion[3, :3]  # noqa: E731
+    moved_then = contraction.contract(kmuscles.moved_shape(rest, motion), move(spec.origin_point),
+                                      move(spec.insertion_point), 0.2)
+    then_moved = kmuscles.moved_shape(contraction.contract(rest, spec.origin_point, spec.insertion_point, 0.2), motion)
+    x = move(rest.bounds(0.0).mean(axis=0)) + np.random.default_rng(1).normal(scale=3.0, size=(200, 3))
+    np.testing.assert_allclose(moved_then.field(x), then_moved.field(x), atol=1e-12)
+
+
+def test_activation_zero_authored_is_bit_for_bit_no_activation():
+    plain = make_tube_rig()
+    zero = make_tube_rig()
+    for path in MUSCLES:
+        activation.author_activation(zero.GetPrimAtPath(path), {0.0: 0.0, 4.0: 0.0})
+    a, b = Evaluator(binding.bind(Rig(plain))), Evaluator(binding.bind(Rig(zero)))
+    for t in (0.0, 2.0, 4.0):
+        fa, fb = a.evaluate(t), b.evaluate(t)
+        np.testing.assert_array_equal(fa.skin_points[0], fb.skin_points[0])
+        for pa, pb in zip(fa.muscle_points, fb.muscle_points):
+            np.testing.assert_array_equal(pa, pb)
+        np.testing.assert_array_equal(fa.muscle_volumes, fb.muscle_volumes)
+
+
+def test_rising_activation_at_a_held_elbow_raises_the_biceps_side_monotonically(held):
+    bound, frames = held
+    skin = bound.rig.skins[0]
+    x = skin.bind_points
+    rows = np.flatnonzero((x[:, 2] > 2.0) & (x[:, 1] < -8.0) & (x[:, 1] > -22.0))
+    assert rows.size > 20
+    # the shoulder joint does not move: the humerus axis is the Y axis at every frame
+    distance = [np.linalg.norm(f.skin_points[0][rows][:, [0, 2]], axis=1).mean() for f in frames]
+    assert np.all(np.diff(distance) > 0.0), distance
+    assert distance[-1] / distance[0] - 1.0 > 0.03, distance
+    assert all(np.all(np.isfinite(f.skin_points[0])) for f in frames)
+
+
+def test_every_muscle_keeps_its_true_volume_while_it_contracts(held):
+    """Active: within 0.3 % of rest, measured at 160 cells (the hold itself keeps 0.01 % at the
+    preview's spacing; relaxed at this pose the lattice hold leaves the chain 0.35 % off, which
+    activation 0 keeps bit for bit)."""
+    bound, frames = held
+    for m, muscle in enumerate(bound.muscles):
+        # an ellipsoid's iso-surface is the ellipsoid: its volume is exact; the others polygonized
+        measure = ((lambda shape: np.prod(shape.axes)) if isinstance(muscle.shape, kmuscles.EllipsoidShape)
+                   else (lambda shape: true_volume(shape, resolution=160)))
+        rest = measure(muscle.shape)
+        for f in frames[1:]:
+            assert measure(f.muscle_shapes[m]) == pytest.approx(rest, rel=3e-3), muscle.spec.path
+
+
+def test_the_belly_shortens_while_the_attachments_stay(held):
+    bound, frames = held
+    biceps = next(m for m, b in enumerate(bound.muscles) if b.spec.path == MUSCLES[0])
+    a = [f.muscle_shapes[biceps].axes[0] for f in frames]
+    spec = bound.muscles[biceps].spec
+    assert a[-1] / a[0] == pytest.approx(1.0 - spec.max_shortening, rel=1e-9)
+    assert np.all(np.diff(a) < 0)
+
+
+def test_activation_read_at_the_time_and_cached_per_activation():
+    stage = _held_tube(levels=[0.0, 1.0, 0.0], muscles=MUSCLES[:1])
+    rig = Rig(stage)
+    np.testing.assert_array_equal(rig.muscle_activations(0.5), [0.5, 0.0, 0.0])
+    evaluator = Evaluator(binding.bind(rig))
+    first, active, last = (evaluator.evaluate(t) for t in (0.0, 1.0, 2.0))
+    np.testing.assert_array_equal(first.skin_points[0], last.skin_points[0])
+    assert not np.array_equal(first.skin_points[0], active.skin_points[0])
+
+
+def test_max_shortening_round_trips_and_its_fallback_stays_unauthored():
+    stage = make_tube_rig()
+    prim = stage.GetPrimAtPath(MUSCLES[0])
+    assert not prim.GetAttribute(tokens.MAX_SHORTENING).HasAuthoredValue()
+    spec = authoring.read_muscle(prim)
+    assert spec.max_shortening == pytest.approx(DEFAULT_MAX_SHORTENING, rel=1e-7)
+    authoring.define_muscle(stage, "/Arm/Muscles/Same", spec)
+    assert not stage.GetPrimAtPath("/Arm/Muscles/Same").GetAttribute(tokens.MAX_SHORTENING).HasAuthoredValue()
+    spec.max_shortening = 0.15
+    authoring.define_muscle(stage, "/Arm/Muscles/Other", spec)
+    assert authoring.read_muscle(stage.GetPrimAtPath("/Arm/Muscles/Other")).max_shortening == pytest.approx(0.15)
+
+
+@pytest.mark.parametrize("value", [1.5, -0.1, float("nan")])
+def test_check_and_rig_refuse_an_activation_outside_0_1(value):
+    stage = make_tube_rig()
+    prim = stage.GetPrimAtPath(MUSCLES[1])
+    prim.GetAttribute(tokens.ACTIVATION).Set(0.5, 0.0)
+    prim.GetAttribute(tokens.ACTIVATION).Set(value, 3.0)
+    findings = [f for f in check.check_stage(stage) if f.attribute == tokens.ACTIVATION]
+    assert len(findings) == 1 and findings[0].prim == MUSCLES[1] and "time 3" in findings[0].message
+    with pytest.raises(Exception) as error:
+        Rig(stage)
+    assert tokens.ACTIVATION in str(error.value)
+    with pytest.raises(ValueError):
+        activation.author_activation(prim, {1.0: value})
+
+
+def test_check_refuses_a_max_shortening_of_1():
+    stage = make_tube_rig()
+    stage.GetPrimAtPath(MUSCLES[0]).GetAttribute(tokens.MAX_SHORTENING).Set(1.0)
+    assert any(f.attribute == tokens.MAX_SHORTENING for f in check.check_stage(stage))
+
+
+def test_flex_curve_rises_and_falls():
+    values = flex.flex_curve(np.arange(0.0, 49.0))
+    assert values[0] == 0.0 and values[int(flex.RISE[1])] == 1.0 and values[48] == 0.0
+    assert np.all(np.diff(values[: int(flex.RISE[1]) + 1]) >= 0)
+    assert np.all(np.diff(values[int(flex.RISE[1]):]) <= 0)
