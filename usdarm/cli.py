@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _sub(sub, "sample", "write the built-in sample arm rig", "usdarm sample -o arm.usda")
     p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
+    p.add_argument("--flex", action="store_true",
+                   help="the flex variant: the elbow held at 90 degrees while the biceps's arm:activation "
+                        "goes 0 -> 1 -> 0 (frames 6, 24, 42)")
 
     p = _sub(
         sub, "bind", "bind the skin to joints and muscles, as a layer over the input",
@@ -183,7 +186,12 @@ def _cmd_sample(args) -> int:
     from .sample_arm import stage as sample
 
     with files.atomic_output(args.output, inputs=[]) as tmp:
-        sample.write_sample(tmp)
+        if args.flex:
+            from .sample_arm import flex as sample_flex
+
+            sample_flex.write_flex_sample(tmp)
+        else:
+            sample.write_sample(tmp)
     print(args.output)
     return EXIT_OK
 

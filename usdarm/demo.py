@@ -1,7 +1,8 @@
 """`usdarm demo`: the whole flow on the built-in sample, printing each file it writes.
 
 sample -> bind -> bake -> check -> render (rest and full-flexion PNGs, a GIF of
-the bake, the muscle-volume plot). Every step is the same library call the
+the bake, the muscle-volume plot), then the flex variant (`usdarm sample --flex`):
+the elbow held at 90 degrees, the biceps relaxed beside fully active. Every step is the same library call the
 matching subcommand makes, so the demo is also a smoke test of the pipeline.
 """
 
@@ -79,3 +80,22 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
         render.plot_volumes(report.times, paper, paper_plot, rest=rest,
                             title="muscle volume drift from rest (the paper's rule alone)")
         yield paper_plot
+    yield from _flex_demo(folder)
+
+
+def _flex_demo(folder: Path):
+    """The flex variant: written, bound, and drawn relaxed beside fully active."""
+    from . import flex
+    from .sample_arm import flex as sample_flex
+
+    flex_path = folder / "arm_flex.usda"
+    with files.atomic_output(flex_path, inputs=[]) as tmp:
+        sample_flex.write_flex_sample(tmp)
+    yield flex_path
+    bound_path = folder / "arm_flex_bound.usda"
+    bake.bind_file(flex_path, bound_path)
+    yield bound_path
+    png = folder / "arm_flex.png"
+    flex.render_flex(bound_path, png, (flex.RISE[0], flex.RISE[1]),
+                     titles=("biceps relaxed (activation 0)", "biceps flexed (activation 1)"))
+    yield png

@@ -165,3 +165,22 @@ def author_flex(stage: Usd.Stage, muscle_paths: list[str], times: np.ndarray) ->
 def elbow_flexor_paths(rig: Rig) -> list[str]:
     """Paths of the rig's biceps brachii (the muscle whose bulge a flex shows), by prim name."""
     return [m.spec.path for m in rig.muscles if m.spec.name.lower().startswith("biceps")]
+
+
+def render_flex(input_path, output_path, times: tuple[float, float], *, titles: tuple[str, str],
+                view: str = "three-quarter", size: int = 640):
+    """A PNG of an unbaked rig at two times side by side (one camera), e.g. relaxed and fully
+    active at a held elbow."""
+    from pathlib import Path
+
+    from . import binding, render
+    from .evaluate import Evaluator
+    from .rig import open_stage
+    from .show import scene_from_frame
+
+    rig = Rig(open_stage(input_path), file=str(input_path))
+    evaluator = Evaluator(binding.bind(rig))
+    scenes = [scene_from_frame(evaluator.bound, evaluator.evaluate(float(t)), title=title)
+              for t, title in zip(times, titles)]
+    return render.render_side_by_side(scenes, list(titles), Path(output_path), view=view,
+                                      window_size=(size * len(scenes), size))

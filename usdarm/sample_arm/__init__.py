@@ -3,7 +3,8 @@
 Modules: skeleton (joints, bind pose, binding offsets), motion (the animation), muscles (the
 ellipsoids and chains, binding thresholds, ``MUSCLES``), sheets (the three sheet muscles laid
 under the skin), skin (the implicit skin and its mesh), stage (authoring all of it as a USD
-stage through usdarm.authoring: ``build_sample``, ``write_sample``).
+stage through usdarm.authoring: ``build_sample``, ``write_sample``), flex (the flex variant: the
+elbow held at 90 degrees while the biceps activates 0 -> 1 -> 0, ``write_flex_sample``).
 
 All but stage are pure numpy (no ``pxr``). The sample is the embedded default input of every
 command, so it is built to look like an arm and to be anatomically sensible (Min et al. 2000;
