@@ -175,7 +175,44 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _sub(sub, "schema-path", "print the folder to add to PXR_PLUGINPATH_NAME",
              'export PXR_PLUGINPATH_NAME="$(usdarm schema-path)${PXR_PLUGINPATH_NAME:+:$PXR_PLUGINPATH_NAME}"\nusdview arm_baked.usdc')
+
+    _add_activate_parser(sub)
     return parser
+
+
+# ---------------------------------------------------------------- usdarm activate (one block)
+
+def _add_activate_parser(sub) -> None:
+    from .activate import __doc__ as model, DEFAULT_BODY_MASS, EXTENSION_STRENGTH, FLEXION_STRENGTH
+
+    p = _sub(sub, "activate", "elbow muscle activation curves from the skeleton's motion, as a layer over the input",
+             "usdarm activate arm.usda -o arm_active.usda\nusdarm bake arm_active.usda -o arm_baked.usdc",
+             model.split("\n", 1)[1])
+    p.add_argument("input", type=Path, help="a rigged stage with an animated skeleton")
+    p.add_argument("-o", "--output", required=True, type=Path, help="layer to write over the input")
+    p.add_argument("--body-mass", type=float, default=DEFAULT_BODY_MASS, metavar="KG",
+                   help=f"body mass for the segment masses (default {DEFAULT_BODY_MASS:g} kg)")
+    p.add_argument("--hand-load", type=float, default=0.0, metavar="KG", help="a weight held at the wrist (default 0)")
+    p.add_argument("--flexion-strength", type=float, default=FLEXION_STRENGTH, metavar="NM",
+                   help=f"the flexors' maximal torque (default {FLEXION_STRENGTH:g} N m)")
+    p.add_argument("--extension-strength", type=float, default=EXTENSION_STRENGTH, metavar="NM",
+                   help=f"the extensor's maximal torque (default {EXTENSION_STRENGTH:g} N m)")
+
+
+def _cmd_activate(args) -> int:
+    from .activate import activate_file
+
+    for name in ("body_mass", "flexion_strength", "extension_strength"):
+        if not getattr(args, name) > 0:
+            raise UsdArmError("", "", f"--{name.replace('_', '-')} must be > 0")
+    if not args.hand_load >= 0:
+        raise UsdArmError("", "", "--hand-load must be >= 0")
+    activate_file(args.input, args.output, body_mass=args.body_mass, hand_load=args.hand_load,
+                  flexion_strength=args.flexion_strength, extension_strength=args.extension_strength)
+    print(args.output)
+    return EXIT_OK
+
+# ---------------------------------------------------------------- end of usdarm activate
 
 
 # --------------------------------------------------------------------------- commands
@@ -309,6 +346,7 @@ COMMANDS = {
     "schema-path": _cmd_schema_path,
     "rig": _cmd_rig,
     "import-scan": _cmd_import_scan,
+    "activate": _cmd_activate,
 }
 
 
