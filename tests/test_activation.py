@@ -175,3 +175,55 @@ def test_flex_curve_rises_and_falls():
     assert values[0] == 0.0 and values[int(flex.RISE[1])] == 1.0 and values[48] == 0.0
     assert np.all(np.diff(values[: int(flex.RISE[1]) + 1]) >= 0)
     assert np.all(np.diff(values[int(flex.RISE[1]):]) <= 0)
+
+
+def _tube_with_roles(**kw):
+    stage = make_tube_rig(**kw)
+    authoring.apply_skeleton_settings(stage.GetPrimAtPath("/Arm/Skel"), roles={
+        "GH": "Shoulder", "UH": "Shoulder/Elbow", "RA": "Shoulder/Elbow/Wrist"})
+    if kw.get("path"):
+        stage.Save()
+    return stage
+
+
+@pytest.mark.parametrize("degrees", [90.0, -90.0])
+def test_activate_a_held_level_forearm_needs_its_weight_times_its_lever(degrees):
+    """Held level (no acceleration), the elbow's muscles carry the forearm's weight times the
+    lever of its centre of mass: the flexors when the forearm folds toward the biceps (+Z), the
+    extensors (none on the tube) when it folds the other way."""
+    from pxr import Gf, UsdSkel, Vt
+
+    from usdarm import activate
+
+    stage = _tube_with_roles()
+    rig = Rig(stage)
+    flex.hold_pose(stage, rig, 0.0)
+    rotations = UsdSkel.Animation(stage.GetPrimAtPath("/Arm/Skel/Anim")).GetRotationsAttr()
+    q = Gf.Rotation(Gf.Vec3d(1, 0, 0), degrees).GetQuat()
+    rotations.Set(Vt.QuatfArray([Gf.Quatf(1, 0, 0, 0), Gf.Quatf(q), Gf.Quatf(1, 0, 0, 0)]), 0.0)
+    rig = Rig(stage)
+    forearm = rig.joint_skel_transforms(0.0)[:, 3, :3]
+    assert forearm[2, 1] == pytest.approx(forearm[1, 1], abs=1e-4)  # level (Y up)
+    result = activate.activation_curves(rig, body_mass=80.0)
+    weight_moment = 0.022 * 80.0 * 9.81 * 0.682 * 0.25  # 25 cm at metersPerUnit 0.01
+    folds_to_biceps = forearm[2, 2] > 0
+    np.testing.assert_allclose(result.torque, weight_moment if folds_to_biceps else -weight_moment, rtol=1e-5)
+    expected = weight_moment / activate.FLEXION_STRENGTH if folds_to_biceps else 0.0
+    np.testing.assert_allclose(result.curves["/Arm/Muscles/Biceps"], expected, rtol=1e-5, atol=1e-12)
+
+
+def test_activate_cli_writes_a_layer_over_the_input(tmp_path):
+    from usdarm import cli
+
+    source = tmp_path / "tube.usda"
+    _tube_with_roles(path=source)
+    before = source.read_bytes()
+    out = tmp_path / "active.usda"
+    assert cli.main(["activate", str(source), "-o", str(out), "--hand-load", "4"]) == 0
+    assert source.read_bytes() == before
+    stage = Usd.Stage.Open(str(out))
+    attr = stage.GetPrimAtPath("/Arm/Muscles/Biceps").GetAttribute(tokens.ACTIVATION)
+    values = [attr.Get(t) for t in attr.GetTimeSamples()]
+    assert len(values) == 5 and all(0.0 <= v <= 1.0 for v in values) and max(values) > 0.0
+    assert not check.check_stage(stage) or all(f.attribute != tokens.ACTIVATION for f in check.check_stage(stage))
+    assert cli.main(["activate", str(source), "-o", str(out), "--body-mass", "-1"]) == 2
