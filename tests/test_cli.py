@@ -12,7 +12,7 @@ from usdarm import cli
 
 from small_rigs import make_tube_rig, tube_mesh
 
-SUBCOMMANDS = ["sample", "bind", "bake", "stitch", "check", "render", "demo", "rig", "import-scan", "schema-path"]
+SUBCOMMANDS = ["sample", "bind", "bake", "stitch", "check", "render", "demo", "rig", "import-scan", "schema-path", "activate"]
 
 
 def test_the_list_is_every_subcommand():

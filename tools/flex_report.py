@@ -90,13 +90,20 @@ def main(argv=None):
     stage, times, activations = held_flex_stage(args.rig, args.degrees, args.steps)
     bound, rows, results = measure(stage, times, file=args.rig)
     base = results[0][0]
+    rig = bound.rig
+    s = next(i for i, sk in enumerate(rig.skins) if sk.settings is not None)
+    flexors = {rig.muscle_index(p) for p in flex.elbow_flexor_paths(rig)}
+    skin, muscles = rig.skins[s], bound.skins[s].muscles
+    slots = [slot for slot, m in enumerate(skin.muscle_ids) if m in flexors]
+    on_biceps = np.isin(muscles.muscle_index[rows], slots) & (muscles.local_weight[rows] > 0)
     print(f"{args.rig or 'sample'}: elbow held at {args.degrees:g} degrees, {len(rows)} biceps-side vertices, "
           f"mean distance from the humerus axis {base.mean():.4g} at activation 0")
     for a, (distance, volumes, _) in zip(activations, results):
         change = distance / base - 1.0
         print(f"  activation {a:.2f}: mean distance {distance.mean() / base.mean() - 1:+.2%}, "
               f"largest vertex move {change.max():+.2%} of its distance; "
-              f"muscle volumes / rest {volumes.min():.4f} .. {volumes.max():.4f}")
+              f"muscle volumes / rest {volumes.min():.4f} .. {volumes.max():.4f}; the {on_biceps.sum()} of them bound "
+              f"to the biceps: mean {distance[on_biceps].mean() / base[on_biceps].mean() - 1:+.2%}")
     if args.export:
         stage.Flatten().Export(args.export)
         print(f"  wrote {args.export} (activation 0 at time {times[0]:g}, 1 at time {times[-1]:g})")
