@@ -321,14 +321,14 @@ class Evaluator:
             muscle.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
             mode=spec.interpolation, fractions=muscle.fractions,
         )
-        if activation > 0.0 and spec.max_shortening > 0.0:
+        shortening = activation * spec.max_shortening
+        if shortening > 0.0:
             # the belly shortens between attachments the joints hold (kernels/contraction.py)
             paper = kcontraction.contract(
                 paper, spec.origin_point @ m_origin[:3, :3] + m_origin[3, :3],
-                spec.insertion_point @ m_insertion[:3, :3] + m_insertion[3, :3],
-                activation * spec.max_shortening)
+                spec.insertion_point @ m_insertion[:3, :3] + m_insertion[3, :3], shortening)
         mode = self.volume_mode or spec.volume_mode
-        if mode == "trueVolume" and activation > 0.0 and not isinstance(paper, kmuscles.EllipsoidShape):
+        if mode == "trueVolume" and shortening > 0.0 and not isinstance(paper, kmuscles.EllipsoidShape):
             # a contracted chain or sheet is far from the radii the lattice's volume ratios are
             # accurate for (0.93 to 1.07 of rest; volume_hold.py): the true volume at the
             # preview's spacing holds it (0.2 % at full activation where the lattice leaves 0.4 %)
