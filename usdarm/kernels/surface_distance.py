@@ -1,0 +1,98 @@
+"""Signed distance from query points to a closed triangle mesh (positive outside).
+
+    signed_distance(points (n, 3), triangles (t, 3), queries (q, 3), neighbours=8) -> (q,)
+
+The closest point is searched among the triangles around the ``neighbours`` mesh vertices
+nearest to each query (a k-d tree), which finds the true closest point wherever the mesh's
+triangles are not much longer than the distances asked about (the skin against its muscles, a
+grid a few edges around the skin). The sign is that of (query - closest) against the mesh's
+vertex normals interpolated at the closest point, so a point on the outside of a fold reads
+positive. Plain arrays; scipy's cKDTree for the candidates.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import meshes as kmeshes
+
+
+@numba.njit(cache=True, inline="always")
+def _closest_on_triangle(p, a, b, c):
+    """(closest point (3,), barycentric weights (3,)) of p on triangle a-b-c (Ericson's regions)."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = ab @ ap
+    d2 = ac @ ap
+    if d1 <= 0.0 and d2 <= 0.0:
+        return a, 1.0, 0.0, 0.0
+    bp = p - b
+    d3 = ab @ bp
+    d4 = ac @ bp
+    if d3 >= 0.0 and d4 <= d3:
+        return b, 0.0, 1.0, 0.0
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return a + v * ab, 1.0 - v, v, 0.0
+    cp = p - c
+    d5 = ab @ cp
+    d6 = ac @ cp
+    if d6 >= 0.0 and d5 <= d6:
+        return c, 0.0, 0.0, 1.0
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return a + w * ac, 1.0 - w, 0.0, w
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return b + w * (c - b), 0.0, 1.0 - w, w
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return a + ab * v + ac * w, 1.0 - v - w, v, w
+
+
+@numba.njit(cache=True, parallel=True)
+def _signed(points, normals, triangles, queries, near, ptr, around):
+    q = queries.shape[0]
+    out = np.empty(q)
+    for i in numba.prange(q):
+        p = queries[i]
+        best = np.inf
+        sign = 1.0
+        for k in range(near.shape[1]):
+            v = near[i, k]
+            for s in range(ptr[v], ptr[v + 1]):
+                f = around[s]
+                ia, ib, ic = triangles[f, 0], triangles[f, 1], triangles[f, 2]
+                c, wa, wb, wc = _closest_on_triangle(p, points[ia], points[ib], points[ic])
+                d = p - c
+                d2 = d @ d
+                if d2 < best:
+                    best = d2
+                    n = wa * normals[ia] + wb * normals[ib] + wc * normals[ic]
+                    sign = 1.0 if d @ n >= 0.0 else -1.0
+        out[i] = sign * np.sqrt(best)
+    return out
+
+
+def signed_distance(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray, *,
+                    neighbours: int = 8, tree: cKDTree | None = None) -> np.ndarray:
+    """(q,) signed distance of queries (q, 3) to the mesh (points (n, 3), triangles (t, 3)); + outside."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    triangles = np.ascontiguousarray(triangles, dtype=np.int64)
+    queries = np.ascontiguousarray(queries, dtype=np.float64)
+    if len(queries) == 0:
+        return np.zeros(0)
+    normals = kmeshes.vertex_normals(points, triangles)
+    ptr, around = kmeshes.vertex_triangles(triangles, len(points))
+    tree = tree if tree is not None else cKDTree(points)
+    k = min(neighbours, len(points))
+    near = tree.query(queries, k=k)[1].reshape(len(queries), k).astype(np.int64)
+    return _signed(points, np.ascontiguousarray(normals, dtype=np.float64), triangles, queries, near,
+                   np.asarray(ptr, dtype=np.int64), np.asarray(around, dtype=np.int64))
