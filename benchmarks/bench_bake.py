@@ -431,6 +431,24 @@ def accuracy(rig: Rig, times: list[float], threads: int | None) -> dict:
     return out
 
 
+def skin_accuracy(stage: Usd.Stage, rig: Rig, times: list[float], *, sample: bool) -> dict:
+    """The arm skin's worst over the frames (usdarm.skin_quality), usdarm and plain LBS with the
+    same weights: crossing faces beyond the rest mesh's, muscle preview vertices outside the skin,
+    arm edge stretch (max, p99.9), closed volume; and the biceps side at every frame."""
+    from usdarm import skin_quality
+
+    # the sample's anterior is +Z, its biceps side within 8 cm of the humerus (tools/skin_report.py)
+    anterior = np.array([0.0, 0.0, 1.0]) if sample else skin_quality.default_anterior(stage, rig)
+    rows = skin_quality.compare(rig, times, anterior, max_radius=8.0 if sample else None)
+    out = {}
+    for name, k in (("usdarm", 0), ("lbs", 1)):
+        out[name] = skin_quality.worst_of([r[k] for r in rows])
+        out[name]["front_by_frame"] = [r[k].front for r in rows]
+    for name in out:
+        print(f"    skin {name}: " + ", ".join(f"{k} {v:.4g}" for k, v in out[name].items() if k != "front_by_frame"), flush=True)
+    return out
+
+
 # --------------------------------------------------------------------------- main
 
 
@@ -558,6 +576,7 @@ def main(argv=None) -> int:
     if args.accuracy:
         rig = binding.bind_rig(Rig(base))
         result["accuracy"] = accuracy(rig, times, args.threads)
+        result["skin_accuracy"] = skin_accuracy(base, rig, times, sample=args.asset is None)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("ratio_full_vs_usdskel", "ratio_global_vs_usdskel", "scaling",
                                              "peak_rss_mb", "targets")}, indent=2))

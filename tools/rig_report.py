@@ -1,6 +1,6 @@
 """The done-when numbers of `usdarm rig` on a rigged body, usdarm beside plain LBS (same weights).
 
-    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1]
+    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality]
 
 RIGGED is the output of `usdarm rig` (it needs ArmSkeletonAPI roles and one skin with
 ArmSkinAPI). Prints, in the stage's units and in metres:
@@ -12,7 +12,8 @@ ArmSkinAPI). Prints, in the stage's units and in metres:
     worst exceeds LBS's worst;
   * front of the lower upper arm: mean distance from the humerus axis at the flex frame vs rest
     (metrics.front_of_upper_arm: 50-95 % down the humerus, within 1.6 arm radii, facing anterior);
-  * all finite.
+  * all finite;
+  * --quality: usdarm.skin_quality's numbers per frame beside LBS's (tools/skin_report.py).
 """
 
 import argparse
@@ -33,6 +34,7 @@ def main(argv=None):
     parser.add_argument("rig")
     parser.add_argument("--flex-frame", type=float, default=24)
     parser.add_argument("--every", type=int, default=1)
+    parser.add_argument("--quality", action="store_true", help="usdarm.skin_quality's numbers per frame")
     args = parser.parse_args(argv)
     stage = Usd.Stage.Open(args.rig)
     mpu = UsdGeom.GetStageMetersPerUnit(stage)
@@ -106,6 +108,12 @@ def main(argv=None):
         print(f"  front of lower upper arm at frame {args.flex_frame:g}: {name:6s} {rest_d:.4g} -> {flex[name]:.4g} "
               f"({(flex[name] / rest_d - 1) * 100:+.2f}%)")
     print(f"  finite: {worst['finite']}")
+    if args.quality:
+        from skin_report import print_quality
+
+        from usdarm import skin_quality
+
+        print_quality(rig, times, skin_quality.default_anterior(stage, rig))
 
 
 if __name__ == "__main__":

@@ -1,12 +1,14 @@
 """Skin quality over a rig's animation, usdarm beside plain LBS with the same weights.
 
-    python tools/skin_report.py RIG.usda [--alpha A --band B] [--every K] [--per-frame]
+    python tools/skin_report.py RIG.usda [--alpha A --band B] [--every K] [--per-frame] [--quality]
 
 Prints, per evaluator: worst closed-volume ratio, worst edge stretch and squash,
 and the front-of-upper-arm distance from the humerus axis at full flexion vs rest; with
 --per-frame also each frame's volume ratio, worst stretch and squash (the worst of a crease's
 squash after sliding is not monotonic in the pose, so look at every frame).
-The rig needs ArmSkeletonAPI roles GH and UH (the sample has them).
+--quality prints usdarm.skin_quality's numbers per frame beside LBS's (crossing faces beyond
+rest, muscle previews outside the skin, arm edge stretch max / p99.9, volume, biceps side).
+The rig needs ArmSkeletonAPI roles GH and UH (the sample has them; --quality also RA).
 """
 
 import argparse
@@ -16,7 +18,7 @@ import numpy as np
 from pxr import Usd
 
 import usdarm  # noqa: F401
-from usdarm import binding, metrics
+from usdarm import binding, metrics, skin_quality
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
@@ -45,6 +47,18 @@ def report(rig, evaluator, times, front_rows, gh, uh, triangles, edges, flex_tim
     return worst, rest_d, flex
 
 
+def print_quality(rig, times, anterior, **kwargs):
+    """One line per frame: usdarm.skin_quality for usdarm and for LBS, then the worst of each."""
+    rows = skin_quality.compare(rig, times, anterior, **kwargs)
+    print("frame  | usdarm: crossing  preview out  stretch max/p99.9  volume  front | LBS: the same")
+    for ua, lbs in rows:
+        print(f"{ua.time:6g} | " + " | ".join(
+            f"{m.crossing:5d} {m.preview_out:8.3f} {m.stretch_max:6.2f}/{m.stretch_p999:5.2f} {m.volume:.4f} {m.front * 100:+6.2f}%"
+            for m in (ua, lbs)))
+    for name, k in (("usdarm", 0), ("LBS", 1)):
+        print(f"{name} worst: {skin_quality.worst_of([r[k] for r in rows])}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("rig")
@@ -54,6 +68,7 @@ def main(argv=None):
     parser.add_argument("--flex-frame", type=float, default=24)
     parser.add_argument("--anterior", type=float, nargs=3, default=(0, 0, 1))
     parser.add_argument("--per-frame", action="store_true", help="also print every frame's numbers")
+    parser.add_argument("--quality", action="store_true", help="usdarm.skin_quality's numbers per frame")
     args = parser.parse_args(argv)
     rig = Rig(Usd.Stage.Open(args.rig))
     skin = rig.skins[0]
@@ -72,6 +87,8 @@ def main(argv=None):
     if args.flex_frame not in times:
         times = sorted(set(times) | {args.flex_frame})
     print(f"{len(front_rows := front)} front-of-upper-arm points; {len(times)} frames")
+    if args.quality:
+        print_quality(rig, times, np.array(args.anterior, dtype=float), max_radius=8.0)
     for name, ev in (("usdarm", Evaluator(rig)), ("LBS", Evaluator(rig, muscles=False))):
         frames = [] if args.per_frame else None
         worst, rest_d, flex = report(rig, ev, times, front_rows, gh, uh, triangles, edges, args.flex_frame, frames)

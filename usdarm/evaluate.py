@@ -92,6 +92,8 @@ class _SkinEvaluator:
         self.slide = None
         self.smoothing = None
         self.hold = self.hold_smoothing = None
+        # kernels.contact_skin.ContactSkin or None: applied last (not authored; off by default)
+        self.contact = None
         if not muscles or skin.settings is None or binding.muscle_index is None:
             return
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
@@ -220,6 +222,8 @@ class _SkinEvaluator:
             points = self.mush.apply(points, xforms)
         if self.slide is not None:
             points = self.slide.apply(points)
+        if self.contact is not None:
+            points = self.contact.apply(points, xforms)
         return points
 
 

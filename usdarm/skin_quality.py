@@ -121,3 +121,52 @@ class ArmQuality:
             volume=float(metrics.volume_ratio(skin.bind_points, points, self.triangles)),
             front=float(front / self.front_rest - 1.0),
         )
+
+
+def default_anterior(stage, rig) -> np.ndarray:
+    """The direction (skeleton space) the arm's forearm folds toward: the stage's up axis crossed
+    with the thorax-to-GH lateral direction, signed by the side the GH joint's name gives (L when
+    it names none)."""
+    from pxr import Usd, UsdGeom
+
+    from .rigging import split_side
+
+    roles = rig.skeleton_settings.roles
+    bind = rig.bind_transforms[:, 3, :3]
+    gh, thorax = bind[rig.joints.index(roles["GH"])], bind[rig.joints.index(roles["thorax"])]
+    up_world = np.array([0.0, 0.0, 1.0]) if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else np.array([0.0, 1.0, 0.0])
+    to_world = np.array(UsdGeom.XformCache(Usd.TimeCode.EarliestTime()).GetLocalToWorldTransform(rig.skeleton)).reshape(4, 4)
+    up = up_world @ np.linalg.inv(to_world[:3, :3])
+    up /= np.linalg.norm(up)
+    lateral = (gh - thorax) - ((gh - thorax) @ up) * up
+    lateral /= np.linalg.norm(lateral)
+    side = split_side(roles["GH"].rsplit("/", 1)[-1])[0] or "L"
+    anterior = np.cross(lateral, up) if side == "L" else np.cross(up, lateral)
+    return anterior / np.linalg.norm(anterior)
+
+
+def compare(rig, times, anterior, *, max_radius=None, evaluator=None, lbs=None):
+    """[(usdarm FrameQuality, LBS FrameQuality)] per time: the rig's skin beside plain linear blend
+    skinning with the same weights (previews: usdarm's muscles against either skin)."""
+    from .evaluate import Evaluator
+
+    quality = ArmQuality(rig, anterior, max_radius=max_radius)
+    evaluator = evaluator or Evaluator(rig)
+    lbs = lbs or Evaluator(rig, muscles=False)
+    out = []
+    for t in times:
+        frame = evaluator.evaluate(t)
+        out.append((quality.measure(frame), quality.measure(lbs.evaluate(t), previews=frame)))
+    return out
+
+
+def worst_of(rows) -> dict:
+    """The worst over frames of FrameQuality rows: most crossings, largest preview distance out,
+    largest stretches, the volume ratio farthest from 1."""
+    return {
+        "crossing_max": max(r.crossing for r in rows),
+        "preview_out_max": max(r.preview_out for r in rows),
+        "stretch_max": max(r.stretch_max for r in rows),
+        "stretch_p999_max": max(r.stretch_p999 for r in rows),
+        "volume_worst": max((r.volume for r in rows), key=lambda v: abs(v - 1.0)),
+    }
