@@ -8,11 +8,11 @@ from its skinned position. Here a part is the skin region whose vertices one joi
 (largest skinning weight); its field is a signed distance (stage units, negative inside) sampled
 on a grid in the rest pose:
 
-    phi_p(y) = max(d(y), c_p(y) / 2)
+    phi_p(y) = max(d(y), c_p(y))
 
-d is the signed distance to the closed rest skin, c_p = (distance to the part's nearest rest
-vertex) - (distance to the nearest rest vertex of any other part) cuts the body into the part's
-solid (c_p < 0 on the part's side). At a frame, phi_p is read at y = x S_p^-1 (S_p the part
+d is the signed distance to the closed rest skin, c_p the signed distance (negative inside) to
+the part's cell, the grid points whose nearest rest vertex is the part's (Euclidean distance
+transforms): it cuts the body into the part's solid. At a frame, phi_p is read at y = x S_p^-1 (S_p the part
 joint's skinning transform), trilinearly. Vertex i of part a lies inside part b when
 phi_b < min(phi_b at rest, 0) - tolerance; it then moves by Newton steps on
 
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+import scipy.ndimage
 from scipy.spatial import cKDTree
 
 from . import meshes as kmeshes
@@ -215,17 +216,23 @@ class ContactSkin:
         pad = 4.0 * h
         origins, dims, offsets, values = [], [], [0], []
         region_rows = np.flatnonzero(region)
+        # every region vertex's part (-1: a region vertex of no part), for the nearest-vertex labels
+        tree = cKDTree(x[region_rows])
+        labels_of = part_of[region_rows]
         for p in range(len(self.part_joints)):
             mine = x[part_of == p]
-            others = x[region_rows[part_of[region_rows] != p]]
             lo = mine.min(axis=0) - pad
             hi = mine.max(axis=0) + pad
             n = np.maximum(np.ceil((hi - lo) / h).astype(np.int64) + 1, 2)
             axes = [lo[k] + h * np.arange(n[k]) for k in range(3)]
             grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
             d = kdistance.signed_distance(x, triangles, grid)
-            cut = cKDTree(mine).query(grid)[0] - (cKDTree(others).query(grid)[0] if len(others) else np.inf)
-            values.append(np.maximum(d, 0.5 * cut).astype(np.float64))
+            # the part's cell: grid points whose nearest rest vertex is the part's; its signed
+            # distance (negative inside) by Euclidean distance transforms of the cell and the rest
+            cell = (labels_of[tree.query(grid)[1]] == p).reshape(tuple(n))
+            cut = (scipy.ndimage.distance_transform_edt(cell, sampling=h)
+                   - scipy.ndimage.distance_transform_edt(~cell, sampling=h))
+            values.append(np.maximum(d, -cut.reshape(-1)).astype(np.float64))
             origins.append(lo)
             dims.append(n)
             offsets.append(offsets[-1] + len(grid))
