@@ -33,7 +33,7 @@ def _skin(points, dominant, transforms):
 
 def test_rest_and_rigid_motion_are_exact():
     points, faces, edges, dominant = _tube()
-    contact = kcontact.ContactSkin(points, faces, edges, dominant, np.ones(len(points), bool), spacing=0.2, gap=0.05)
+    contact = kcontact.ContactSkin(points, faces, edges, dominant, np.ones(len(points), bool), spacing=0.25, gap=0.05)
     rest = points.copy()
     assert np.array_equal(contact.apply(rest, np.repeat(np.eye(4)[None], 2, axis=0)), points)
     rigid = _rotation_z(37.0, np.array([1.0, 2.0, 0.0]))
@@ -44,7 +44,7 @@ def test_rest_and_rigid_motion_are_exact():
 
 def test_a_folded_tube_comes_out_of_the_other_part():
     points, faces, edges, dominant = _tube()
-    contact = kcontact.ContactSkin(points, faces, edges, dominant, np.ones(len(points), bool), spacing=0.2, gap=0.05)
+    contact = kcontact.ContactSkin(points, faces, edges, dominant, np.ones(len(points), bool), spacing=0.25, gap=0.05)
     transforms = np.stack([np.eye(4), _rotation_z(140.0, np.zeros(3))])  # x > 0 folds back over x < 0
     folded = _skin(points, dominant, transforms)
 
