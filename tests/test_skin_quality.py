@@ -1,0 +1,51 @@
+"""usdarm.skin_quality on the built-in sample: what the measures see at rest, at full flexion and
+at full abduction, usdarm beside plain LBS. The bounds are the skin's today (crossings: usdarm
+492 and LBS 238 faces at frame 24, 297 and 98 at frame 48); they catch a skin or a measure that
+gets worse."""
+
+import numpy as np
+import pytest
+from pxr import Usd
+
+from usdarm import binding, sample, skin_quality
+from usdarm.evaluate import Evaluator
+from usdarm.rig import Rig
+
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sample") / "arm.usda"
+    sample.write_sample(path)
+    rig = binding.bind_rig(Rig(Usd.Stage.Open(str(path))))
+    rows = skin_quality.compare(rig, [0.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0)
+    return {t: pair for t, pair in zip((0, 24, 48), rows)}
+
+
+def test_rest_pose_has_no_crossing_and_every_preview_inside(measured):
+    usdarm, lbs = measured[0]
+    for m in (usdarm, lbs):
+        assert m.crossing == 0
+        assert m.preview_out < 0.0
+        assert m.volume == pytest.approx(1.0, abs=1e-6)
+        assert m.stretch_max == pytest.approx(1.0, abs=1e-4)  # float32 rest points against the float64 bind
+        assert m.front == pytest.approx(0.0, abs=1e-6)
+
+
+def test_full_flexion_measures_the_crease(measured):
+    usdarm, lbs = measured[24]
+    # LBS folds the crease through itself; usdarm's skin crosses itself too, at most as much as today
+    assert 150 <= lbs.crossing <= 300
+    assert usdarm.crossing <= 540
+    # muscles come out of both skins at the crease, by about 4 cm
+    assert 2.0 < lbs.preview_out < 5.0 and usdarm.preview_out < 4.5
+    # usdarm's arm stretches less than LBS's, and its biceps side moves out where LBS's moves in
+    assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
+    assert usdarm.front > 0.02 and lbs.front < 0.0
+    assert abs(usdarm.volume - 1.0) < 0.03
+
+
+def test_full_abduction_stays_within_todays_bounds(measured):
+    usdarm, lbs = measured[48]
+    assert lbs.crossing > 0 and usdarm.crossing <= 330
+    assert usdarm.stretch_max < lbs.stretch_max
+    assert abs(usdarm.volume - 1.0) < 0.03
