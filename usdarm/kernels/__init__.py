@@ -21,4 +21,6 @@ Modules, one line each (data flows roughly top to bottom):
     skin_slide      slides the skin over its deformed surface to spread stretch and squash
     dual_quaternion UsdSkel's dual-quaternion skinning (skel:skinningMethod "dualQuaternion")
     blend_shapes    UsdSkel blend shapes: inbetween sub-shape weights, sparse offsets
+    self_intersect  triangles of a mesh that cross another of its triangles (a skin quality measure)
+    surface_distance signed distance from points to a closed triangle mesh
 """
