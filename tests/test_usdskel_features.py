@@ -8,7 +8,6 @@ disabled equals UsdSkel for both skinning methods, and the bake passes every usd
 
 from __future__ import annotations
 
-import logging
 
 import numpy as np
 import pytest
@@ -21,16 +20,6 @@ from usdarm.kernels import blend_shapes as kblend
 from usdarm.kernels import dual_quaternion as kdqs
 from usdarm.other_prims import OtherPrims
 from usdarm.rig import Rig
-
-
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
 
 
 def _rotation(axis, degrees) -> np.ndarray:

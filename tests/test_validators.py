@@ -6,12 +6,10 @@ import-scan; ``usdarm check`` reports usd-core's findings as they are, naming th
 
 from __future__ import annotations
 
-import logging
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 from pxr import Usd, UsdValidation
 
 from small_rigs import make_tube_rig
@@ -19,16 +17,6 @@ from usdarm import check, cli, farm
 
 sys.path.insert(0, str(Path(__file__).parent / "assets"))
 import humanoid  # noqa: E402
-
-
-@pytest.fixture(autouse=True)
-def _keep_logging():
-    """cli.main configures logging on its first call, onto pytest's captured stderr: undo that after each test."""
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
 
 
 def validation_errors(path) -> list[str]:
