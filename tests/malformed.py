@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdSkel, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from small_rigs import make_tube_rig
 from usdarm import tokens
@@ -254,6 +254,56 @@ def _collinear_sheet_triangle(stage: Usd.Stage) -> None:
     attribute.Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
 
 
+JOINT_WEIGHTS = "primvars:skel:jointWeights"
+JOINT_INDICES = "primvars:skel:jointIndices"
+
+
+def _weights_of_point(point: int, values) -> Callable[[Usd.Stage], None]:
+    """Author the (2,) UsdSkel weights of one skin point (the tube rig's weights=True has 2 influences)."""
+
+    def edit(stage: Usd.Stage) -> None:
+        attribute = _attr(stage, SKIN, JOINT_WEIGHTS)
+        weights = np.array(attribute.Get(), dtype=np.float32).reshape(-1, 2)
+        weights[point] = values
+        attribute.Set(Vt.FloatArray.FromNumpy(weights.reshape(-1)))
+
+    return edit
+
+
+def _element_size(name: str, size: int) -> Callable[[Usd.Stage], None]:
+    def edit(stage: Usd.Stage) -> None:
+        UsdGeom.Primvar(_attr(stage, SKIN, name)).SetElementSize(size)
+
+    return edit
+
+
+def _both_element_sizes_one(stage: Usd.Stage) -> None:
+    """Both primvars say 1 influence per point while holding 2 per point."""
+    _element_size(JOINT_INDICES, 1)(stage)
+    _element_size(JOINT_WEIGHTS, 1)(stage)
+
+
+def _skin_joints_shorter(stage: Usd.Stage) -> None:
+    """The skin's own joint list names one joint; its jointIndices use 0 and 1."""
+    UsdSkel.BindingAPI(stage.GetPrimAtPath(SKIN)).CreateJointsAttr().Set(Vt.TokenArray(["Shoulder"]))
+
+
+def _branch_joint(stage: Usd.Stage) -> None:
+    """Add a sibling of the wrist (a thumb under the elbow) and attach the chain muscle wrist -> thumb."""
+    skeleton = UsdSkel.Skeleton(stage.GetPrimAtPath(SKEL))
+    joints = list(skeleton.GetJointsAttr().Get()) + ["Shoulder/Elbow/Thumb"]
+    skeleton.GetJointsAttr().Set(Vt.TokenArray(joints))
+    binds = list(skeleton.GetBindTransformsAttr().Get())
+    rests = list(skeleton.GetRestTransformsAttr().Get())
+    binds.append(Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(3, -30, 0)))
+    rests.append(Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(3, -5, 0)))
+    skeleton.GetBindTransformsAttr().Set(Vt.Matrix4dArray(binds))
+    skeleton.GetRestTransformsAttr().Set(Vt.Matrix4dArray(rests))
+    chain = stage.GetPrimAtPath(CHAIN)
+    chain.GetAttribute(tokens.ORIGIN_JOINT).Set("Shoulder/Elbow/Wrist")
+    chain.GetAttribute(tokens.INSERTION_JOINT).Set("Shoulder/Elbow/Thumb")
+
+
 def _syntax_error(text: str) -> str:
     # Break the declaration of the skin prim: a missing closing quote.
     broken = text.replace('def Mesh "Skin"', 'def Mesh "Skin', 1)
@@ -330,6 +380,34 @@ CASES: list[Case] = [
     Case("slide_iterations_negative", _edited(_set(SKIN, tokens.SLIDE_ITERATIONS, -3)), SKIN,
          tokens.SLIDE_ITERATIONS),
     Case("limb_hold_unknown", _edited(_set(SKIN, tokens.LIMB_HOLD, "wholeArm")), SKIN, tokens.LIMB_HOLD),
+    # --- UsdSkel joint weights that would skin the wrong way (the bind keeps authored weights)
+    Case("joint_weights_negative", _edited(_weights_of_point(40, (1.25, -0.25)), weights=True),
+         SKIN, JOINT_WEIGHTS),
+    Case("joint_weights_nan", _edited(_weights_of_point(12, (NAN, 0.0)), weights=True), SKIN, JOINT_WEIGHTS),
+    Case("joint_weights_inf", _edited(_weights_of_point(13, (INF, 0.0)), weights=True), SKIN, JOINT_WEIGHTS),
+    Case("joint_weights_sum_below_one", _edited(_weights_of_point(7, (0.5, 0.2)), weights=True),
+         SKIN, JOINT_WEIGHTS),
+    Case("joint_weights_sum_above_one", _edited(_weights_of_point(8, (1.0, 0.5)), weights=True),
+         SKIN, JOINT_WEIGHTS),
+    Case("joint_weights_all_zero", _edited(_weights_of_point(9, (0.0, 0.0)), weights=True), SKIN, JOINT_WEIGHTS),
+    Case("joint_indices_negative", _edited(_replace_item(SKIN, JOINT_INDICES, 4, -1), weights=True),
+         SKIN, JOINT_INDICES),
+    Case("joint_indices_past_skin_joints", _edited(_skin_joints_shorter, weights=True), SKIN, JOINT_INDICES),
+    Case("joint_weights_element_size_differs", _edited(_element_size(JOINT_WEIGHTS, 1), weights=True),
+         SKIN, JOINT_WEIGHTS),
+    Case("influences_past_element_size", _edited(_both_element_sizes_one, weights=True), SKIN, JOINT_INDICES),
+    # --- muscles that cannot fit the body (the tube's skeleton spans 50 units)
+    Case("axes_larger_than_skeleton", _edited(_component(BICEPS, tokens.AXES, 0, 400.0)), BICEPS, tokens.AXES),
+    Case("radii_larger_than_skeleton", _edited(_replace_item(CHAIN, tokens.RADII, 2, 75.0)), CHAIN, tokens.RADII),
+    Case("radii_square_overflows", _edited(_replace_item(SHEET, tokens.RADII, 0, 3e19)), SHEET, tokens.RADII),
+    Case("axes_square_overflows", _edited(_component(BICEPS, tokens.AXES, 2, 1e30)), BICEPS, tokens.AXES),
+    Case("origin_point_square_overflows", _edited(_component(BICEPS, tokens.ORIGIN_POINT, 1, -2e19)),
+         BICEPS, tokens.ORIGIN_POINT),
+    Case("muscle_off_one_chain", _edited(_branch_joint), CHAIN, tokens.INSERTION_JOINT),
+    # --- binding offsets that make the face-to-joint distance negative
+    Case("binding_offsets_invert_metric",
+         _edited(_apply_roles(**{tokens.BINDING_OFFSETS: Vt.FloatArray([0.0, -80.0, 0.0])})),
+         SKEL, tokens.BINDING_OFFSETS),
     # --- time ranges with no time in them
     Case("empty_time_range_arguments", _edited(lambda stage: None), bake_args=("--start", "10", "--end", "5"),
          file_is_valid=True),

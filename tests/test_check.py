@@ -53,13 +53,14 @@ def test_clean_on_good_rigs(name, tube_files, capsys):
     code = cli.main(["check", str(tube_files[name])])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert out == "", out  # not even a warning: every muscle binds skin, every mesh is closed
+    # not even a warning (every muscle binds skin, every mesh is closed): only the closing line
+    assert out.splitlines() == [f"clean: 0 errors, 0 warnings in {tube_files[name]}"], out
 
 
 def test_clean_bake_through_the_command(tube_files):
     result = _usdarm("check", tube_files["baked"])
     assert result.returncode == 0, result.stdout + result.stderr
-    assert result.stdout == "" and result.stderr == ""
+    assert result.stdout == f"clean: 0 errors, 0 warnings in {tube_files['baked']}\n" and result.stderr == ""
 
 
 def test_baked_stage_is_recognised(tube_files):
@@ -109,9 +110,10 @@ def test_planted_problems_are_all_found(tmp_path, capsys):
         f"{SKEL}.{tokens.ROLE_ATTRIBUTES['thorax']}",
         f"{SKEL}.{tokens.BINDING_OFFSETS}",
         f"{ANIM}.translations",
-        f"{SKIN}.faceVertexIndices",
         f"{SKIN}.doubleSided",
     }, "\n".join(map(str, findings))
+    # usdarm copes with an open skin: a warning, not an error
+    assert f"{SKIN}.faceVertexIndices" in _wheres(findings, WARNING)
     by_where = {f.where: f for f in findings}
     assert "closed manifold" in by_where[f"{SKIN}.faceVertexIndices"].message
     assert "at time 3" in by_where[f"{ANIM}.translations"].message
@@ -119,7 +121,8 @@ def test_planted_problems_are_all_found(tmp_path, capsys):
 
     assert cli.main(["check", str(path)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(findings)
+    assert len(lines) == len(findings) + 1
+    assert lines[-1].startswith(f"not clean: {sum(f.severity == ERROR for f in findings)} errors, ")
     assert f"ERROR {CHAIN}.{tokens.RADII}: must be finite and > 0; smallest is 0.0" in lines
 
 

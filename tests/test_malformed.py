@@ -1,10 +1,12 @@
-"""Every malformed input of tests/malformed.py: the bake refuses it in one line, the check reports it.
+"""Every malformed input of tests/malformed.py: bake, bind and rig refuse it in one line, check reports it.
 
 `usdarm bake CASE -o OUT` runs as a real subprocess for every case (exit 2,
 one stderr line naming the file, prim and attribute, no traceback, no OUT and
 no temporary file left). The subprocesses run a few at a time in one
-module-scoped fixture. `usdarm check CASE` runs in-process through
-usdarm.cli.main for most cases and as a subprocess for a handful.
+module-scoped fixture. `usdarm bind` and `usdarm rig` run in-process through
+usdarm.cli.main (the same checks). `usdarm check CASE` runs in-process for
+most cases and as a subprocess for a handful; its ERROR lines hold the bake's
+message (one verdict).
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ def ran(tmp_path_factory) -> dict[str, Ran]:
 
 
 def test_the_corpus_is_large_and_named():
-    assert len(CASES) >= 25
+    assert len(CASES) >= 60
     assert set(CHECKED_IN_SUBPROCESS) <= set(CASES_BY_NAME)
 
 
@@ -84,6 +86,26 @@ def test_bake_refuses_in_one_line(case, ran):
     assert bake.stdout == ""
     assert not result.out.exists()
     assert list(result.out_dir.iterdir()) == []  # no temporary file either
+
+
+@pytest.mark.parametrize("command", ["bind", "rig"])
+@pytest.mark.parametrize("case", [c for c in CASES if not c.file_is_valid], ids=lambda c: c.name)
+def test_bind_and_rig_refuse_in_one_line(case, command, tmp_path, capsys):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    path = case.write(folder)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    code = cli.main([command, str(path), "-o", str(out_dir / "out.usda")])
+    captured = capsys.readouterr()
+    assert code == 2, captured.out + captured.err
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("usdarm: error: "), captured.err
+    assert str(path) in lines[0]
+    if case.where:
+        assert f" {case.where}: " in lines[0], lines[0]
+    assert captured.out == ""
+    assert list(out_dir.iterdir()) == []
 
 
 def _check_in_process(path: Path, capsys) -> tuple[int, str, str]:
@@ -111,9 +133,13 @@ def test_check_reports(case, ran, capsys):
         assert not [line for line in out.splitlines() if line.startswith("ERROR")]
         return
     assert code == 1, out + err
-    where = case.where or "<stage>"
+    where = case.where or str(result.path)
     errors = [line for line in out.splitlines() if line.startswith("ERROR ")]
     assert any(line.startswith(f"ERROR {where}: ") for line in errors), out
+    # one verdict: the line the bake refused with is one of check's errors
+    refusal = result.bake.stderr.strip().removeprefix(f"usdarm: error: {result.path}: ")
+    assert f"ERROR {refusal}" in errors or f"ERROR {result.path}: {refusal}" in errors, (refusal, out)
+    assert out.splitlines()[-1].startswith("not clean: "), out
 
 
 def test_check_of_an_unreadable_file_raises_one_error():

@@ -27,6 +27,7 @@ from pxr import Sdf, Vt
 
 from . import tokens
 from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt
+from .check import refuse_errors
 from .rig import Rig, layer_stack_paths, open_stage
 
 if TYPE_CHECKING:
@@ -150,6 +151,7 @@ def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> N
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
+    refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     bound = binding.bind(Rig(stage, file=str(input_path)), rebind=rebind)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
@@ -385,6 +387,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
+    refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     rig = Rig(stage, file=str(input_path))
     times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
     from . import binding  # imports numba and scipy: only once the input is known to be good

@@ -18,8 +18,8 @@ Spec-level checks, on every Skeleton, muscle and skin of the stage whether or
 not it is under a SkelRoot: joint counts of bindTransforms / restTransforms /
 arm:bindingOffsets, the role map and the muscle attachments name existing
 joints, the animation source is a SkelAnimation with one value per joint,
-muscle sizes are positive and finite (authoring.muscle_findings), skins and
-previews are closed manifolds, and no floating-point value anywhere (default
+muscle sizes are positive and finite (authoring.muscle_findings), muscle
+previews are closed manifolds (an open skin is a WARNING: usdarm copes with it), and no floating-point value anywhere (default
 or time sample) is NaN or infinite.
 
 One usd-core finding is dropped as noise: ``SkelBindingApiValidator``'s
@@ -100,8 +100,27 @@ def check_file(path: str | Path) -> list[Finding]:
     return check_stage(stage, file=str(path))
 
 
-def check_stage(stage: Usd.Stage, *, file: str | None = None) -> list[Finding]:
-    """Every finding about an open stage (in memory or not): usd-core's validators first, then usdarm's."""
+def refuse_errors(stage: Usd.Stage, *, file: str | None = None) -> list[Finding]:
+    """The verdict ``usdarm check`` gives, before a command works on ``stage``.
+
+    Raises UsdArmError with the first error's message (the line ``check`` prints for it);
+    logs the warnings (one line each) and returns them. The Rig is not built here: the command
+    builds it next, and the Rig's refusals are the errors check reports for it.
+    """
+    findings = check_stage(stage, file=file, build_rigs=False)
+    errors = [f for f in findings if f.severity == ERROR]
+    if errors:
+        raise UsdArmError.from_finding(errors[0], file=file)
+    for finding in findings:
+        log.warning("%s", finding.text(file))
+    return findings
+
+
+def check_stage(stage: Usd.Stage, *, file: str | None = None, build_rigs: bool = True) -> list[Finding]:
+    """Every finding about an open stage (in memory or not): usd-core's validators first, then usdarm's.
+
+    build_rigs: also build and bind the Rig of every unbaked skeleton (what the bake would refuse).
+    """
     found = _Findings()
     baked_roots = retyped_skel_roots(stage)
     # usd-core's findings are kept as they are; the de-duplication is among usdarm's own checks.
@@ -114,7 +133,8 @@ def check_stage(stage: Usd.Stage, *, file: str | None = None) -> list[Finding]:
     _check_muscles(stage, joints_of, found, baked_roots)
     _check_meshes(stage, found)
     _check_finite(stage, found)
-    _check_rigs(stage, skeletons, baked_roots, found, file=file)
+    if build_rigs:
+        _check_rigs(stage, skeletons, baked_roots, found, file=file)
     return list(found)
 
 
@@ -288,13 +308,15 @@ def _mesh_topology(prim: Usd.Prim, found: _Findings) -> tuple[np.ndarray, np.nda
     return counts, indices
 
 
-def _check_closed(prim: Usd.Prim, what: str, found: _Findings) -> None:
+def _check_closed(prim: Usd.Prim, what: str, found: _Findings, *, required: bool = True) -> None:
+    """A closed manifold: an error where ``required`` (muscle previews), else a warning (skins)."""
     topology = _mesh_topology(prim, found)
     if topology is None:
         return
     manifold = kmeshes.is_closed_manifold(*topology)
     if not manifold:
-        found.error(prim, "faceVertexIndices", f"{what} is not a closed manifold: {manifold.reason}")
+        report = found.error if required else found.warning
+        report(prim, "faceVertexIndices", f"{what} is not a closed manifold: {manifold.reason}")
 
 
 def _check_meshes(stage: Usd.Stage, found: _Findings) -> None:
@@ -311,7 +333,9 @@ def _check_meshes(stage: Usd.Stage, found: _Findings) -> None:
                 found.warning(prim, tokens.PREVIEW_MUSCLE, "does not target an Arm*Muscle prim")
             continue
         if _bound_skeleton(prim) or authoring.has_skin_api(prim):
-            _check_closed(prim, "the skin", found)
+            # usdarm copes with an open skin (production skins are open at the neck, the cuffs, the
+            # eyes): binding and skinning work on its faces and vertices and need no closed surface
+            _check_closed(prim, "the skin", found, required=False)
 
 
 def _bound_skeleton(prim: Usd.Prim) -> str:

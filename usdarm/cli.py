@@ -2,7 +2,12 @@
 
 Exit codes: 0 success; 1 ``check`` found errors (or an internal error);
 2 bad input or bad arguments (one line naming the file, prim and attribute;
-``--debug`` shows the traceback). Nothing is written when a command fails.
+``--debug`` adds the traceback and keeps the exit code); 130 interrupted
+(Ctrl-C or SIGTERM). Nothing is written when a command fails.
+
+Every command ends with one closing line on stdout saying what it did
+(``check``: ``clean: 0 errors, 0 warnings`` or the counts); warnings go to
+stderr as ``usdarm: ...`` lines; ``-q`` leaves only the errors.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import argparse
 import logging
 import sys
 import textwrap
+import traceback
 from pathlib import Path
 
 from .errors import UsdArmError
@@ -39,7 +45,8 @@ def _sub(subparsers, name: str, help_text: str, example: str, description: str =
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar, only errors")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="print only errors: no progress bar, warnings or closing line")
     return parser
 
 
@@ -83,8 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="override every muscle's arm:volumeMode (default: as authored)",
     )
     p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
-                   help="bake in chunks of N frames on Dask and stitch them with value clips")
-    p.add_argument("--workers", type=int, default=2, metavar="K", help="local Dask workers for --chunk-frames")
+                   help="bake in chunks of N frames on Dask and stitch them with value clips: OUTPUT is a "
+                        "small stage whose value clips point at OUTPUT's folder OUTPUT_STEM.chunks/ "
+                        "(one layer per chunk, kept beside OUTPUT)")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="local Dask workers for --chunk-frames (default 2; needs --chunk-frames)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running Dask scheduler for --chunk-frames")
 
     p = _sub(
@@ -178,13 +188,19 @@ def build_parser() -> argparse.ArgumentParser:
 # --------------------------------------------------------------------------- commands
 
 
+def _done(args, line: str) -> None:
+    """The command's one closing line (none with -q)."""
+    if not args.quiet:
+        print(line)
+
+
 def _cmd_sample(args) -> int:
     from . import files
     from .sample_arm import stage as sample
 
     with files.atomic_output(args.output, inputs=[]) as tmp:
         sample.write_sample(tmp)
-    print(args.output)
+    _done(args, f"wrote {args.output}: the sample arm rig")
     return EXIT_OK
 
 
@@ -192,7 +208,7 @@ def _cmd_bind(args) -> int:
     from . import bake
 
     bake.bind_file(args.input, args.output, rebind=args.rebind)
-    print(args.output)
+    _done(args, f"wrote {args.output}: {args.input}'s skin bindings")
     return EXIT_OK
 
 
@@ -200,23 +216,32 @@ def _cmd_bake(args) -> int:
     from . import bake
 
     volume_mode = None if args.volume_mode == "auto" else args.volume_mode
+    if args.chunk_frames is None and (args.workers is not None or args.scheduler is not None):
+        option = "--workers" if args.workers is not None else "--scheduler"
+        raise UsdArmError("", "", f"{option} needs --chunk-frames (a plain bake runs in this process)")
     if args.chunk_frames is not None:
         from . import farm
 
         if args.chunk_frames < 1:
             raise UsdArmError("", "", f"--chunk-frames must be >= 1, got {args.chunk_frames}")
-        farm.bake_chunked(args.input, args.output, start=args.start, end=args.end, chunk_frames=args.chunk_frames,
-                          workers=args.workers, scheduler=args.scheduler, volume_mode=volume_mode,
-                          progress=not args.quiet)
+        if args.workers is not None and args.workers < 1:
+            raise UsdArmError("", "", f"--workers must be >= 1, got {args.workers}")
+        farm_report = farm.bake_chunked(
+            args.input, args.output, start=args.start, end=args.end, chunk_frames=args.chunk_frames,
+            workers=2 if args.workers is None else args.workers, scheduler=args.scheduler,
+            volume_mode=volume_mode, progress=not args.quiet)
+        _done(args, f"wrote {args.output} and its chunk layers in {farm.chunk_folder(args.output).name}/: "
+                    f"{farm_report.summary_lines()[0]}")
+        return EXIT_OK
     else:
         # A bake of a sub-range carries that range, so its layer is a self-describing
         # chunk for `usdarm stitch` (UsdUtils.StitchClips reads each chunk's range).
         partial = args.start is not None or args.end is not None
         report = bake.bake_file(args.input, args.output, start=args.start, end=args.end,
                                 volume_mode=volume_mode, progress=not args.quiet, clip_range=partial)
-        for line in report.summary_lines():
+        for line in report.summary_lines()[1:]:
             log.info(line)
-    print(args.output)
+        _done(args, f"wrote {args.output}: {report.summary_lines()[0]}")
     return EXIT_OK
 
 
@@ -224,7 +249,7 @@ def _cmd_stitch(args) -> int:
     from . import farm
 
     farm.stitch(args.chunks, args.output)
-    print(args.output)
+    _done(args, f"wrote {args.output}: {len(args.chunks)} chunks stitched as value clips")
     return EXIT_OK
 
 
@@ -232,9 +257,15 @@ def _cmd_check(args) -> int:
     from . import check
 
     findings = check.check_file(args.input)
+    errors = sum(f.severity == "ERROR" for f in findings)
+    warnings = len(findings) - errors
     for finding in findings:
-        print(finding)
-    return EXIT_FINDINGS if any(f.severity == "ERROR" for f in findings) else EXIT_OK
+        if finding.severity == "ERROR" or not args.quiet:
+            print(finding.text(str(args.input)))
+    verdict = "clean" if not errors else "not clean"
+    _done(args, f"{verdict}: {errors} error{'s' * (errors != 1)}, {warnings} warning{'s' * (warnings != 1)}"
+                f" in {args.input}")
+    return EXIT_FINDINGS if errors else EXIT_OK
 
 
 def _cmd_render(args) -> int:
@@ -242,15 +273,17 @@ def _cmd_render(args) -> int:
 
     show.render_file(args.input, args.output, frame=args.frame, view=args.view,
                      size=args.size, progress=not args.quiet)
-    print(args.output)
+    _done(args, f"wrote {args.output}")
     return EXIT_OK
 
 
 def _cmd_demo(args) -> int:
     from . import demo
 
-    for path in demo.run_demo(args.output, frames=args.frames, progress=not args.quiet):
-        print(path)
+    paths = list(demo.run_demo(args.output, frames=args.frames, progress=not args.quiet))
+    for path in paths:
+        log.info("wrote %s", path)
+    _done(args, f"wrote {len(paths)} files into {args.output}")
     return EXIT_OK
 
 
@@ -268,7 +301,7 @@ def _cmd_rig(args) -> int:
                           rebind=args.rebind, print_guess=show_guess)
     for line in report.muscle_lines():
         log.info(line)
-    print(args.output)
+    _done(args, f"wrote {args.output}: {len(report.muscles)} muscles fitted to {args.input}")
     return EXIT_OK
 
 
@@ -279,7 +312,7 @@ def _cmd_import_scan(args) -> int:
                               meters_per_unit=args.meters_per_unit, resolution=args.resolution)
     for line in report.lines():
         log.info(line)
-    print(args.output)
+    _done(args, f"wrote {args.output}: a skin from {args.scan}")
     return EXIT_OK
 
 
@@ -304,11 +337,23 @@ COMMANDS = {
 }
 
 
+def _log_to_stderr(level: int) -> None:
+    """``usdarm: message`` lines on stderr at ``level`` (set again on every call, as tests call main often)."""
+    logger = logging.getLogger("usdarm")
+    logger.setLevel(level)
+    handler = next((h for h in logger.handlers if getattr(h, "usdarm_cli", False)), None)
+    if handler is None:
+        handler = logging.StreamHandler()
+        handler.usdarm_cli = True
+        handler.setFormatter(logging.Formatter("usdarm: %(message)s"))
+        logger.addHandler(handler)
+    handler.setStream(sys.stderr)  # the current stderr (pytest's capture replaces it per test)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="usdarm: %(message)s",
-                        stream=sys.stderr)
+    _log_to_stderr(logging.ERROR if args.quiet else logging.INFO)
     from .files import terminate_as_interrupt
 
     try:
@@ -316,15 +361,17 @@ def main(argv: list[str] | None = None) -> int:
         return terminate_as_interrupt(COMMANDS[args.command])(args)
     except UsdArmError as exc:
         if args.debug:
-            raise
+            traceback.print_exc()
         print(f"usdarm: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        if args.debug:
+            traceback.print_exc()
         print("usdarm: interrupted; nothing was written", file=sys.stderr)
         return 130
     except Exception as exc:  # an internal error: still one line unless --debug
         if args.debug:
-            raise
+            traceback.print_exc()
         text = " ".join(str(exc).split())[:300]
         print(f"usdarm: internal error: {type(exc).__name__}: {text} (rerun with --debug for a traceback)",
               file=sys.stderr)

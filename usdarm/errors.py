@@ -12,6 +12,11 @@ ERROR = "ERROR"
 WARNING = "WARNING"
 
 
+def number(value) -> str:
+    """A number to the digits that matter: 6 significant digits, enough for float32 (no -1.4500000476837158)."""
+    return f"{float(value):.6g}"
+
+
 @dataclass(frozen=True)
 class Finding:
     """One problem found on a stage."""
@@ -30,6 +35,11 @@ class Finding:
     def __str__(self) -> str:
         return f"{self.severity} {self.where}: {self.message}"
 
+    def text(self, file: str | None = None) -> str:
+        """``SEVERITY where: message``, naming ``file`` where the finding is about the stage as a whole."""
+        where = self.where if (self.prim or self.attribute or not file) else file
+        return f"{self.severity} {where}: {self.message}"
+
 
 class UsdArmError(ValueError):
     """Bad input: a value usdarm cannot work with, named by prim and attribute.
@@ -46,7 +56,9 @@ class UsdArmError(ValueError):
         super().__init__(self._text())
 
     def _text(self) -> str:
-        where = f"{self.prim}.{self.attribute}" if self.attribute else (self.prim or "<stage>")
+        where = f"{self.prim}.{self.attribute}" if self.attribute else self.prim
+        if not where:  # about the file as a whole: name the file, not a placeholder
+            return f"{self.file}: {self.message}" if self.file else self.message
         prefix = f"{self.file}: " if self.file else ""
         return f"{prefix}{where}: {self.message}"
 

@@ -257,6 +257,9 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
             raise UsdArmError("", "", f"would replace {folder}, which holds a layer of the input", file=str(output))
     if folder.exists() and not folder.is_dir():
         raise UsdArmError("", "", f"needs the folder {folder} for its chunks, but a file is there", file=str(output))
+    from .check import refuse_errors
+
+    refuse_errors(stage, file=str(input))  # the verdict `usdarm check` gives
     times = Rig(stage, file=str(input)).time_codes(start, end)
     del stage
     runs = split_times(times, chunk_frames)

@@ -12,6 +12,7 @@ evaluation meaningless raises UsdArmError naming the prim and attribute.
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 from dataclasses import dataclass, field
@@ -22,7 +23,15 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from . import authoring, tokens
 from .authoring import MuscleSpec, SkinSettings
-from .errors import ERROR, UsdArmError
+from .errors import ERROR, UsdArmError, number
+
+log = logging.getLogger("usdarm")
+
+#: How far a vertex's UsdSkel joint weights may sum from 1: float32 rounding of a few
+#: influences stays below 1e-5; a dropped or doubled influence moves the sum by far more.
+WEIGHT_SUM_TOLERANCE = 1e-3
+#: Above this magnitude a float32's square overflows (sqrt of float32's largest value, 3.4e38).
+FLOAT32_SQUARE_LIMIT = 1.8e19
 
 
 def _np_matrices(values) -> np.ndarray:
@@ -119,6 +128,7 @@ class Rig:
         # Validate before UsdSkel's cache reads the skeleton: it prints warnings of its own on stderr.
         self.joints: list[str] = [str(j) for j in (UsdSkel.Skeleton(self.skeleton).GetJointsAttr().Get() or [])]
         self._validate_skeleton()
+        self._validate_influence_sizes()
         self._cache.Populate(UsdSkel.Root(self.skel_root), Usd.PrimDefaultPredicate)
         self.skel_query = self._cache.GetSkelQuery(UsdSkel.Skeleton(self.skeleton))
         if not self.skel_query:
@@ -161,17 +171,42 @@ class Rig:
         animation's samples when those are unauthored).
         """
         samples = self.animation_times()
+        asked = (start, end)
         if start is None:
             start = self.stage.GetStartTimeCode() if self.stage.HasAuthoredTimeCodeRange() else (min(samples) if samples else 0.0)
         if end is None:
             end = self.stage.GetEndTimeCode() if self.stage.HasAuthoredTimeCodeRange() else (max(samples) if samples else start)
         if not (math.isfinite(start) and math.isfinite(end)) or end < start:
             raise UsdArmError("", "", f"the time range [{start:g}, {end:g}] is empty (start after end)", file=self.file)
+        self._warn_outside_animation(asked, start, end, samples)
         times = {float(t) for t in samples if start <= t <= end}
         times.update(float(f) for f in range(math.ceil(start), math.floor(end) + 1))
         if not times:
             times = {float(start)}
         return sorted(times)
+
+    def animation_range(self, samples: list[float] | None = None) -> tuple[float, float] | None:
+        """(first, last) time the skeleton moves over: its animation's samples, else the stage's range."""
+        samples = self.animation_times() if samples is None else samples
+        if len(samples) > 1:
+            return min(samples), max(samples)
+        if self.stage.HasAuthoredTimeCodeRange():
+            return self.stage.GetStartTimeCode(), self.stage.GetEndTimeCode()
+        return None
+
+    def _warn_outside_animation(self, asked, start: float, end: float, samples: list[float]) -> None:
+        """One warning line when a requested range reaches past the animation (those frames hold a pose)."""
+        span = self.animation_range(samples)
+        if span is None or asked == (None, None) or (start >= span[0] and end <= span[1]):
+            return
+        first, last = span
+        if end < first or start > last:
+            held = f"every frame holds the pose at {number(first if end < first else last)}"
+        else:
+            held = "frames outside it hold the first or last pose"
+        log.warning("%srange %s-%s lies outside the animation (%s-%s): %s",
+                    f"{self.file}: " if self.file else "", number(start), number(end), number(first),
+                    number(last), held)
 
     # ------------------------------------------------------------------ reading
 
@@ -223,6 +258,18 @@ class Rig:
                 raise self._error(self.skeleton, "skel:animationSource", f"targets {anim_targets[0]}, which is not a SkelAnimation")
             self._validate_animation(UsdSkel.Animation(anim_prim))
 
+    def _validate_influence_sizes(self) -> None:
+        """jointIndices and jointWeights agree on influences per point (UsdSkel's cache warns on stderr else)."""
+        for prim in Usd.PrimRange(self.skel_root):
+            api = UsdSkel.BindingAPI(prim)
+            indices_pv, weights_pv = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
+            if not (indices_pv and indices_pv.HasAuthoredValue() and weights_pv and weights_pv.HasAuthoredValue()):
+                continue
+            if weights_pv.GetElementSize() != indices_pv.GetElementSize():
+                raise self._error(prim, "primvars:skel:jointWeights",
+                                  f"has elementSize {weights_pv.GetElementSize()}; primvars:skel:jointIndices "
+                                  f"has {indices_pv.GetElementSize()}")
+
     def _validate_animation(self, anim: UsdSkel.Animation) -> None:
         prim = anim.GetPrim()
         joints = anim.GetJointsAttr().Get() or []
@@ -250,6 +297,14 @@ class Rig:
             raise self._error(self.skeleton, tokens.BINDING_OFFSETS, "holds a value that is not finite")
         if offsets.size == 0:
             settings.binding_offsets = np.zeros(len(self.joints))
+        extent = self.skeleton_extent()
+        if extent > 0 and np.any(settings.binding_offsets <= -extent):
+            joint = int(np.argmin(settings.binding_offsets))
+            raise self._error(
+                self.skeleton, tokens.BINDING_OFFSETS,
+                f"is {number(settings.binding_offsets[joint])} for {self.joints[joint]!r}, at or below minus the "
+                f"skeleton's extent ({number(extent)}): the face-to-joint distance turns negative and that joint "
+                f"takes every face")
 
     def _read_muscles(self) -> list[Muscle]:
         muscles = []
@@ -261,11 +316,49 @@ class Rig:
             errors = [f for f in findings if f.severity == ERROR]
             if errors:
                 raise UsdArmError.from_finding(errors[0], file=self.file)
-            muscles.append(
-                Muscle(spec=spec, origin_joint=self.joints.index(spec.origin_joint),
-                       insertion_joint=self.joints.index(spec.insertion_joint))
-            )
+            muscle = Muscle(spec=spec, origin_joint=self.joints.index(spec.origin_joint),
+                            insertion_joint=self.joints.index(spec.insertion_joint))
+            self._validate_muscle_fits(prim, muscle)
+            muscles.append(muscle)
         return muscles
+
+    def skeleton_extent(self) -> float:
+        """Diagonal of the bounding box of the joints' bind positions (stage units; 0 for one joint)."""
+        positions = self.bind_transforms[:, 3, :3]
+        return float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0)))
+
+    def _on_one_chain(self, a: int, b: int) -> bool:
+        """True when joint ``a`` is ``b`` or an ancestor of it, or the other way round."""
+        for low, high in ((a, b), (b, a)):
+            joint = low
+            while joint >= 0:
+                if joint == high:
+                    return True
+                joint = int(self.parents[joint])
+        return False
+
+    def _validate_muscle_fits(self, prim: Usd.Prim, muscle: Muscle) -> None:
+        """A muscle spans one chain of the skeleton and its sizes fit inside the skeleton's extent."""
+        spec = muscle.spec
+        if not self._on_one_chain(muscle.origin_joint, muscle.insertion_joint):
+            raise self._error(prim, tokens.INSERTION_JOINT,
+                              f"names {spec.insertion_joint!r}, which is not on one chain with arm:originJoint "
+                              f"{spec.origin_joint!r} (neither is an ancestor of the other)")
+        extent = self.skeleton_extent()
+        sizes = [(tokens.AXES, spec.axes), (tokens.RADII, spec.radii)]
+        for attribute, values in sizes:
+            if values is None or np.size(values) == 0:
+                continue
+            largest = float(np.max(np.abs(np.asarray(values, dtype=np.float64))))
+            if largest > FLOAT32_SQUARE_LIMIT:
+                raise self._error(prim, attribute, f"holds {number(largest)}, whose square overflows float32")
+            if extent > 0 and largest > extent:
+                raise self._error(prim, attribute, f"holds {number(largest)}, larger than the skeleton's whole "
+                                                   f"extent ({number(extent)}): the muscle cannot fit the body")
+        for attribute, values in ((tokens.ORIGIN_POINT, spec.origin_point), (tokens.INSERTION_POINT, spec.insertion_point),
+                                  (tokens.POINTS, spec.points)):
+            if values is not None and np.size(values) and np.max(np.abs(np.asarray(values, dtype=np.float64))) > FLOAT32_SQUARE_LIMIT:
+                raise self._error(prim, attribute, "holds a coordinate whose square overflows float32")
 
     def muscle_index(self, path: str) -> int:
         for i, m in enumerate(self.muscles):
@@ -402,6 +495,8 @@ class Rig:
             if indices_pv.GetInterpolation() == UsdGeom.Tokens.constant:
                 raise self._error(prim, "primvars:skel:jointIndices", "constant (rigid) influences are not supported; use vertex interpolation")
             k = indices_pv.GetElementSize()
+            if weights_pv.GetInterpolation() == UsdGeom.Tokens.constant:
+                raise self._error(prim, "primvars:skel:jointWeights", "constant (rigid) influences are not supported; use vertex interpolation")
             if raw_i.size != n * k or raw_w.size != raw_i.size:
                 raise self._error(
                     prim, "primvars:skel:jointWeights" if raw_i.size == n * k else "primvars:skel:jointIndices",
@@ -411,6 +506,17 @@ class Rig:
                 raise self._error(prim, "primvars:skel:jointIndices", f"holds indices outside [0, {len(skin.joint_order)})")
             if not np.all(np.isfinite(raw_w)):
                 raise self._error(prim, "primvars:skel:jointWeights", "holds a value that is not finite")
+            if raw_w.min() < 0:
+                vertex = int(np.flatnonzero(raw_w < 0)[0]) // k
+                raise self._error(prim, "primvars:skel:jointWeights",
+                                  f"holds a negative weight ({number(raw_w.min())}, point {vertex})")
+            sums = raw_w.reshape(n, k).astype(np.float64).sum(axis=1)
+            off = np.abs(sums - 1.0) > WEIGHT_SUM_TOLERANCE
+            if np.any(off):
+                vertex = int(np.flatnonzero(off)[0])
+                raise self._error(prim, "primvars:skel:jointWeights",
+                                  f"weights of point {vertex} sum to {number(sums[vertex])}; each point's weights "
+                                  f"must sum to 1 within {WEIGHT_SUM_TOLERANCE:g}")
             binding = SkinBinding(joint_indices=raw_i.reshape(n, k), joint_weights=raw_w.reshape(n, k))
         if skin.settings is None:
             return binding

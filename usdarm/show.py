@@ -18,7 +18,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
 from . import binding, tokens
-from .errors import UsdArmError
+from .errors import UsdArmError, number
 from .evaluate import Evaluator, FrameResult, preview_topology
 from .rig import Rig, open_stage
 
@@ -199,7 +199,12 @@ def render_file(input_path: Path, output_path: Path, *, frame: float | None = No
 
     window = (int(size), int(size))
     if suffix in IMAGE_SUFFIXES:
-        time = frame if frame is not None else _times(stage, rig)[0]
+        times = _times(stage, rig)
+        if frame is not None and not (times[0] <= frame <= times[-1]):
+            log.warning("%s: --frame %s lies outside the animation (%s-%s): it shows the pose %s", input_path,
+                        number(frame), number(times[0]), number(times[-1]),
+                        f"at {number(times[-1] if frame > times[-1] else times[0])}")
+        time = frame if frame is not None else times[0]
         return render.render_png(scene_at(time), output_path, view=view, window_size=window)
     times = _times(stage, rig)
     scenes = []

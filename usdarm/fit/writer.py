@@ -159,6 +159,9 @@ def rig_file(input_path: Path, output_path: Path, *, joint_map: Path | None = No
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)
+    from ..check import refuse_errors
+
+    refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     rig0 = Rig(stage, file=str(input_path))
     roles, side, guessed, notes = resolve_roles(rig0.joints, joint_map, side, file=str(input_path))
     if guessed and print_guess is not None:
