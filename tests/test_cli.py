@@ -74,7 +74,7 @@ def test_input_commands_refuse_a_missing_input(command, tmp_path, capsys):
 def test_bind_writes_a_layer_and_refuses_to_overwrite_its_input(tube, tmp_path, capsys):
     out = tmp_path / "bound.usda"
     assert cli.main(["bind", str(tube), "-o", str(out), "-q"]) == 0
-    assert out.is_file() and capsys.readouterr().out.strip() == str(out)
+    assert out.is_file() and capsys.readouterr().out == ""  # -q: only errors
     before = tube.read_bytes()
     assert cli.main(["bind", str(tube), "-o", str(tube), "-q"]) == 2
     _one_error_line(capsys, "never writes over its input")
@@ -147,3 +147,89 @@ def test_import_scan_makes_a_closed_skin_from_a_mesh(tmp_path, capsys):
 def test_schema_path_prints_the_plugin_folder(capsys):
     assert cli.main(["schema-path"]) == 0
     assert (Path(capsys.readouterr().out.strip()) / "plugInfo.json").is_file()
+
+
+# ----------------------------------------------------------------------------- no silent surprises
+
+
+def test_every_command_ends_with_one_closing_line_and_q_silences_it(tube, tmp_path, capsys):
+    out = tmp_path / "bound.usda"
+    assert cli.main(["bind", str(tube), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.splitlines() == [f"wrote {out}: {tube}'s skin bindings"]
+    assert captured.err == ""
+    assert cli.main(["check", str(tube)]) == 0
+    assert capsys.readouterr().out.splitlines() == [f"clean: 0 errors, 0 warnings in {tube}"]
+    assert cli.main(["check", str(tube), "-q"]) == 0
+    assert capsys.readouterr().out == ""
+
+
+def test_a_range_outside_the_animation_warns_in_one_line(tube, tmp_path, capsys):
+    out = tmp_path / "late.usda"
+    assert cli.main(["bake", str(tube), "-o", str(out), "--start", "100", "--end", "100"]) == 0
+    captured = capsys.readouterr()
+    warnings = [line for line in captured.err.splitlines() if "outside the animation" in line]
+    assert warnings == [f"usdarm: {tube}: range 100-100 lies outside the animation (0-1): "
+                        "every frame holds the pose at 1"], captured.err
+    assert captured.out.splitlines()[-1].startswith(f"wrote {out}: baked 1 time samples")
+    assert out.is_file()
+
+
+@pytest.mark.parametrize("option", [["--workers", "2"], ["--scheduler", "tcp://127.0.0.1:1"]])
+def test_farm_options_without_chunks_exit_2(option, tube, tmp_path, capsys):
+    out = tmp_path / "out.usda"
+    assert cli.main(["bake", str(tube), "-o", str(out), *option]) == 2
+    _one_error_line(capsys, option[0], "needs --chunk-frames")
+    assert list(tmp_path.iterdir()) == [tube]
+
+
+def test_debug_shows_the_traceback_and_keeps_exit_code_2(tmp_path, capsys):
+    assert cli.main(["bind", str(tmp_path / "nope.usda"), "-o", str(tmp_path / "o.usda"), "--debug"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.splitlines()[-1].startswith("usdarm: error: ")
+    assert "nope.usda: does not exist" in err.splitlines()[-1]
+
+
+def test_an_error_about_the_file_names_the_file(tube, tmp_path, capsys):
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(tube))
+    stage.SetStartTimeCode(10)
+    stage.SetEndTimeCode(5)
+    stage.Save()
+    assert cli.main(["bind", str(tube), "-o", str(tmp_path / "o.usda")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"usdarm: error: {tube}: startTimeCode 10 is after endTimeCode 5: the stage's time range is empty"]
+    assert cli.main(["check", str(tube)]) == 1
+    assert f"ERROR {tube}: startTimeCode 10" in capsys.readouterr().out
+
+
+def test_an_open_skin_is_one_verdict_a_warning_everywhere(tube, tmp_path, capsys):
+    from pxr import Usd, UsdGeom, Vt
+
+    stage = Usd.Stage.Open(str(tube))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Arm/Skin"))  # drop one triangle: a hole
+    counts = list(mesh.GetFaceVertexCountsAttr().Get())
+    mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts[:-1]))
+    mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray(list(mesh.GetFaceVertexIndicesAttr().Get())[:-3]))
+    stage.Save()
+    assert cli.main(["check", str(tube)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    warning = [line for line in out if line.startswith("WARNING /Arm/Skin.faceVertexIndices: ")]
+    assert len(warning) == 1 and "not a closed manifold" in warning[0], out
+    assert out[-1] == f"clean: 0 errors, 1 warning in {tube}"
+    bound = tmp_path / "bound.usda"
+    assert cli.main(["bind", str(tube), "-o", str(bound)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"usdarm: {warning[0]}"]
+    assert bound.is_file()
+    assert cli.main(["bind", str(tube), "-o", str(tmp_path / "quiet.usda"), "-q"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_numbers_are_printed_to_the_digits_that_matter():
+    from usdarm.errors import number
+
+    assert number(float(np.float32(-1.45))) == "-1.45"
+    assert number(3e19) == "3e+19"
+    assert number(50.0) == "50"

@@ -337,17 +337,29 @@ COMMANDS = {
 }
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is at the time of the record (tests replace it)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
 def _log_to_stderr(level: int) -> None:
-    """``usdarm: message`` lines on stderr at ``level`` (set again on every call, as tests call main often)."""
+    """``usdarm: message`` lines on stderr at ``level`` (set on every call: tests call main often)."""
     logger = logging.getLogger("usdarm")
     logger.setLevel(level)
-    handler = next((h for h in logger.handlers if getattr(h, "usdarm_cli", False)), None)
-    if handler is None:
-        handler = logging.StreamHandler()
-        handler.usdarm_cli = True
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("usdarm: %(message)s"))
         logger.addHandler(handler)
-    handler.setStream(sys.stderr)  # the current stderr (pytest's capture replaces it per test)
 
 
 def main(argv: list[str] | None = None) -> int:
