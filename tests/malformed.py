@@ -322,7 +322,7 @@ CASES: list[Case] = [
     Case("missing_file", _missing, unreadable=True),
     Case("usda_syntax_error", _text(_syntax_error), unreadable=True),
     # --- missing parts
-    Case("missing_skeleton", _edited(_remove_prim(SKEL)), SKIN, "skel:skeleton"),
+    Case("missing_skeleton", _edited(_remove_prim(SKEL)), BICEPS, tokens.SKELETON),  # the first prim targeting it
     Case("missing_animation_target", _edited(_retarget_animation), SKEL, "skel:animationSource"),
     Case("missing_skin", _edited(_remove_prim(SKIN)), "/Arm"),
     Case("muscle_without_skeleton", _edited(_clear_muscle_skeleton), CHAIN, tokens.SKELETON),

@@ -298,7 +298,7 @@ def _cmd_rig(args) -> int:
             print(f"  note: {note}")
 
     report = fit.rig_file(args.input, args.output, joint_map=args.joint_map, side=args.side,
-                          rebind=args.rebind, print_guess=show_guess)
+                          rebind=args.rebind, print_guess=None if args.quiet else show_guess)
     for line in report.muscle_lines():
         log.info(line)
     _done(args, f"wrote {args.output}: {len(report.muscles)} muscles fitted to {args.input}")

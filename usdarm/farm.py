@@ -29,6 +29,7 @@ import contextlib
 import logging
 import os
 import shutil
+import signal
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -143,8 +144,11 @@ def _bake_chunk(input_path: str, chunk_path: str, start: float, end: float, expe
 # --------------------------------------------------------------------------- Dask
 
 
-def _connect(scheduler: str | None, workers: int):
-    """(client, cluster or None, seconds to start): a LocalCluster unless ``scheduler`` is given."""
+def _connect(scheduler: str | None, workers: int, scratch: Path | None = None):
+    """(client, cluster or None, seconds to start): a LocalCluster unless ``scheduler`` is given.
+
+    scratch: the workers' local directory (Dask's ``dask-scratch-space``), removed by the caller.
+    """
     from dask.distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
@@ -162,8 +166,16 @@ def _connect(scheduler: str | None, workers: int):
         raise UsdArmError("", "", f"--workers must be >= 1, got {workers}")
     # No dashboard, the scheduler's small HTTP server on a free port (two bakes on one host never clash),
     # and quiet workers: a chunk's error reaches the client through its future, shutdown chatter does not.
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.CRITICAL)
+    # Worker processes start with SIGINT ignored (a disposition they inherit): Ctrl-C reaches the
+    # whole process group, and only this process should answer it, by closing the cluster.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.CRITICAL,
+                               local_directory=None if scratch is None else str(scratch))
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     try:
         client = Client(cluster)
     except BaseException:
@@ -172,15 +184,22 @@ def _connect(scheduler: str | None, workers: int):
     return client, cluster, time.perf_counter() - t0
 
 
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
 @contextlib.contextmanager
 def _quiet_dask():
     """Dask logs its cluster's life at INFO; the CLI's root handler would print every line of it."""
     import distributed  # noqa: F401  (importing it configures its loggers: quiet them afterwards)
 
+    # CRITICAL: a chunk's failure reaches the client through its future; what the loggers would
+    # add is shutdown chatter ("Worker process still alive after 4.0 seconds, killing").
     logger = logging.getLogger("distributed")
     previous = logger.level
-    if logger.getEffectiveLevel() < logging.WARNING:
-        logger.setLevel(logging.WARNING)
+    logger.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
@@ -265,6 +284,7 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
     runs = split_times(times, chunk_frames)
 
     work = Path(tempfile.mkdtemp(prefix=f".{target.stem}.chunks.tmp", dir=target.parent))
+    scratch = Path(tempfile.mkdtemp(prefix="usdarm-dask-scratch-"))  # the workers' spill space, removed below
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(work, 0o777 & ~umask)  # mkdtemp's 0700 would hide the chunks from other users of the output
@@ -272,7 +292,7 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
     try:
         jobs = [(i, run, work / chunk_name(target, i)) for i, run in enumerate(runs)]
         with _quiet_dask():
-            client, cluster, report.seconds["startup"] = _connect(scheduler, workers)
+            client, cluster, report.seconds["startup"] = _connect(scheduler, workers, scratch)
             try:
                 t0 = time.perf_counter()
                 _run_chunks(client, jobs, input_path=input_path, volume_mode=volume_mode, retries=retries,
@@ -301,6 +321,7 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
     finally:
         if work.exists():
             shutil.rmtree(work, ignore_errors=True)
+        shutil.rmtree(scratch, ignore_errors=True)
     report.chunks = [Chunk(folder / c.path.name, c.first, c.last) for c in report.stitch.chunks]
     report.seconds["total"] = time.perf_counter() - t_total
     for line in report.summary_lines():
