@@ -292,3 +292,56 @@ def test_the_command_refuses_a_sublayer_as_output_in_one_line(shot):
     assert result.stderr.startswith("usdarm: error: ") and len(result.stderr.splitlines()) == 1
     assert "rig.usda" in result.stderr and "Traceback" not in result.stderr
     assert _layers(shot) == before
+
+
+# ----------------------------------------------------------------------------- a chunked bake on Dask
+
+#: What must never reach the terminal of an interrupted chunked bake.
+DASK_NOISE = ("Traceback", "Worker process still alive", "distributed.", "KeyboardInterrupt")
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_stopped_chunked_bake_exits_130_in_one_line_and_leaves_nothing(sig, rig, tmp_path):
+    """Ctrl-C reaches the whole process group (the workers too): one line, no worker noise, no
+    output, no chunk folder, no Dask scratch space (TMPDIR and the working folder stay empty)."""
+    import pty
+
+    path, digest = rig
+    folder, scratch = tmp_path / "out", tmp_path / "tmp"
+    folder.mkdir()
+    scratch.mkdir()
+    out = folder / OUTPUT
+    master, slave = pty.openpty()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "usdarm", "bake", str(path), "-o", str(out), "--chunk-frames", "25"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave, cwd=folder, start_new_session=True,
+        env={**os.environ, "TMPDIR": str(scratch)})
+    os.close(slave)
+    terminal, reached = b"", False
+    try:
+        deadline = time.monotonic() + 10 * DEADLINE  # a guard against a hung child, not a timing
+        while time.monotonic() < deadline and process.poll() is None and not reached:
+            terminal += _read_available(master, 0.05)
+            reached = b"chunks [" in terminal  # the cluster is up and the chunks are submitted
+        assert reached, terminal.decode(errors="replace")[-500:]
+        os.killpg(process.pid, SIGNALS[sig])
+        returncode = process.wait(timeout=10 * DEADLINE)
+        while chunk := _read_available(master, 0.2):
+            terminal += chunk
+        stdout = process.stdout.read().decode(errors="replace")
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+        process.stdout.close()
+        os.close(master)
+    text = terminal.decode(errors="replace")
+    lines = [line.split("\r")[-1].strip() for line in text.replace("\r\n", "\n").split("\n")]
+    lines = [line for line in lines if line and not line.startswith("chunks [")]
+    assert returncode == 130, (returncode, text[-800:])
+    assert lines == ["usdarm: interrupted; nothing was written"], text[-800:]
+    assert not any(noise in text for noise in DASK_NOISE), text[-800:]
+    assert stdout == ""
+    assert list(folder.iterdir()) == [], "no output, no chunk folder, no hidden work folder, no scratch space"
+    assert list(scratch.iterdir()) == [], "the workers' scratch space is removed"
+    assert _digest(path) == digest

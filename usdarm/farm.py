@@ -291,7 +291,10 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
     report = FarmReport(output=target, times=times, chunks=[], workers=None if scheduler else workers)
     try:
         jobs = [(i, run, work / chunk_name(target, i)) for i, run in enumerate(runs)]
-        with _quiet_dask():
+        import dask
+
+        # the scheduler's and the workers' dask-scratch-space go into scratch, removed below
+        with _quiet_dask(), dask.config.set({"temporary-directory": str(scratch)}):
             client, cluster, report.seconds["startup"] = _connect(scheduler, workers, scratch)
             try:
                 t0 = time.perf_counter()
