@@ -62,3 +62,53 @@ def test_render_file_refuses_bad_outputs_before_any_work(tube, tmp_path):
     with pytest.raises(UsdArmError, match="folder"):
         show.render_file(rig_path, tmp_path / "missing" / "picture.png")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_bake_draws_the_bones_of_its_deactivated_skeleton_where_they_moved(tube):
+    """A bake deactivates its Skeleton; skeletons_of_bake reads it from the same layers anyway, and the
+    joints drawn are the rig's joints at that time (skeleton -> world), not the rest pose."""
+    rig_path, baked_path = tube
+    rig = Rig(Usd.Stage.Open(str(rig_path)))
+    baked = Usd.Stage.Open(str(baked_path))
+    assert show.scene_from_stage(baked, TIME).bones == []  # the composed bake has no active Skeleton
+    scene = show.scene_from_stage(baked, TIME, skeleton_stage=show.skeletons_of_bake(baked))
+    assert len(scene.bones) == len(rig.joints) - 1
+    expected = rig.joint_skel_transforms(TIME)[:, 3, :3] @ rig.skel_to_root[:3, :3] + rig.skel_to_root[3, :3]
+    np.testing.assert_allclose(scene.joints, expected, atol=1e-6)
+    assert not np.allclose(scene.joints, rig.bind_transforms[:, 3, :3])  # the elbow flexed
+    assert baked.GetPrimAtPath("/Arm/Skel").IsActive() is False  # the bake's own stage is untouched
+
+
+def test_pictures_of_one_bake_share_one_camera(tube, tmp_path, monkeypatch):
+    """Every frame of one file is framed alike: the camera frames the whole animation."""
+    from usdarm import render
+
+    _, baked_path = tube
+    cameras = []
+    monkeypatch.setattr(render, "render_png", lambda scene, path, **kw: cameras.append(kw["camera"]) or path)
+    for frame in (0.0, TIME):
+        show.render_file(baked_path, tmp_path / f"f{frame:g}.png", frame=frame, progress=False)
+    assert cameras[0] is not None and cameras[0] == cameras[1]
+
+
+def test_a_frame_past_the_animation_warns_in_one_line(tube, tmp_path, monkeypatch, capsys):
+    from usdarm import cli, render
+
+    _, baked_path = tube
+    monkeypatch.setattr(render, "render_png", lambda scene, path, **kw: path)
+    assert cli.main(["render", str(baked_path), "-o", str(tmp_path / "late.png"), "--frame", "999"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"usdarm: {baked_path}: --frame 999 lies outside the animation (0-2): it shows the pose at 2"]
+
+
+def test_demo_frames_sample_the_whole_motion():
+    from usdarm import demo
+    from usdarm.sample_arm import motion
+
+    assert demo.demo_times(None) is None
+    assert demo.demo_times(1) == [motion.FIRST_FRAME]
+    five = demo.demo_times(5)
+    assert five == [0.0, 12.0, 24.0, 36.0, 48.0]
+    assert five[0] == motion.FIRST_FRAME and five[-1] == motion.LAST_FRAME
+    assert motion.FULL_FLEXION_FRAME in five
+    assert len(demo.demo_times(49)) == 49

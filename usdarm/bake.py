@@ -380,8 +380,11 @@ def bake_rig_frames(bound: BoundRig, times: list[float], *, volume_mode: str | N
 
 @terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
-              progress: bool = True, clip_range: bool = False) -> BakeReport:
-    """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
+              progress: bool = True, clip_range: bool = False, times: list[float] | None = None) -> BakeReport:
+    """``usdarm bake``: evaluate every time sample in range, write one layer over the input.
+
+    times: evaluate exactly these time codes (sorted) instead of every one in [start, end].
+    """
     from .progress import ProgressBar
 
     stage = open_stage(input_path)
@@ -389,7 +392,8 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     check_output(output_path, inputs)  # fail before the work, not after
     refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     rig = Rig(stage, file=str(input_path))
-    times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
+    # a bad range fails here too, before the bind
+    times = rig.time_codes(start, end) if times is None else sorted(float(t) for t in times)
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
     bound = binding.bind(rig)

@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
         "usdarm demo -o demo",
     )
     p.add_argument("-o", "--output", type=Path, default=Path("usdarm_demo"), help="folder to write into")
-    p.add_argument("--frames", type=int, default=None, help="bake only the first N frames (quick look)")
+    p.add_argument("--frames", type=int, default=None, help="bake N frames spread over the whole motion, first and last included (quick look)")
 
     p = _sub(
         sub, "rig", "fit the sample's muscles to any UsdSkel body, as a layer over the input",

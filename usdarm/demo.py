@@ -17,6 +17,22 @@ from .errors import UsdArmError
 log = logging.getLogger("usdarm")
 
 
+def demo_times(frames: int | None) -> list[float] | None:
+    """None (every frame), or ``frames`` whole frames spread over the whole motion, first and last included."""
+    if frames is None:
+        return None
+    first, last = sample_motion.FIRST_FRAME, sample_motion.LAST_FRAME
+    if frames < 1:
+        raise UsdArmError("", "", f"--frames must be >= 1, got {frames}")
+    if frames == 1:
+        return [float(first)]
+    return sorted({float(round(first + (last - first) * i / (frames - 1))) for i in range(frames)})
+
+
+def _nearest(times: list[float], wanted: float) -> float:
+    return min(times, key=lambda t: (abs(t - wanted), t))
+
+
 def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     """Run the demo into ``folder``; yields each path as it is written."""
     folder = Path(folder)
@@ -33,9 +49,8 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     bake.bind_file(rig_path, bound_path)
     yield bound_path
 
-    end = None if frames is None else sample_motion.FIRST_FRAME + max(frames, 1) - 1
     baked_path = folder / "arm_baked.usdc"
-    report = bake.bake_file(bound_path, baked_path, end=end, progress=progress)
+    report = bake.bake_file(bound_path, baked_path, times=demo_times(frames), progress=progress)
     for line in report.summary_lines():
         log.info(line)
     yield baked_path
@@ -53,7 +68,7 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     show.render_file(baked_path, rest_png, frame=sample_motion.FIRST_FRAME, view="three-quarter", progress=False)
     yield rest_png
     last = report.times[-1]
-    flex_time = min(float(sample_motion.FULL_FLEXION_FRAME), last)
+    flex_time = _nearest(report.times, sample_motion.FULL_FLEXION_FRAME)
     flex_png = folder / "arm_flexion.png"
     show.render_file(baked_path, flex_png, frame=flex_time, view="three-quarter", progress=False)
     yield flex_png

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdSkel
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from . import binding, tokens
 from .errors import UsdArmError, number
@@ -76,6 +76,7 @@ def scene_from_stage(
     skin_roles: Mapping[str, str] | None = None,
     include_skeletons: bool = True,
     title: str | None = None,
+    skeleton_stage: Usd.Stage | None = None,
 ) -> render.RenderScene:
     """The RenderScene of a plain or baked stage at ``time``.
 
@@ -90,7 +91,9 @@ def scene_from_stage(
 
     Bones: for every UsdSkel.Skeleton (also under a baked stage's SkelRoot that
     was retyped to Xform), the joints' world positions at ``time`` and a segment
-    from each joint to its parent.
+    from each joint to its parent. ``skeleton_stage`` (default ``stage``) is where
+    the skeletons are read: a bake deactivates its Skeleton, and
+    :func:`skeletons_of_bake` gives a view of the bake with them active again.
     """
     from . import render
 
@@ -109,11 +112,14 @@ def scene_from_stage(
             mesh = _scene_mesh(prim, time, xform_cache, skin_roles)
             if mesh is not None:
                 meshes.append(mesh)
-        elif include_skeletons and prim.IsA(UsdSkel.Skeleton):
+    skeleton_stage = stage if skeleton_stage is None else skeleton_stage
+    bone_xforms = xform_cache if skeleton_stage is stage else UsdGeom.XformCache(time)
+    for prim in skeleton_stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
+        if include_skeletons and prim.IsA(UsdSkel.Skeleton):
             skeleton_query = skel_cache.GetSkelQuery(UsdSkel.Skeleton(prim))
             if not skeleton_query:
                 continue
-            world = skeleton_query.ComputeJointWorldTransforms(xform_cache)
+            world = skeleton_query.ComputeJointWorldTransforms(bone_xforms)
             if not len(world):
                 log.warning("%s: no joint transforms at time %s; skeleton not drawn", prim.GetPath(), time)
                 continue
@@ -165,9 +171,44 @@ def _scene_mesh(prim: Usd.Prim, time: Usd.TimeCode, xform_cache, skin_roles: Map
         raise UsdArmError(path, error.attribute, error.message) from None
 
 
+def skeletons_of_bake(stage: Usd.Stage) -> Usd.Stage:
+    """The same layers with every Skeleton a bake deactivated active again, in a session layer.
+
+    Nothing is written: the edit lives in an anonymous session layer of a second stage, which
+    only scene_from_stage's bone drawing reads (its meshes still come from ``stage``).
+    """
+    view = Usd.Stage.Open(stage.GetRootLayer(), Sdf.Layer.CreateAnonymous("usdarm-bones"), Usd.Stage.LoadAll)
+    with Usd.EditContext(view, view.GetSessionLayer()):
+        for prim in view.TraverseAll():
+            if not prim.IsActive() and any(spec.typeName == "Skeleton" for spec in prim.GetPrimStack()):
+                prim.SetActive(True)
+    return view
+
+
+def _animation_bounds(stage: Usd.Stage, times: list[float]) -> np.ndarray | None:
+    """(2, 3) world bounds of the stage's drawn geometry over ``times`` (authored extents), or None."""
+    lows, highs = [], []
+    for time in times:
+        cache = UsdGeom.BBoxCache(Usd.TimeCode(time), [UsdGeom.Tokens.default_, UsdGeom.Tokens.render])
+        box = cache.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange()
+        if not box.IsEmpty():
+            lows.append(np.array(box.GetMin()))
+            highs.append(np.array(box.GetMax()))
+    if not lows:
+        return None
+    return np.stack([np.min(lows, axis=0), np.max(highs, axis=0)])
+
+
 def _times(stage: Usd.Stage, rig: Rig | None) -> list[float]:
+    """The times to draw: the rig's time codes, a bake's sampled times, else the stage's whole frames."""
     if rig is not None:
         return rig.time_codes()
+    sampled = set()
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Mesh):
+            sampled.update(UsdGeom.Mesh(prim).GetPointsAttr().GetTimeSamples())
+    if sampled:
+        return sorted(float(t) for t in sampled)
     if stage.HasAuthoredTimeCodeRange():
         start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
         return [float(t) for t in np.arange(np.ceil(start), np.floor(end) + 1)]
@@ -191,11 +232,13 @@ def render_file(input_path: Path, output_path: Path, *, frame: float | None = No
         rig = Rig(stage, file=str(input_path))
         evaluator = Evaluator(binding.bind(rig))
 
+    bones = skeletons_of_bake(stage) if rig is None else None
+
     def scene_at(time: float):
         title = f"{Path(input_path).name}  t={time:g}"
         if evaluator is not None:
             return scene_from_frame(evaluator.bound, evaluator.evaluate(time), title=title)
-        return scene_from_stage(stage, Usd.TimeCode(time), title=title)
+        return scene_from_stage(stage, Usd.TimeCode(time), title=title, skeleton_stage=bones)
 
     window = (int(size), int(size))
     if suffix in IMAGE_SUFFIXES:
@@ -205,7 +248,15 @@ def render_file(input_path: Path, output_path: Path, *, frame: float | None = No
                         number(frame), number(times[0]), number(times[-1]),
                         f"at {number(times[-1] if frame > times[-1] else times[0])}")
         time = frame if frame is not None else times[0]
-        return render.render_png(scene_at(time), output_path, view=view, window_size=window)
+        scene = scene_at(time)
+        camera = None
+        if rig is None:  # a bake: one camera for every frame of the file, framing the whole animation
+            bounds = _animation_bounds(stage, times)
+            own = scene.bounds()
+            if bounds is not None and own is not None:
+                bounds = np.stack([np.minimum(bounds[0], own[0]), np.maximum(bounds[1], own[1])])
+                camera = render.camera_for_bounds(bounds, view=view, up_axis=scene.up_axis)
+        return render.render_png(scene, output_path, view=view, window_size=window, camera=camera)
     times = _times(stage, rig)
     scenes = []
     with ProgressBar(len(times), label="render", enabled=progress) as bar:
