@@ -376,3 +376,19 @@ def test_render_animation_writes_mp4_when_imageio_ffmpeg_is_installed(tmp_path):
     path = render.render_animation(scenes, tmp_path / "flex.mp4", fps=24, window_size=PANEL)
     with iio2.get_reader(str(path), format="FFMPEG") as reader:
         assert sum(1 for _ in reader) == 3
+
+
+def test_the_volume_plot_legend_sits_right_of_the_curves(tmp_path):
+    """The ±1 % band spans the curves' time range; every muscle's legend swatch lies right of it."""
+    times = np.arange(49.0)
+    names = ["BicepsBrachii", "Brachioradialis", "Deltoid", "PectoralisMajor"]
+    volumes = {name: 1.0 + 0.02 * np.sin(times / 8 + i) for i, name in enumerate(names)}
+    path = render.plot_volumes(times, volumes, tmp_path / "volumes.png", rest=dict.fromkeys(names, 1.0))
+    image = iio.imread(path)
+    band = np.array([0.35, 0.75, 0.40]) * 0.25 + 0.75
+    near_band = np.all(np.abs(image.astype(float) / 255 - band) < 0.04, axis=-1)
+    band_columns = np.flatnonzero(near_band.sum(axis=0) > 0.2 * image.shape[0])  # tall: the band, not its swatch
+    last_curve_column = band_columns.max()
+    for name, color in render.muscle_colors(volumes).items():
+        right = image[:, last_curve_column + 1:]
+        assert _pixels_of_color(right, color, min_saturation=0.6) > 10, name

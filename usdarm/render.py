@@ -738,6 +738,11 @@ def render_animation(
 # ----------------------------------------------------------------------------- volume plot
 
 
+#: Fraction of the time span left empty right of the curves for the legend (its widest name,
+#: "Brachioradialis", takes about an eighth of a 1024-pixel plot, a fifth of the time span here).
+LEGEND_ROOM = 0.3
+
+
 def plot_volumes(
     times,
     volumes: Mapping[str, Sequence[float]],
@@ -782,7 +787,10 @@ def plot_volumes(
     low, high = min(-2.0, float(finite.min())), max(2.0, float(finite.max()))
     margin = 0.05 * (high - low)
     chart.y_range = [low - margin, high + margin]
-    chart.x_range = [float(x.min()), float(x.max())]
+    # The legend sits in the chart's upper right corner: the x range leaves that much room past the
+    # last time so that it never covers a curve.
+    span = float(x.max() - x.min())
+    chart.x_range = [float(x.min()), float(x.max()) + LEGEND_ROOM * span]
     chart.legend_visible = True
 
     plotter = pv.Plotter(off_screen=True, window_size=[width, height])
