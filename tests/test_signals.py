@@ -345,3 +345,95 @@ def test_a_stopped_chunked_bake_exits_130_in_one_line_and_leaves_nothing(sig, ri
     assert list(folder.iterdir()) == [], "no output, no chunk folder, no hidden work folder, no scratch space"
     assert list(scratch.iterdir()) == [], "the workers' scratch space is removed"
     assert _digest(path) == digest
+
+
+# ----------------------------------------------------------------------------- render, rig, import-scan
+
+#: Holds a command inside its write: the named function runs, then the moment is announced and held
+#: until the signal arrives (the temporary output exists; the rename onto the output is still ahead).
+HOLD_DRIVER = r"""
+import importlib, sys, time
+from usdarm import cli
+
+module_name, _, attribute = sys.argv[1].partition(":")
+owner = importlib.import_module(module_name)
+*parents, name = attribute.split(".")
+for parent in parents:
+    owner = getattr(owner, parent)
+original = getattr(owner, name)
+
+def held(*args, **kwargs):
+    result = original(*args, **kwargs)
+    print("usdarm-test: writing", flush=True)
+    time.sleep(600)
+    return result
+
+setattr(owner, name, held)
+sys.exit(cli.main(sys.argv[2:]))
+"""
+
+
+def _scan_file(folder: Path) -> Path:
+    from small_rigs import tube_mesh
+
+    points, triangles = tube_mesh(length=20.0, radius=3.0, sections=16, spacing=2.0, cap_rings=4)
+    path = folder / "scan.obj"
+    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in points)
+                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in triangles))
+    return path
+
+
+def _body_file(folder: Path) -> Path:
+    sys.path.insert(0, str(Path(__file__).parent / "assets"))
+    import humanoid
+
+    path = folder / "humanoid.usda"
+    humanoid.build(path, cell=0.03, side="R", frames=3)
+    return path
+
+
+#: command -> (the function the driver holds in, its input, the output's name, extra arguments)
+HELD_COMMANDS = {
+    "render": ("usdarm.render:iio.imwrite", lambda folder, rig: rig, "picture.png", ["--size", "64"]),
+    "rig": ("usdarm.fit.writer:rig_stage", lambda folder, rig: _body_file(folder), "rigged.usda", ["--side", "R"]),
+    "import-scan": ("usdarm.files:stamp_creator", lambda folder, rig: _scan_file(folder), "skin.usda",
+                    ["--meters-per-unit", "0.01"]),
+}
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("command", sorted(HELD_COMMANDS))
+def test_a_stopped_command_exits_130_in_one_line_and_leaves_nothing(command, sig, rig, tmp_path):
+    held_in, make_input, output, extra = HELD_COMMANDS[command]
+    inputs, folder = tmp_path / "in", tmp_path / "out"
+    inputs.mkdir()
+    folder.mkdir()
+    source = make_input(inputs, rig[0])
+    digest = _digest(source)
+    driver = tmp_path / "driver.py"
+    driver.write_text(HOLD_DRIVER)
+    process = subprocess.Popen(
+        [sys.executable, str(driver), held_in, command, str(source), "-o", str(folder / output), *extra],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        printed = b""
+        while not printed.endswith(b"usdarm-test: writing\n"):  # blocks until the moment (or the end)
+            line = process.stdout.readline()
+            assert line, (printed, process.stderr.read()[-800:])
+            printed += line
+        os.killpg(process.pid, SIGNALS[sig])
+        returncode = process.wait(timeout=10 * DEADLINE)
+        stderr = process.stderr.read().decode(errors="replace")
+        stdout = process.stdout.read().decode(errors="replace")
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+        process.stdout.close()
+        process.stderr.close()
+    assert returncode == 130, (returncode, stderr[-800:])
+    assert stderr.splitlines()[-1:] == ["usdarm: interrupted; nothing was written"], stderr[-800:]
+    assert "Traceback" not in stderr
+    assert stdout == ""
+    assert list(folder.iterdir()) == [], "no output and no temporary file"
+    assert _digest(source) == digest
