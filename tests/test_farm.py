@@ -224,7 +224,7 @@ def test_cli_bake_ranges_then_stitch_plays_like_a_serial_bake(shot, capsys):
     assert [tuple(v) for v in clips.GetClipActive()] == [(0, 0), (3, 1), (7, 2)]
     # the topology layer sublayers the input by a path anchored at the topology layer itself
     assert Sdf.Layer.FindOrOpen(str(work / "out.topology.usda")).subLayerPaths[:] == ["../arm.usda"]
-    assert capsys.readouterr().out.strip() == str(out)
+    assert capsys.readouterr().out == ""  # -q: only errors
     _no_temporaries(work)
 
 

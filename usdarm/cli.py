@@ -280,10 +280,11 @@ def _cmd_render(args) -> int:
 def _cmd_demo(args) -> int:
     from . import demo
 
-    paths = list(demo.run_demo(args.output, frames=args.frames, progress=not args.quiet))
-    for path in paths:
-        log.info("wrote %s", path)
-    _done(args, f"wrote {len(paths)} files into {args.output}")
+    written = 0
+    for path in demo.run_demo(args.output, frames=args.frames, progress=not args.quiet):
+        log.info("wrote %s", path)  # as each is written
+        written += 1
+    _done(args, f"wrote {written} files into {args.output}")
     return EXIT_OK
 
 
