@@ -123,7 +123,7 @@ def test_planted_problems_are_all_found(tmp_path, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == len(findings) + 1
     assert lines[-1].startswith(f"not clean: {sum(f.severity == ERROR for f in findings)} errors, ")
-    assert f"ERROR {CHAIN}.{tokens.RADII}: must be finite and > 0; smallest is 0.0" in lines
+    assert f"ERROR {CHAIN}.{tokens.RADII}: must be finite and > 0; smallest is 0" in lines
 
 
 def test_stage_metadata_validators_run():

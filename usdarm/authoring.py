@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdSkel, Vt
 
 from . import tokens
-from .errors import ERROR, Finding, UsdArmError
+from .errors import ERROR, Finding, UsdArmError, number, numbers
 from .muscle_spec import KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE, MuscleSpec
 
 KIND_OF_TYPE = {
@@ -91,7 +91,7 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
     ends_ok = True
     for attribute, value in ((tokens.ORIGIN_POINT, origin), (tokens.INSERTION_POINT, insertion)):
         if value.shape != (3,) or not _finite(value):
-            bad(attribute, f"must be 3 finite numbers, got {value.tolist()}")
+            bad(attribute, f"must be 3 finite numbers, got {numbers(value)}")
             ends_ok = False
     scale = 1.0
     if ends_ok:
@@ -102,7 +102,7 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
     if spec.field_function not in tokens.FIELD_FUNCTIONS:
         bad(tokens.FIELD_FUNCTION, f"is {spec.field_function!r}; allowed: {', '.join(tokens.FIELD_FUNCTIONS)}")
     if not (math.isfinite(spec.threshold) and 0.0 < spec.threshold < 1.0):
-        bad(tokens.THRESHOLD, f"is {spec.threshold}; it must lie in (0, 1)")
+        bad(tokens.THRESHOLD, f"is {number(spec.threshold)}; it must lie in (0, 1)")
     if spec.interpolation not in tokens.INTERPOLATIONS:
         bad(tokens.INTERPOLATION, f"is {spec.interpolation!r}; allowed: {', '.join(tokens.INTERPOLATIONS)}")
     if spec.volume_mode not in tokens.VOLUME_MODES:
@@ -111,16 +111,16 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
     if spec.kind == KIND_POINT:
         axes = np.asarray(spec.axes if spec.axes is not None else [], dtype=np.float64)
         if axes.shape != (3,) or not _finite(axes) or np.any(axes <= 0):
-            bad(tokens.AXES, f"must be 3 finite semi-axes > 0, got {axes.tolist()}")
+            bad(tokens.AXES, f"must be 3 finite semi-axes > 0, got {numbers(axes)}")
         b_dir = np.asarray(spec.b_direction if spec.b_direction is not None else [], dtype=np.float64)
         if b_dir.shape != (3,) or not _finite(b_dir) or np.linalg.norm(b_dir) == 0:
-            bad(tokens.B_DIRECTION, f"must be a finite non-zero vector, got {b_dir.tolist()}")
+            bad(tokens.B_DIRECTION, f"must be a finite non-zero vector, got {numbers(b_dir)}")
         elif ends_ok and np.linalg.norm(insertion - origin) > 0:
             a_dir = (insertion - origin) / np.linalg.norm(insertion - origin)
             if np.linalg.norm(np.cross(a_dir, b_dir / np.linalg.norm(b_dir))) < PARALLEL_SINE:
                 bad(tokens.B_DIRECTION, "is parallel to origin->insertion; it must point across the muscle")
         if not (math.isfinite(spec.center_fraction) and 0.0 <= spec.center_fraction <= 1.0):
-            bad(tokens.CENTER_FRACTION, f"is {spec.center_fraction}; it must lie in [0, 1]")
+            bad(tokens.CENTER_FRACTION, f"is {number(spec.center_fraction)}; it must lie in [0, 1]")
         return found
 
     points = np.asarray(spec.points if spec.points is not None else np.zeros((0, 3)), dtype=np.float64)
@@ -129,7 +129,7 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
     if not points_ok:
         bad(tokens.POINTS, "must be finite 3-D points")
     if radii.size and (not _finite(radii) or np.any(radii <= 0)):
-        bad(tokens.RADII, f"must be finite and > 0; smallest is {np.nanmin(radii) if _finite(radii) else 'not finite'}")
+        bad(tokens.RADII, f"must be finite and > 0; smallest is {number(np.nanmin(radii)) if _finite(radii) else 'not finite'}")
 
     if spec.kind == KIND_SEGMENT:
         if points_ok and len(points) < 2:

@@ -17,6 +17,13 @@ def number(value) -> str:
     return f"{float(value):.6g}"
 
 
+def numbers(values) -> str:
+    """A list of numbers, each to the digits that matter: ``[10, 2.2, -1.6]``."""
+    import numpy as np
+
+    return "[" + ", ".join(number(v) for v in np.ravel(np.asarray(values, dtype=np.float64))) + "]"
+
+
 @dataclass(frozen=True)
 class Finding:
     """One problem found on a stage."""

@@ -435,9 +435,9 @@ class Rig:
                 except KeyError:
                     raise self._error(prim, tokens.MUSCLES, f"targets {target}, which is not a muscle of this skeleton")
             if not (0.0 < settings.alpha < 1.0):
-                raise self._error(prim, tokens.ALPHA, f"is {settings.alpha}; it must lie in (0, 1)")
+                raise self._error(prim, tokens.ALPHA, f"is {number(settings.alpha)}; it must lie in (0, 1)")
             if not (0.0 <= settings.blend_band <= settings.alpha):
-                raise self._error(prim, tokens.BLEND_BAND, f"is {settings.blend_band}; it must lie in [0, arm:alpha]")
+                raise self._error(prim, tokens.BLEND_BAND, f"is {number(settings.blend_band)}; it must lie in [0, arm:alpha]")
             if settings.relax_iterations < 0:
                 raise self._error(prim, tokens.RELAX_ITERATIONS, f"is {settings.relax_iterations}; it must be >= 0")
             if settings.slide_iterations < 0:
