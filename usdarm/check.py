@@ -19,8 +19,9 @@ not it is under a SkelRoot: joint counts of bindTransforms / restTransforms /
 arm:bindingOffsets, the role map and the muscle attachments name existing
 joints, the animation source is a SkelAnimation with one value per joint,
 muscle sizes are positive and finite (authoring.muscle_findings), muscle
-previews are closed manifolds (an open skin is a WARNING: usdarm copes with it), and no floating-point value anywhere (default
-or time sample) is NaN or infinite.
+previews are closed manifolds (an open skin is a WARNING: usdarm copes with
+it), and no floating-point value anywhere (default or time sample) is NaN or
+infinite. ``refuse_errors`` is the same verdict for bind, bake and rig.
 
 One usd-core finding is dropped as noise: ``SkelBindingApiValidator``'s
 InvalidSkelBindingAPIApply on prims below a SkelRoot that a bake retyped to
