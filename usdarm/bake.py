@@ -29,6 +29,7 @@ from pxr import Gf, Sdf, Vt
 
 from . import baked, tokens
 from .files import atomic_output, check_output, new_layer_over, terminate_as_interrupt
+from .check import refuse_errors
 from .other_prims import OtherPrims
 from .rig import Rig, layer_stack_paths, open_stage
 
@@ -153,6 +154,7 @@ def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> N
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
+    refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     bound = binding.bind(Rig(stage, file=str(input_path)), rebind=rebind)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
@@ -421,15 +423,20 @@ def bake_rig_frames(bound: BoundRig, times: list[float], *, volume_mode: str | N
 
 @terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
-              progress: bool = True, clip_range: bool = False) -> BakeReport:
-    """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
+              progress: bool = True, clip_range: bool = False, times: list[float] | None = None) -> BakeReport:
+    """``usdarm bake``: evaluate every time sample in range, write one layer over the input.
+
+    times: evaluate exactly these time codes (sorted) instead of every one in [start, end].
+    """
     from .progress import ProgressBar
 
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
+    refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     rig = Rig(stage, file=str(input_path))
-    times = rig.time_codes(start, end)  # a bad range fails here too, before the bind
+    # a bad range fails here too, before the bind
+    times = rig.time_codes(start, end) if times is None else sorted(float(t) for t in times)
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
     bound = binding.bind(rig)
