@@ -101,6 +101,13 @@ def test_chunked_bake_on_a_local_cluster_plays_like_a_serial_bake(shot):
     assert [(c.first, c.last) for c in report.chunks] == [(0, 2), (3, 5), (6, 8)]
     assert report.seconds["startup"] > 0 and report.stitch.clip_path == "/Arm"
     assert_plays_like(out, serial)
+    # the muscles' volume report covers every chunk's frames, as the serial bake's does
+    plain = bake_file(rig, folder / "local" / "plain.usda", progress=False)
+    assert report.volumes.times == [float(t) for t in plain.times]
+    assert report.volumes.muscle_names == plain.muscle_names and len(plain.muscle_names) > 0
+    np.testing.assert_allclose(report.volumes.volumes, plain.volumes, rtol=1e-12)
+    assert report.summary_lines()[1:] == plain.summary_lines()[1:]
+    (folder / "local" / "plain.usda").unlink()
     # between frames too (motion blur): value clips interpolate across chunk boundaries
     assert_plays_like(out, serial, times=np.arange(-0.5, FRAMES, 0.25))
 

@@ -35,6 +35,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdUtils, Vt
 
 from . import baked, tokens
@@ -89,14 +90,18 @@ class FarmReport:
     workers: int | None  # None for an external scheduler
     stitch: StitchReport | None = None
     seconds: dict = field(default_factory=dict)  # startup, bake, stitch, total
+    volumes: object = None  # bake.BakeReport of all chunks' frames together: the muscles' volume drift
 
     def summary_lines(self) -> list[str]:
+        """The first line says what was baked where; then each muscle's worst volume drift over
+        all chunks, as a plain bake reports it."""
         where = f"{self.workers} local workers" if self.workers else "the Dask scheduler"
         s = self.seconds
+        drift = self.volumes.summary_lines()[1:] if self.volumes is not None else []
         return [
             f"baked {len(self.times)} time samples in {len(self.chunks)} chunks on {where} "
             f"(cluster {s.get('startup', 0):.1f}s, bake {s.get('bake', 0):.1f}s, stitch {s.get('stitch', 0):.1f}s)"
-        ]
+        ] + drift
 
 
 # --------------------------------------------------------------------------- chunking
@@ -124,8 +129,9 @@ class ChunkFailed(RuntimeError):
 
 
 def _bake_chunk(input_path: str, chunk_path: str, start: float, end: float, expected: list[float],
-                volume_mode: str | None) -> str:
-    """The Dask task: bake one time range of the input into one clip layer."""
+                volume_mode: str | None) -> tuple:
+    """The Dask task: bake one time range of the input into one clip layer; returns (its times,
+    muscle names, (F, M) volumes, (M,) rest volumes) as plain lists, for the volume report."""
     from .bake import bake_file
 
     try:
@@ -138,7 +144,8 @@ def _bake_chunk(input_path: str, chunk_path: str, start: float, end: float, expe
     if [float(t) for t in report.times] != [float(t) for t in expected]:
         raise ChunkFailed(f"the input changed during the bake: expected {len(expected)} time codes in "
                           f"[{start:g}, {end:g}], the worker found {len(report.times)}")
-    return chunk_path
+    return (list(map(float, report.times)), list(report.muscle_names), np.asarray(report.volumes).tolist(),
+            np.asarray(report.rest_volumes).tolist())
 
 
 # --------------------------------------------------------------------------- Dask
@@ -207,14 +214,15 @@ def _quiet_dask():
 
 
 def _run_chunks(client, jobs: list[tuple[int, list[float], Path]], *, input_path: Path, volume_mode, retries: int,
-                progress: bool) -> None:
-    """Submit one task per chunk, wait for all; the first chunk that still fails raises."""
+                progress: bool) -> list[tuple]:
+    """Submit one task per chunk, wait for all; the first chunk that still fails raises. Returns
+    each chunk's _bake_chunk result, in chunk order."""
     from dask.distributed import as_completed
 
     from .progress import ProgressBar
 
     token = f"{os.getpid()}-{time.monotonic_ns()}"
-    futures = {}
+    futures, results = {}, {}
     for index, times, path in jobs:
         future = client.submit(_bake_chunk, str(input_path), str(path), times[0], times[-1], times, volume_mode,
                                key=f"usdarm-chunk-{index:04d}-{token}", retries=retries, pure=False)
@@ -232,9 +240,23 @@ def _run_chunks(client, jobs: list[tuple[int, list[float], Path]], *, input_path
                     raise UsdArmError(
                         "", "", f"chunk {index} (time codes {times[0]:g}..{times[-1]:g}) failed after "
                         f"{retries + 1} tries: {detail}", file=str(input_path))
+                results[futures[future][0]] = future.result()
                 bar.advance()
     finally:
         client.cancel([f for f in futures if not f.done()])
+    return [results[index] for index, _, _ in jobs]
+
+
+def _volume_report(chunk_volumes: list[tuple]):
+    """One bake.BakeReport of every chunk's (times, names, volumes, rest volumes), in time order."""
+    from .bake import BakeReport
+
+    times = [t for chunk in chunk_volumes for t in chunk[0]]
+    names = chunk_volumes[0][1] if chunk_volumes else []
+    rest = np.asarray(chunk_volumes[0][3] if chunk_volumes else [], dtype=np.float64)
+    volumes = np.concatenate([np.asarray(chunk[2], dtype=np.float64).reshape(len(chunk[0]), len(names))
+                              for chunk in chunk_volumes]) if chunk_volumes else np.zeros((0, 0))
+    return BakeReport(times=times, muscle_names=list(names), volumes=volumes, rest_volumes=rest)
 
 
 def bake_chunked(input, output, *, start=None, end=None, chunk_frames: int, workers: int = 2,
@@ -298,8 +320,9 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
             client, cluster, report.seconds["startup"] = _connect(scheduler, workers, scratch)
             try:
                 t0 = time.perf_counter()
-                _run_chunks(client, jobs, input_path=input_path, volume_mode=volume_mode, retries=retries,
-                            progress=progress)
+                chunk_volumes = _run_chunks(client, jobs, input_path=input_path, volume_mode=volume_mode,
+                                            retries=retries, progress=progress)
+                report.volumes = _volume_report(chunk_volumes)
                 report.seconds["bake"] = time.perf_counter() - t0
             finally:
                 client.close()
