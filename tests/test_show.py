@@ -79,16 +79,27 @@ def test_a_bake_draws_the_bones_of_its_deactivated_skeleton_where_they_moved(tub
     assert baked.GetPrimAtPath("/Arm/Skel").IsActive() is False  # the bake's own stage is untouched
 
 
-def test_pictures_of_one_bake_share_one_camera(tube, tmp_path, monkeypatch):
-    """Every frame of one file is framed alike: the camera frames the whole animation."""
+@pytest.mark.parametrize("which", ["baked", "unbaked"])
+def test_pictures_of_one_file_share_one_camera(tube, tmp_path, monkeypatch, which):
+    """Every frame of one file, baked or not, is framed alike: the camera frames the whole animation."""
     from usdarm import render
 
-    _, baked_path = tube
-    cameras = []
-    monkeypatch.setattr(render, "render_png", lambda scene, path, **kw: cameras.append(kw["camera"]) or path)
+    rig_path, baked_path = tube
+    path = baked_path if which == "baked" else rig_path
+    cameras, scenes = [], []
+
+    def record(scene, out, **kw):
+        cameras.append(kw["camera"])
+        scenes.append(scene)
+        return out
+
+    monkeypatch.setattr(render, "render_png", record)
     for frame in (0.0, TIME):
-        show.render_file(baked_path, tmp_path / f"f{frame:g}.png", frame=frame, progress=False)
+        show.render_file(path, tmp_path / f"f{frame:g}.png", frame=frame, progress=False)
     assert cameras[0] is not None and cameras[0] == cameras[1]
+    for scene in scenes:  # and it frames what each picture draws
+        box = render.camera_for_bounds(scene.bounds(), view="front", up_axis=scene.up_axis)
+        assert cameras[0].scene_size >= box.scene_size * (1 - 1e-9)
 
 
 def test_a_frame_past_the_animation_warns_in_one_line(tube, tmp_path, monkeypatch, capsys):

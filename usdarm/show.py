@@ -187,16 +187,36 @@ def skeletons_of_bake(stage: Usd.Stage) -> Usd.Stage:
 
 def _animation_bounds(stage: Usd.Stage, times: list[float]) -> np.ndarray | None:
     """(2, 3) world bounds of the stage's drawn geometry over ``times`` (authored extents), or None."""
+    # per point-based prim: a baked SkelRoot's own bound is UsdSkel's, empty with its Skeleton off
+    prims = [p for p in stage.Traverse() if p.IsA(UsdGeom.PointBased)]
     lows, highs = [], []
     for time in times:
         cache = UsdGeom.BBoxCache(Usd.TimeCode(time), [UsdGeom.Tokens.default_, UsdGeom.Tokens.render])
-        box = cache.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange()
-        if not box.IsEmpty():
-            lows.append(np.array(box.GetMin()))
-            highs.append(np.array(box.GetMax()))
+        for prim in prims:
+            box = cache.ComputeWorldBound(prim).ComputeAlignedRange()
+            if not box.IsEmpty():
+                lows.append(np.array(box.GetMin()))
+                highs.append(np.array(box.GetMax()))
     if not lows:
         return None
     return np.stack([np.min(lows, axis=0), np.max(highs, axis=0)])
+
+
+def _rig_animation_bounds(bound, times: list[float]) -> np.ndarray | None:
+    """(2, 3) world bounds of a bound rig's skins and bones over ``times`` by their global
+    skinning, grown by RIG_BOUNDS_MARGIN of their diagonal for the muscles' bulge; or None."""
+    lbs = Evaluator(bound, muscles=False)
+    boxes = [b for b in (scene_from_frame(bound, lbs.evaluate(t)).bounds() for t in times) if b is not None]
+    if not boxes:
+        return None
+    low, high = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+    pad = RIG_BOUNDS_MARGIN * float(np.linalg.norm(high - low))
+    return np.stack([low - pad, high + pad])
+
+
+#: How far (a fraction of the skinned bounds' diagonal) muscles may push the skin past plain
+#: skinning's bounds: a bulge of a few per cent of the arm's radius is far less.
+RIG_BOUNDS_MARGIN = 0.03
 
 
 def _times(stage: Usd.Stage, rig: Rig | None) -> list[float]:
@@ -249,13 +269,18 @@ def render_file(input_path: Path, output_path: Path, *, frame: float | None = No
                         f"at {number(times[-1] if frame > times[-1] else times[0])}")
         time = frame if frame is not None else times[0]
         scene = scene_at(time)
+        # one camera for every frame of the file, framing the whole animation: a bake's authored
+        # extents, or an unbaked rig's skin skinned at every time (its muscles bulge it by a few
+        # per cent at most, inside the camera's margin)
         camera = None
-        if rig is None:  # a bake: one camera for every frame of the file, framing the whole animation
-            bounds = _animation_bounds(stage, times)
-            own = scene.bounds()
-            if bounds is not None and own is not None:
+        if rig is None:
+            bounds, own = _animation_bounds(stage, times), scene.bounds()
+            if bounds is not None and own is not None:  # the bones too, which have no extent
                 bounds = np.stack([np.minimum(bounds[0], own[0]), np.maximum(bounds[1], own[1])])
-                camera = render.camera_for_bounds(bounds, view=view, up_axis=scene.up_axis)
+        else:
+            bounds = _rig_animation_bounds(evaluator.bound, times)
+        if bounds is not None:
+            camera = render.camera_for_bounds(bounds, view=view, up_axis=scene.up_axis)
         return render.render_png(scene, output_path, view=view, window_size=window, camera=camera)
     times = _times(stage, rig)
     scenes = []
