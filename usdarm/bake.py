@@ -362,18 +362,19 @@ def release_freed_memory() -> None:
 
 
 def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
-                progress=None, threads: int | None = None):
+                progress=None, threads: int | None = None, previews: str = "animated"):
     """Evaluate every time, yielding FrameResults in time order (no writes).
 
     Frames are independent of each other, so ``threads`` of them (default bake_threads())
     are evaluated at once, unless the first frame took less than SERIAL_FRAME_SECONDS; the
     kernels are compiled without the GIL. Each frame's result is a function of its time alone,
     so the output is the same for any number of threads. At most 2 * threads frames are held at
-    a time. ``progress`` is called once per frame.
+    a time. ``progress`` is called once per frame. ``previews``: Evaluator's (evaluate.PREVIEW_MODES;
+    "none" yields frames without muscle previews or volumes, and write_bake writes none).
     """
     from .evaluate import Evaluator
 
-    evaluator = Evaluator(bound, muscles=muscles, volume_mode=volume_mode)
+    evaluator = Evaluator(bound, muscles=muscles, volume_mode=volume_mode, previews=previews)
     if muscles:  # (a global-only Evaluator prepares skinning alone: little to hand back)
         release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
@@ -421,8 +422,14 @@ def bake_rig_frames(bound: BoundRig, times: list[float], *, volume_mode: str | N
 
 @terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
-              progress: bool = True, clip_range: bool = False) -> BakeReport:
-    """``usdarm bake``: evaluate every time sample in range, write one layer over the input."""
+              progress: bool = True, clip_range: bool = False, previews: str = "animated",
+              pose_tables: bool = False) -> BakeReport:
+    """``usdarm bake``: evaluate every time sample in range, write one layer over the input.
+
+    previews: evaluate.PREVIEW_MODES ("none": no muscle preview meshes or volumes written).
+    pose_tables: interpolate the muscles' states in tables over the baked poses
+    (muscle_tables.tabulate, built before the first frame) instead of holding each exactly.
+    """
     from .progress import ProgressBar
 
     stage = open_stage(input_path)
@@ -433,6 +440,10 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
     bound = binding.bind(rig)
+    if pose_tables:
+        from . import muscle_tables
+
+        bound = muscle_tables.tabulate(bound, times, volume_mode=volume_mode)
     others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
@@ -440,7 +451,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            report = write_bake(layer, bound, bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance),
-                                others=others)
+            frames = bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance, previews=previews)
+            report = write_bake(layer, bound, frames, others=others)
         layer.Save()
     return report

@@ -80,12 +80,15 @@ class BoundMuscle:
         None for an ellipsoid.
     preview: kpreview.PreviewMesh, the rest preview mesh (faces (t, 3), rest_points (p, 3),
         rest_volume in stage units cubed).
+    table: muscle_tables.MuscleTable, the muscle's states over a range of motion
+        (muscle_tables.tabulate), or None: every state computed exactly.
     """
 
     muscle: Muscle
     shape: object
     fractions: np.ndarray | None
     preview: object
+    table: object = None
 
     @property
     def spec(self):

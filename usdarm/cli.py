@@ -85,6 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--volume-mode", choices=["auto", "trueVolume", "paperRule"], default="auto",
         help="override every muscle's arm:volumeMode (default: as authored)",
     )
+    p.add_argument("--previews", choices=["animated", "rest", "none"], default="animated",
+                   help="muscle preview meshes: moved with the muscles, carried at rest by their origin joint, "
+                        "or none written (no volumes either); the skin is the same in each")
+    p.add_argument("--pose-tables", action="store_true",
+                   help="interpolate muscle states in tables over the baked poses (faster, slightly less exact)")
     p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
                    help="bake in chunks of N frames on Dask and stitch them with value clips")
     p.add_argument("--workers", type=int, default=2, metavar="K", help="local Dask workers for --chunk-frames")
@@ -248,6 +253,9 @@ def _cmd_bake(args) -> int:
     if args.chunk_frames is not None:
         from . import farm
 
+        if args.previews != "animated" or args.pose_tables:
+            raise UsdArmError("", "", "--previews and --pose-tables apply to a bake without --chunk-frames")
+
         if args.chunk_frames < 1:
             raise UsdArmError("", "", f"--chunk-frames must be >= 1, got {args.chunk_frames}")
         farm.bake_chunked(args.input, args.output, start=args.start, end=args.end, chunk_frames=args.chunk_frames,
@@ -258,7 +266,8 @@ def _cmd_bake(args) -> int:
         # chunk for `usdarm stitch` (UsdUtils.StitchClips reads each chunk's range).
         partial = args.start is not None or args.end is not None
         report = bake.bake_file(args.input, args.output, start=args.start, end=args.end,
-                                volume_mode=volume_mode, progress=not args.quiet, clip_range=partial)
+                                volume_mode=volume_mode, progress=not args.quiet, clip_range=partial,
+                                previews=args.previews, pose_tables=args.pose_tables)
         for line in report.summary_lines():
             log.info(line)
     print(args.output)

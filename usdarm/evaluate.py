@@ -45,7 +45,8 @@ class FrameResult:
 
     skin_points: per rig skin, (n, 3) float64 in the mesh's local space.
     skin_normals: per skin, (n, 3) or None (only where the input authors normals).
-    muscle_points: per rig muscle, (p, 3) preview points in the SkelRoot's space.
+    muscle_points: per rig muscle, (p, 3) preview points in the SkelRoot's space (none with
+        Evaluator(previews="none"), and then no volumes either).
     muscle_volumes: (M,) true volume of each muscle (preview mesh volume).
     paper_volumes: (M,) the volume the paper's rule alone would give.
     muscle_scales: (M,) radius scale applied on top of the paper's rule (1: none).
@@ -235,15 +236,60 @@ class _SkinEvaluator:
         return points
 
 
+def exact_muscle_state(muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: np.ndarray,
+                       volume_mode: str | None = None, activation: float = 0.0, *, with_points: bool = True):
+    """(shape_now, preview points (p, 3), volume, paper volume, scale) of a BoundMuscle for its
+    origin and insertion skinning transforms (4, 4): the paper's rule, the contraction at
+    ``activation`` in [0, 1], then (trueVolume) the hold; volume_mode overrides arm:volumeMode.
+    with_points=False: the held state without its preview where the hold does not move it
+    (points None; the paper rule's volume is the preview's, so it keeps it)."""
+    spec = muscle.spec
+    paper = kmuscles.deform_muscle(
+        muscle.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
+        mode=spec.interpolation, fractions=muscle.fractions,
+    )
+    shortening = activation * spec.max_shortening
+    if shortening > 0.0:
+        # the belly shortens between attachments the joints hold (kernels/contraction.py)
+        paper = kcontraction.contract(
+            paper, spec.origin_point @ m_origin[:3, :3] + m_origin[3, :3],
+            spec.insertion_point @ m_insertion[:3, :3] + m_insertion[3, :3], shortening)
+    mode = volume_mode or spec.volume_mode
+    if mode == "trueVolume" and shortening > 0.0 and not isinstance(paper, kmuscles.EllipsoidShape):
+        # a contracted chain or sheet is far from the radii the lattice's volume ratios are
+        # accurate for (0.93 to 1.07 of rest; volume_hold.py): the true volume at the
+        # preview's spacing holds it (0.2 % at full activation where the lattice leaves 0.4 %)
+        held = khold.hold_volume(muscle.preview, muscle.shape, paper, method="polygonize",
+                                 with_points=with_points)
+        return held.shape, held.points, held.volume, held.paper_volume, held.scale
+    if mode == "trueVolume":
+        held = khold.hold_volume(muscle.preview, muscle.shape, paper, with_points=with_points)
+        return held.shape, held.points, held.volume, held.paper_volume, held.scale
+    points, volume = kpreview.preview_volume(muscle.preview, muscle.shape, paper)
+    return paper, points, volume, volume, 1.0
+
+
+#: Evaluator(previews=...): what a frame gives of the muscles' preview meshes.
+PREVIEW_MODES = ("animated", "rest", "none")
+
+
 class Evaluator:
     """Evaluates a bound rig at any time; ``evaluate(time)`` writes nothing.
 
     muscles=False gives the global deformation only (plain linear blend
     skinning with the rig's weights), for comparisons and benchmarks.
     volume_mode overrides every muscle's arm:volumeMode when given.
+    previews (PREVIEW_MODES): "animated" moves every muscle's preview mesh with its
+    held shape; "rest" carries the rest preview rigidly with the muscle's origin
+    joint (no projection, no fold relaxation); "none" gives no previews
+    (FrameResult.muscle_points and the volumes empty: the bake writes none). The
+    skin follows the held muscles in every mode.
     """
 
-    def __init__(self, bound: BoundRig, *, muscles: bool = True, volume_mode: str | None = None):
+    def __init__(self, bound: BoundRig, *, muscles: bool = True, volume_mode: str | None = None,
+                 previews: str = "animated"):
+        if previews not in PREVIEW_MODES:
+            raise ValueError(f"unknown previews {previews!r}; expected one of {PREVIEW_MODES}")
         if not isinstance(bound, BoundRig):
             raise TypeError(f"Evaluator takes a BoundRig (usdarm.binding.bind(rig)), not {type(bound).__name__}")
         self.bound = bound
@@ -251,6 +297,7 @@ class Evaluator:
         self.muscles = bound.muscles
         self.use_muscles = muscles
         self.volume_mode = volume_mode
+        self.previews = previews
         self.skins = [_SkinEvaluator(rig, skin, muscles=muscles) for skin in bound.skins]
         self.skel_to_root = rig.skel_to_root
         # muscle states in their origin joint's frame, by quantized relative transform (see
@@ -259,6 +306,10 @@ class Evaluator:
             id(m): collections.OrderedDict() for m in bound.muscles}
         self._sizes = {id(m): max(1.0, float(np.abs(m.preview.rest_points).max(initial=0.0))) for m in bound.muscles}
 
+    #: A float-authored origin transform's projective corner (0, 0, 0, 1) is taken as exact
+    #: within this (MakeHuman's upper arm: 1 - 2e-16); the state is moved by the rotation and
+    #: translation alone, as deform_muscle reads them.
+    PROJECTIVE_TOLERANCE = 1e-12
     #: Muscle states kept per muscle (the same relative pose recurs while a joint holds still).
     RELATIVE_STATES_KEPT = 8
     #: Relative transforms are rounded to this (translations: times the muscle's size) before a
@@ -278,8 +329,9 @@ class Evaluator:
         keeps. So the state is computed in the origin's frame (origin transform identity,
         insertion D rounded to RELATIVE_QUANTUM) and moved by M_o; it is a function of the
         rounded D only, whatever frame asks first, and is reused while D recurs (the shoulder's
-        muscles while only the elbow moves, the elbow's while it holds its angle). Other
-        muscles are evaluated in place.
+        muscles while only the elbow moves, the elbow's while it holds its angle). A state of a
+        muscle at zero activation that its pose table holds (BoundMuscle.table, muscle_tables)
+        is interpolated there instead of held. Other muscles are evaluated in place.
         """
         spec = muscle.spec
         m_origin, m_insertion = skinning[muscle.origin_joint], skinning[muscle.insertion_joint]
@@ -287,11 +339,12 @@ class Evaluator:
         # rigid as Delta-Mush's restriction takes it (kdelta_mush.rigid_transforms: orthonormal to
         # 1e-6, which joint transforms authored in float, ~1e-7, pass; moving a state by such a
         # transform changes a 30 cm muscle's lengths by 3e-5 cm, below the float32 points
-        # written), with the projective column exactly (0, 0, 0, 1): the state is moved by the
-        # rotation and translation alone
+        # written), with the projective column (0, 0, 0) exactly and its corner 1 within
+        # PROJECTIVE_TOLERANCE: the state is moved by the rotation and translation alone
         rigid_origin = (
             spec.interpolation in ("rigidBlend", "translate")
-            and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and m_origin[3, 3] == 1.0
+            and np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0])
+            and abs(m_origin[3, 3] - 1.0) <= self.PROJECTIVE_TOLERANCE
             and bool(kdelta_mush.rigid_transforms(m_origin)[0])
         )
         if not rigid_origin:
@@ -307,7 +360,11 @@ class Evaluator:
         states = self._relative_states[id(muscle)]
         state = states.get(name)
         if state is None:
-            state = self._muscle_state_at(muscle, np.eye(4), key * quantum, activation)
+            state = None
+            if activation == 0.0:
+                state = self._tabulated_state(muscle, key * quantum)
+            if state is None:
+                state = self._muscle_state_at(muscle, np.eye(4), key * quantum, activation)
             states[name] = state
             while len(states) > self.RELATIVE_STATES_KEPT:
                 states.popitem(last=False)
@@ -315,36 +372,23 @@ class Evaluator:
             states.move_to_end(name)
         shape, points, volume, paper_volume, scale = state
         return (
-            kmuscles.moved_shape(shape, m_origin), points @ rotation + m_origin[3, :3],
+            kmuscles.moved_shape(shape, m_origin), None if points is None else points @ rotation + m_origin[3, :3],
             volume, paper_volume, scale,
         )
+
+    def _tabulated_state(self, muscle: BoundMuscle, relative: np.ndarray):
+        """The state interpolated in the muscle's pose table (BoundMuscle.table), or None: no
+        table, one held with another volume mode, or a pose outside it."""
+        table = muscle.table
+        if table is None or table.volume_mode != (self.volume_mode or muscle.spec.volume_mode):
+            return None
+        return table.state(muscle, relative, with_points=self.previews == "animated")
 
     def _muscle_state_at(self, muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: np.ndarray,
                          activation: float = 0.0):
         """muscle_state for given origin and insertion skinning transforms."""
-        spec = muscle.spec
-        paper = kmuscles.deform_muscle(
-            muscle.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
-            mode=spec.interpolation, fractions=muscle.fractions,
-        )
-        shortening = activation * spec.max_shortening
-        if shortening > 0.0:
-            # the belly shortens between attachments the joints hold (kernels/contraction.py)
-            paper = kcontraction.contract(
-                paper, spec.origin_point @ m_origin[:3, :3] + m_origin[3, :3],
-                spec.insertion_point @ m_insertion[:3, :3] + m_insertion[3, :3], shortening)
-        mode = self.volume_mode or spec.volume_mode
-        if mode == "trueVolume" and shortening > 0.0 and not isinstance(paper, kmuscles.EllipsoidShape):
-            # a contracted chain or sheet is far from the radii the lattice's volume ratios are
-            # accurate for (0.93 to 1.07 of rest; volume_hold.py): the true volume at the
-            # preview's spacing holds it (0.2 % at full activation where the lattice leaves 0.4 %)
-            held = khold.hold_volume(muscle.preview, muscle.shape, paper, method="polygonize")
-            return held.shape, held.points, held.volume, held.paper_volume, held.scale
-        if mode == "trueVolume":
-            held = khold.hold_volume(muscle.preview, muscle.shape, paper)
-            return held.shape, held.points, held.volume, held.paper_volume, held.scale
-        points, volume = kpreview.preview_volume(muscle.preview, muscle.shape, paper)
-        return paper, points, volume, volume, 1.0
+        return exact_muscle_state(muscle, m_origin, m_insertion, self.volume_mode, activation,
+                                  with_points=self.previews == "animated")
 
     def evaluate(self, time: float) -> FrameResult:
         """The skin and muscle preview points at ``time`` (a time code); nothing is written."""
@@ -355,10 +399,15 @@ class Evaluator:
         for m, muscle in enumerate(self.muscles if self.use_muscles else ()):  # muscles=False: global only
             shape_now, points, volume, paper_volume, scale = self.muscle_state(muscle, skinning, float(activations[m]))
             shapes.append((muscle.shape, shape_now))
+            scales.append(scale)
+            if self.previews == "none":
+                continue
+            if self.previews == "rest":
+                origin = skinning[muscle.origin_joint]
+                points = muscle.preview.rest_points @ origin[:3, :3] + origin[3, :3]
             muscle_points.append(_transform(points, self.skel_to_root))
             volumes.append(volume)
             paper_volumes.append(paper_volume)
-            scales.append(scale)
         skin_points, skin_normals = [], []
         for evaluator in self.skins:
             skel_points = evaluator.points(skinning, shapes, time)

@@ -16,6 +16,7 @@ Modules, one line each (data flows roughly top to bottom):
     fold_relax      untangles a moved preview mesh over f = T where its deformation folded it
     preview         a muscle's constant-topology preview mesh: made at rest, moved per frame
     volume_hold     the radius scale that gives a deformed muscle its rest volume back
+    pose_table      a regular grid over a muscle's relative joint poses, multilinear weights
     limb_hold       keeps the upper arm's skin outside the arm's rest volume at deep flexion
     delta_mush      Delta-Mush smoothing of the deformed skin (rest detail in smoothed frames)
     skin_slide      slides the skin over its deformed surface to spread stretch and squash

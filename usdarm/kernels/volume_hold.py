@@ -27,13 +27,13 @@ class VolumeHold:
     """Result of hold_volume.
 
     shape : the corrected shape, shape_now.scaled(scale).   points : (v, 3) the preview moved
-    onto it.   volume : its volume as measured by ``method``.   scale : s (1 = the paper's rule).
+    onto it (None: hold_volume(with_points=False) with "lattice").   volume : its volume as measured by ``method``.   scale : s (1 = the paper's rule).
     paper_volume : that measure under the paper's rule alone (s = 1).   evaluations : volumes
     measured.   converged : |volume / preview.rest_volume - 1| <= rtol.   method : the measure.
     """
 
     shape: MuscleShape
-    points: np.ndarray
+    points: np.ndarray | None
     volume: float
     scale: float
     paper_volume: float
@@ -58,6 +58,7 @@ def hold_volume(
     method: str = "lattice",
     rtol: float = VOLUME_RTOL,
     max_evaluations: int = VOLUME_MAX_EVALUATIONS,
+    with_points: bool = True,
 ) -> VolumeHold:
     """Scale the sizes of shape_now (the paper's rule) so the muscle keeps its rest volume.
 
@@ -104,6 +105,8 @@ def hold_volume(
     ----------
     preview : make_preview(rest_shape).   rest_shape : the rest shape.
     shape_now : the deformed shape from the paper's rule (muscles.deform_*).
+    with_points : False leaves the preview unmoved where the measure does not move it
+        (VolumeHold.points None with "lattice"): a hold for the skin alone.
     """
     if method not in HOLD_METHODS:
         raise ValueError(f"unknown volume method {method!r}; expected one of {HOLD_METHODS}")
@@ -116,7 +119,7 @@ def hold_volume(
         if abs(x) <= tolerance:
             x = 0.0  # the paper's rule already holds it (up to rounding)
         shape = shape_now.scaled(float(np.exp(x)))
-        points = move_preview(preview, rest_shape, shape)
+        points = move_preview(preview, rest_shape, shape) if with_points or method != "lattice" else None
         if method == "lattice":
             rest_abc = float(np.prod(rest_shape.axes))
             volume = preview.rest_volume * float(np.prod(shape.axes)) / rest_abc
@@ -182,7 +185,7 @@ def hold_volume(
     shape, points, ratio, x, g = best
     if shape is None:
         shape = shape_now.scaled(float(np.exp(x))) if x != 0.0 else shape_now
-    if points is None:
+    if points is None and with_points:
         points = move_preview(preview, rest_shape, shape)
     return VolumeHold(
         shape, points, preview.rest_volume * ratio, float(np.exp(x)),

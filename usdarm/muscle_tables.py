@@ -1,0 +1,181 @@
+"""Muscle states tabulated over a range of motion once, interpolated at every frame.
+
+A chain's or sheet's state (the radius scale that holds its true volume, its preview points)
+is a function of its insertion joint's transform relative to its origin joint, D (see
+evaluate.Evaluator.muscle_state); computing it exactly costs a lattice volume build, a few
+volume measures, a projection of the preview onto f = T and a fold relaxation, per frame.
+``tabulate_muscles`` computes it instead at the nodes of a regular grid over the poses a set of
+times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, and stores per node:
+
+    scale          the radius scale s of the held shape (deform_muscle(...).scaled(s))
+    volume         the hold's measured volume, and paper_volume the paper rule's alone
+    offsets        (v, 3) the exact preview points minus the preview rebuilt from its rest
+                   parameters on the held shape (parameterize.reconstruct), in the origin's frame
+
+A frame whose D lies in the grid's range interpolates them multilinearly: the paper's rule at
+its own D, scaled by the interpolated s; the preview rebuilt on that shape plus the interpolated
+offsets (a Newton step back onto f = T after that measured no closer to the exact preview on a
+hinge: 0.14 % of its volume either way). Exact at the nodes; between
+them the error is what tests/test_muscle_tables.py pins. Outside the range, or off the grid's
+subspace, the Evaluator computes the state exactly. The table is a function of the rig and the
+times it was built from only, so frames stay independent and deterministic. A table holds the
+states of a muscle shaped by its joints alone: at a non-zero arm:activation the Evaluator
+computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles carry their
+tables (BoundMuscle.table); the BoundRig it is given is unchanged.
+
+Storage in a bound layer, as uniform attributes on the muscle prim:
+``arm:poseTable:center`` double[6], ``arm:poseTable:axes`` double[6 k], ``arm:poseTable:low``,
+``:step`` double[k], ``:counts`` int[k], ``:scales``, ``:volumes``, ``:paperVolumes``
+double[nodes], ``:offsets`` point3f[nodes * v] (node-major).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import muscles as kmuscles
+from .kernels.delta_mush import rigid_transforms
+from .kernels.parameterize import reconstruct
+from .kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates
+
+__all__ = ["MAX_NODES", "NODE_SPACING", "MuscleTable", "tabulate", "tabulate_muscles"]
+
+#: Grid step along each principal axis of the poses (pose coordinate units: radians, and the
+#: pivot's displacement over the muscle's length), and nodes per muscle at most (the step widens
+#: until the grid fits; each node costs one exact state). On the sample's animation, true volume
+#: drift with the tables against the exact hold's: deltoid -0.06 % (+0.04 %), pectoralis
+#: -0.21 % (-0.20 %), the elbow chains -0.05 to -0.06 % (-0.06 to -0.08 %); at 0.15 and 64
+#: nodes the sheets drift -0.25 %.
+NODE_SPACING = 0.08
+MAX_NODES = 160
+
+
+@dataclass(eq=False)
+class MuscleTable:
+    """One muscle's states at the nodes of a PoseGrid (module doc); arrays (nodes,) and offsets
+    (nodes, v, 3) float32. volume_mode: the arm:volumeMode the states were held with."""
+
+    grid: PoseGrid
+    pivot: np.ndarray
+    length: float
+    volume_mode: str
+    scales: np.ndarray
+    volumes: np.ndarray
+    paper_volumes: np.ndarray
+    offsets: np.ndarray
+
+    def coordinates(self, relative: np.ndarray) -> np.ndarray:
+        return pose_coordinates(relative, self.pivot, self.length)
+
+    def state(self, muscle, relative: np.ndarray, *, with_points: bool = True):
+        """(shape, preview points (v, 3), volume, paper volume, scale) of a BoundMuscle in its
+        origin's frame at the relative transform D (4, 4), interpolated; None outside the table
+        (compute it exactly). with_points=False: points None (the skin needs the shape alone)."""
+        cell = self.grid.cell(self.coordinates(relative))
+        if cell is None:
+            return None
+        nodes, weights = cell
+        scale = float(weights @ self.scales[nodes])
+        spec = muscle.spec
+        paper = kmuscles.deform_muscle(
+            muscle.shape, spec.origin_point, spec.insertion_point, np.eye(4), relative,
+            mode=spec.interpolation, fractions=muscle.fractions,
+        )
+        shape = paper.scaled(scale) if scale != 1.0 else paper
+        volume = float(weights @ self.volumes[nodes])
+        paper_volume = float(weights @ self.paper_volumes[nodes])
+        if not with_points:
+            return shape, None, volume, paper_volume, scale
+        points = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
+        for node, weight in zip(nodes, weights):
+            if weight != 0.0:
+                points += weight * self.offsets[node]
+        return shape, points, volume, paper_volume, scale
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.scales.nbytes + self.volumes.nbytes + self.paper_volumes.nbytes + self.offsets.nbytes)
+
+
+def _relative(skinning: np.ndarray, muscle) -> np.ndarray | None:
+    """D = M_i M_o^-1 of a muscle in one pose, None where its origin transform is not rigid (the
+    Evaluator computes such states in place; evaluate.Evaluator.PROJECTIVE_TOLERANCE)."""
+    m_origin = skinning[muscle.origin_joint]
+    if not (np.array_equal(m_origin[:3, 3], [0.0, 0.0, 0.0]) and abs(m_origin[3, 3] - 1.0) <= 1e-12
+            and bool(rigid_transforms(m_origin)[0])):
+        return None
+    rotation = m_origin[:3, :3]
+    inverse = np.eye(4)
+    inverse[:3, :3] = rotation.T
+    inverse[3, :3] = -m_origin[3, :3] @ rotation.T
+    return skinning[muscle.insertion_joint] @ inverse
+
+
+def fitted_pivot(relatives: list[np.ndarray], near: np.ndarray) -> np.ndarray:
+    """The point (3,) that the relative transforms (4, 4) move least (least squares), nearest
+    ``near`` where many do (a hinge's axis): the centre of a joint the muscle spans, so that
+    the poses of a hinge have zero displacement coordinates and its grid one axis."""
+    # displacement of c + near: (c + near) A + t with A = R - I; minimize the sum of squares over c
+    a = np.concatenate([r[:3, :3] - np.eye(3) for r in relatives], axis=1)  # (3, 3n)
+    b = -np.concatenate([near @ r[:3, :3] + r[3, :3] - near for r in relatives])  # (3n,)
+    offset, *_ = np.linalg.lstsq(a.T, b, rcond=1e-9)
+    return near + offset
+
+
+def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
+                     spacing: float = NODE_SPACING, max_nodes: int = MAX_NODES) -> dict[int, MuscleTable]:
+    """A MuscleTable per chain and sheet muscle of a BoundRig over the poses of ``times``,
+    keyed by the muscle's index; state_at(muscle, m_origin, m_insertion) is the exact state
+    (evaluate.exact_muscle_state's). Ellipsoids (analytic already), muscles not following their
+    joints rigidly, and muscles whose poses span more than pose_table.MAX_AXES axes get none."""
+    tables: dict[int, MuscleTable] = {}
+    poses = [bound.rig.skinning_transforms(t) for t in times]
+    for index, muscle in enumerate(bound.muscles):
+        spec = muscle.spec
+        if isinstance(muscle.shape, kmuscles.EllipsoidShape) or spec.interpolation not in ("rigidBlend", "translate"):
+            continue
+        mode = volume_mode or spec.volume_mode
+        relatives = [_relative(p, muscle) for p in poses]
+        relatives = [r for r in relatives if r is not None]
+        length = float(np.linalg.norm(spec.insertion_point - spec.origin_point))
+        if not relatives or not length > 0.0:
+            continue
+        pivot = fitted_pivot(relatives, np.asarray(spec.insertion_point, dtype=np.float64))
+        coordinates = np.array([pose_coordinates(r, pivot, length) for r in relatives])
+        grid = PoseGrid.covering(coordinates, spacing, max_nodes)
+        if grid is None:
+            continue
+        scales, volumes, paper_volumes, offsets = [], [], [], []
+        for q in grid.node_coordinates():
+            relative = relative_from_coordinates(q, pivot, length)
+            shape, points, volume, paper_volume, scale = state_at(muscle, np.eye(4), relative)
+            rebuilt = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
+            scales.append(scale)
+            volumes.append(volume)
+            paper_volumes.append(paper_volume)
+            offsets.append((points - rebuilt).astype(np.float32))
+        tables[index] = MuscleTable(
+            grid, pivot, length, mode, np.array(scales), np.array(volumes), np.array(paper_volumes),
+            np.stack(offsets),
+        )
+    return tables
+
+
+def tabulate(bound, times=None, *, volume_mode: str | None = None, spacing: float = NODE_SPACING,
+             max_nodes: int = MAX_NODES):
+    """A new BoundRig whose muscles carry tabulate_muscles' tables over ``times`` (default: every
+    time the rig's animation authors) with the exact states of evaluate.exact_muscle_state
+    (BoundMuscle.table, where the Evaluator finds it; None for a muscle that gets none). The
+    given BoundRig is not modified."""
+    from .evaluate import exact_muscle_state
+
+    times = bound.rig.time_codes() if times is None else list(times)
+    tables = tabulate_muscles(
+        bound, times, lambda m, o, i: exact_muscle_state(m, o, i, volume_mode), volume_mode=volume_mode,
+        spacing=spacing, max_nodes=max_nodes,
+    )
+    muscles = tuple(dataclasses.replace(m, table=tables.get(index)) for index, m in enumerate(bound.muscles))
+    return dataclasses.replace(bound, muscles=muscles)
