@@ -24,11 +24,15 @@ every size's stages and rigs, so the memory target is measured as a user meets i
 the stage is written to a .usdc file and `usdarm bake` runs on it in a fresh process (bake_process:
 its VmHWM, and its whole run's seconds, reading, binding and saving included).
 
-JSON keys: ratio_full_vs_usdskel, ratio_global_vs_usdskel (at 1x), by_size (per size: vertices,
-times, ratios, peaks, bake_process), scaling (time at the largest size over 1x, per bake), peak_rss_mb (the
+JSON keys: ratio_full_vs_usdskel, ratio_global_vs_usdskel, eval_fps (Evaluator frames per second,
+2 threads), first_frame_s (a fresh `usdarm bake --start T --end T` process's wall time) and
+usdskel_process_s (a fresh python doing UsdSkel.BakeSkinning of that frame, same file),
+muscle_ms_per_frame and skin_ms_per_frame (one thread) (all at 1x), by_size (per size: vertices,
+times, ratios, peaks, bake_process, and the keys before), scaling (time at the largest size over 1x, per bake), peak_rss_mb (the
 process's), memory (input and output data, the target's limit), targets (each target and whether
 it is met), accuracy (--accuracy: every muscle's true-volume and preview-mesh volume drift over the
-animation at 1x), machine, command.
+animation at 1x), skin_accuracy (--accuracy), machine, command. --pose-tables: the full bake (and
+--accuracy) with muscle_tables.tabulate's pose tables, built at bind time (in bind_s).
 """
 
 from __future__ import annotations
@@ -322,7 +326,7 @@ class UsdArmBake:
     """usdarm's bake of a bound rig (global only or full) into a new anonymous layer."""
 
     def __init__(self, stage: Usd.Stage, times: list[float], *, muscles: bool, threads: int | None,
-                 volume_mode: str | None = None, slide_iterations: int | None = None):
+                 volume_mode: str | None = None, slide_iterations: int | None = None, pose_tables: bool = False):
         t0 = time.perf_counter()
         self.rig = Rig(stage)
         self.rig_s = time.perf_counter() - t0
@@ -333,6 +337,10 @@ class UsdArmBake:
         self.volume_mode = volume_mode
         t0 = time.perf_counter()
         self.bound = binding.bind(self.rig)
+        if pose_tables and muscles:  # bind-time work: the muscles' states over the stage's poses
+            from usdarm import muscle_tables
+
+            self.bound = muscle_tables.tabulate(self.bound, volume_mode=volume_mode)
         self.bind_s = time.perf_counter() - t0
         self.times, self.muscles, self.threads = times, muscles, threads
         self.layer = None
@@ -381,6 +389,93 @@ def data_mb(stage: Usd.Stage, bound: binding.BoundRig, frames: int) -> tuple[flo
     for muscle in bound.muscles:
         out += frames * (len(muscle.preview_rest_points) * 12 + 24 + 4)
     return inp / 2**20, out / 2**20
+
+
+# --------------------------------------------------------------------------- frame rate, first frame, layers
+
+#: Run in a fresh interpreter by first_frame_usdskel: UsdSkel.BakeSkinning of one frame, the
+#: whole process timed by the caller (python, USD's import, opening the stage, the bake).
+_USDSKEL_ONE_FRAME = """
+import sys
+from pxr import Gf, Usd, UsdSkel
+stage = Usd.Stage.Open(sys.argv[1])
+root = UsdSkel.Root(next(p for p in stage.Traverse() if p.IsA(UsdSkel.Root)))
+t = float(sys.argv[2])
+if not UsdSkel.BakeSkinning(root, Gf.Interval(t, t)):
+    sys.exit("UsdSkel.BakeSkinning failed")
+"""
+
+
+def eval_fps(bound: binding.BoundRig, times: list[float], threads: int = 2, repeat: int = 3) -> float:
+    """Evaluator frames per second with ``threads`` frame threads: one Evaluator (its preparation
+    not timed, its state reuse emptied before each run), every frame evaluated by a pool, nothing
+    written; the best of ``repeat`` runs after a warm-up frame."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from usdarm.evaluate import Evaluator
+
+    Evaluator(bound).evaluate(times[0])
+    best = float("inf")
+    for _ in range(repeat):
+        evaluator = Evaluator(bound)
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            t0 = time.perf_counter()
+            for _frame in pool.map(evaluator.evaluate, times):
+                pass
+            best = min(best, time.perf_counter() - t0)
+    return len(times) / best
+
+
+def first_frame(stage: Usd.Stage, time_code: float) -> dict:
+    """Whole-process seconds of one frame, each in a fresh process on the same .usdc file (the
+    stage flattened, its binding authored): ``usdarm bake --start T --end T`` (first_frame_s) and
+    a python doing UsdSkel.BakeSkinning of that frame (usdskel_process_s)."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="usdarm-bench-") as folder:
+        source, baked = Path(folder) / "input.usdc", Path(folder) / "baked.usdc"
+        stage.Flatten().Export(str(source))
+        t = repr(float(time_code))
+        usdarm_command = [sys.executable, "-m", "usdarm", "bake", "-q", str(source), "-o", str(baked),
+                          "--start", t, "--end", t]
+        usdskel_command = [sys.executable, "-c", _USDSKEL_ONE_FRAME, str(source), t]
+        seconds = {}
+        for name, command in (("first_frame_s", usdarm_command), ("usdskel_process_s", usdskel_command)):
+            t0 = time.perf_counter()
+            done = subprocess.run(command, capture_output=True, text=True)
+            seconds[name] = time.perf_counter() - t0
+            if done.returncode != 0:
+                raise RuntimeError(f"{name} failed ({done.returncode}): {done.stderr.strip()}")
+    return seconds
+
+
+def layer_ms_per_frame(bound: binding.BoundRig, times: list[float]) -> dict:
+    """The muscle layer's and the skin layer's milliseconds per frame, one thread: an Evaluator's
+    muscle_state calls (the paper's rule, the volume hold, the previews) against the rest of
+    evaluate (skeleton query, skin passes, normals), after one warm-up frame."""
+    from usdarm.evaluate import Evaluator
+
+    evaluator = Evaluator(bound)
+    evaluator.evaluate(times[0])
+    evaluator = Evaluator(bound)  # its own state reuse starts empty, as a bake's does
+    spent = [0.0]
+    exact = evaluator.muscle_state
+
+    def timed(muscle, skinning, activation=0.0):
+        t0 = time.perf_counter()
+        try:
+            return exact(muscle, skinning, activation)
+        finally:
+            spent[0] += time.perf_counter() - t0
+
+    evaluator.muscle_state = timed
+    t0 = time.perf_counter()
+    for t in times:
+        evaluator.evaluate(t)
+    total = time.perf_counter() - t0
+    return {"muscle_ms_per_frame": spent[0] / len(times) * 1e3,
+            "skin_ms_per_frame": (total - spent[0]) / len(times) * 1e3}
 
 
 # --------------------------------------------------------------------------- accuracy
@@ -487,6 +582,8 @@ def main(argv=None) -> int:
                         help="also time the full bake with the paper's volume rule only (--volume-mode paperRule), "
                              "without skin sliding (arm:slideIterations 0), and with neither")
     parser.add_argument("--accuracy", action="store_true", help="also measure every muscle's volume drift at 1x")
+    parser.add_argument("--pose-tables", action="store_true",
+                        help="the full bake with muscle_tables.tabulate's pose tables (built at bind time, in bind_s)")
     parser.add_argument("--json", type=Path, required=True, metavar="OUT", help="where to write the results")
     args = parser.parse_args(argv)
     if args.asset is None and (args.joint_map is not None or args.side is not None):
@@ -507,7 +604,7 @@ def main(argv=None) -> int:
             bind_in_memory(stage)  # the muscle binding of the new vertices (weights as carried over)
         vertices = sum(len(s.points) for s in Rig(stage).skins)
         print(f"[{level}] {vertices} vertices, {len(times)} frames", flush=True)
-        full_bake = UsdArmBake(stage, times, muscles=True, threads=args.threads)
+        full_bake = UsdArmBake(stage, times, muscles=True, threads=args.threads, pose_tables=args.pose_tables)
         bakes = {"usdskel": UsdSkelBake(stage, times),
                  "global": UsdArmBake(stage, times, muscles=False, threads=args.threads), "full": full_bake}
         if args.variants:
@@ -526,6 +623,12 @@ def main(argv=None) -> int:
         in_mb, out_mb = data_mb(stage, full_bake.bound, len(times))
         input_output = (in_mb, out_mb)
         process = bake_process(stage, times, args.threads)
+        layers = layer_ms_per_frame(full_bake.bound, times)
+        fps = eval_fps(full_bake.bound, times, threads=2)
+        one_frame = first_frame(stage, times[0])
+        print(f"    eval_fps {fps:.1f} (2 threads)   muscle layer {layers['muscle_ms_per_frame']:.1f} ms/frame   "
+              f"skin layer {layers['skin_ms_per_frame']:.1f} ms/frame (1 thread)   first frame "
+              f"{one_frame['first_frame_s']:.2f} s (UsdSkel's process {one_frame['usdskel_process_s']:.2f} s)", flush=True)
         by_size.append({
             "subdivisions": level, "vertices": vertices, "frames": len(times),
             "times_s": med, "runs_s": runs,
@@ -533,6 +636,7 @@ def main(argv=None) -> int:
             "peak_rss_mb": peaks,
             "rig_s": rig_s, "bind_s": bind_s, "input_mb": in_mb, "output_mb": out_mb,
             "bake_process": process, "limit_mb": 2.0 * (in_mb + out_mb) + 300.0,
+            "eval_fps": fps, **layers, **one_frame,
         })
         print(f"    usdskel {med['usdskel'] * 1e3:8.1f} ms   global {med['global'] * 1e3:8.1f} ms "
               f"({med['global'] / med['usdskel']:.2f}x)   full {med['full'] * 1e3:8.1f} ms "
@@ -557,6 +661,9 @@ def main(argv=None) -> int:
     result = {
         "ratio_full_vs_usdskel": first["ratios"]["full_vs_usdskel"],
         "ratio_global_vs_usdskel": first["ratios"]["global_vs_usdskel"],
+        "eval_fps": first["eval_fps"], "first_frame_s": first["first_frame_s"],
+        "usdskel_process_s": first["usdskel_process_s"], "muscle_ms_per_frame": first["muscle_ms_per_frame"],
+        "skin_ms_per_frame": first["skin_ms_per_frame"],
         "by_size": by_size,
         "scaling": {"vertices": growth, **scaling},
         "peak_rss_mb": peak,
@@ -564,6 +671,8 @@ def main(argv=None) -> int:
                    "usdarm_bake_peak_mb": usdarm_peak, "in_process_bake_peak_mb": in_process_peak},
         "targets": {
             "full_le_8x_usdskel": first["ratios"]["full_vs_usdskel"] <= 8.0,
+            "eval_fps_ge_30": first["eval_fps"] >= 30.0,
+            "first_frame_le_1s": first["first_frame_s"] <= 1.0,
             "global_le_1x_usdskel": first["ratios"]["global_vs_usdskel"] <= 1.0,
             f"{growth:.0f}x_vertices_full_le_{1.125 * growth:.0f}x_time": scaling["full"] <= 1.125 * growth,
             f"{growth:.0f}x_vertices_global_le_{1.125 * growth:.0f}x_time": scaling["global"] <= 1.125 * growth,
@@ -577,10 +686,16 @@ def main(argv=None) -> int:
     }
     if args.accuracy:
         bound = binding.bind(Rig(base))
+        if args.pose_tables:
+            from usdarm import muscle_tables
+
+            bound = muscle_tables.tabulate(bound)
         result["accuracy"] = accuracy(bound, times, args.threads)
         result["skin_accuracy"] = skin_accuracy(base, bound, times, sample=args.asset is None)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("ratio_full_vs_usdskel", "ratio_global_vs_usdskel", "scaling",
+    print(json.dumps({k: result[k] for k in ("ratio_full_vs_usdskel", "ratio_global_vs_usdskel", "eval_fps",
+                                             "first_frame_s", "usdskel_process_s", "muscle_ms_per_frame",
+                                             "skin_ms_per_frame", "scaling",
                                              "peak_rss_mb", "targets")}, indent=2))
     return 0
 

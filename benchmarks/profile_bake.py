@@ -13,6 +13,7 @@ rest, bake_frames' and the Evaluator's own bookkeeping, is "other").
     skeleton             Rig.skinning_transforms (UsdSkel's skeleton query)
     muscle paper rule    kmuscles.deform_muscle: attachments, the paper's volume rule
     muscle volume hold   volume_hold.hold_volume's own work (the secant on the radius scale)
+    muscle table         muscle_tables.MuscleTable.state's own work (--pose-tables: interpolation)
     lattice build        lattice_volume.LatticeVolume(): the lattice points near the shape
     lattice volume       LatticeVolume.volume(s): one volume measure
     preview move         preview.move_preview's own work
@@ -30,7 +31,9 @@ rest, bake_frames' and the Evaluator's own bookkeeping, is "other").
     evaluator (own)      Evaluator.evaluate's own work (blending, smoothing the displacements)
     write                bake.write_bake's own work (Sdf time samples, float32, extents)
 
-Prints the table and, with --json, writes it.
+Prints the table, the muscle layer's total (the muscle, lattice and preview rows) and, with
+--json, writes it. --pose-tables builds muscle_tables.tabulate's tables before the bakes
+(bind-time work, timed apart).
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_bake  # noqa: E402  (the benchmark's stages: the sample, an asset, subdivision)
 from pxr import Sdf  # noqa: E402
 
-from usdarm import bake, binding, evaluate  # noqa: E402
+from usdarm import bake, binding, evaluate, muscle_tables  # noqa: E402
 from usdarm import rig as rig_module  # noqa: E402
 from usdarm.kernels import (  # noqa: E402
     delta_mush, fold_relax, lattice_volume, limb_hold, muscles, polygonize, preview, skin_slide, skinning, volume_hold,
@@ -101,12 +104,13 @@ def instrument(timer: PassTimer) -> None:
     timer.wrap(rig_module.Rig, "skinning_transforms", "skeleton")
     timer.wrap(muscles, "deform_muscle", "muscle paper rule")
     timer.wrap(volume_hold, "hold_volume", "muscle volume hold")
+    timer.wrap(muscle_tables.MuscleTable, "state", "muscle table")
     timer.wrap(lattice_volume.LatticeVolume, "__init__", "lattice build")
     timer.wrap(lattice_volume.LatticeVolume, "volume", "lattice volume")
     for module in (preview, volume_hold):  # both call it by name
         timer.wrap(module, "move_preview", "preview move")
     timer.wrap(fold_relax.FoldRelax, "apply", "preview fold relax")
-    for module in (preview, evaluate):  # each imports these by name
+    for module in (preview, evaluate, muscle_tables):  # each imports these by name
         timer.wrap(module, "reconstruct", _by_caller("preview reconstruct", "skin reconstruct"))
     for module in (preview, polygonize, evaluate):
         timer.wrap(module, "project_to_level", _by_caller("preview project", "skin project"))
@@ -125,6 +129,7 @@ def main(argv=None) -> int:
     parser.add_argument("--subdivide", type=int, default=0, metavar="K", help="Loop-subdivide the skin K times")
     parser.add_argument("--frames", type=int, default=None, metavar="N", help="the first N frames (default all)")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the table here")
+    parser.add_argument("--pose-tables", action="store_true", help="bake with muscle_tables.tabulate's tables")
     args = parser.parse_args(argv)
 
     base = (bench_bake.asset_stage(args.asset, args.joint_map, args.side) if args.asset
@@ -136,6 +141,11 @@ def main(argv=None) -> int:
     bound = binding.bind(Rig(stage))
     rig = bound.rig
     times = rig.time_codes()[: args.frames]
+    tabulate_s = None
+    if args.pose_tables:
+        t0 = time.perf_counter()
+        bound = muscle_tables.tabulate(bound)
+        tabulate_s = time.perf_counter() - t0
     vertices = sum(len(skin.points) for skin in rig.skins)
 
     def run() -> float:
@@ -157,9 +167,14 @@ def main(argv=None) -> int:
     for name, seconds in rows:
         print(f"{name:22s} {seconds:8.3f} {seconds / total:6.1%} {seconds / len(times) * 1e3:9.2f} "
               f"{timer.calls.get(name, 0):6d}")
+    muscle_layer = sum(seconds for name, seconds in rows if name.startswith(("muscle", "lattice", "preview")))
+    print(f"{'muscle layer':22s} {muscle_layer:8.3f} {muscle_layer / total:6.1%} {muscle_layer / len(times) * 1e3:9.2f}")
+    if tabulate_s is not None:
+        print(f"pose tables built in {tabulate_s:.2f} s (bind time)")
     if args.json:
         args.json.write_text(json.dumps({
             "vertices": vertices, "muscles": len(rig.muscles), "frames": len(times), "seconds": total,
+            "muscle_layer_seconds": muscle_layer, "pose_tables_seconds": tabulate_s,
             "passes": {name: {"seconds": s, "calls": timer.calls.get(name, 0)} for name, s in rows},
             "command": " ".join([Path(sys.executable).name, *sys.argv]),
         }, indent=2) + "\n")

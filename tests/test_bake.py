@@ -79,6 +79,40 @@ def test_bake_plays_in_plain_usd_core_without_usdarm(tube, tmp_path):
     assert not np.allclose(plain[0], plain[1]), "the arm moves"
 
 
+def test_bake_previews_and_pose_tables(tube, tmp_path):
+    """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
+    --previews rest writes the rest previews carried by their origin joints; --pose-tables
+    bakes a skin close to the exact one (the tables' interpolation error, muscle_tables)."""
+    outs = {}
+    for name, options in (("animated", []), ("none", ["--previews", "none"]), ("rest", ["--previews", "rest"]),
+                          ("tables", ["--pose-tables"])):
+        outs[name] = tmp_path / f"{name}.usda"
+        assert cli.main(["bake", str(tube), "-o", str(outs[name]), "-q", *options]) == 0
+    stages = {name: Usd.Stage.Open(str(path)) for name, path in outs.items()}
+    rig = binding.bind(Rig(Usd.Stage.Open(str(tube))))
+    assert rig.muscles
+    skins = {name: UsdGeom.Mesh(stage.GetPrimAtPath("/Arm/Skin")).GetPointsAttr() for name, stage in stages.items()}
+    tables_moved = 0.0
+    for time in rig.rig.time_codes():
+        exact = np.array(skins["animated"].Get(time))
+        assert np.array_equal(np.array(skins["none"].Get(time)), exact)
+        assert np.array_equal(np.array(skins["rest"].Get(time)), exact)
+        tables_moved = max(tables_moved, np.abs(np.array(skins["tables"].Get(time)) - exact).max())
+    assert 0.0 < tables_moved <= 1e-3  # cm: interpolated (not exact) states, close to the exact ones
+    assert not stages["none"].GetPrimAtPath("/Arm/MusclePreviews").IsValid()
+    skinning = rig.rig.skinning_transforms(2.0)
+    to_root = rig.rig.skel_to_root
+    for muscle in rig.muscles:
+        assert not stages["none"].GetPrimAtPath(muscle.spec.path).GetAttribute("arm:volume").HasAuthoredValue()
+        origin = skinning[muscle.origin_joint]
+        carried = (muscle.preview.rest_points @ origin[:3, :3] + origin[3, :3]) @ to_root[:3, :3] + to_root[3, :3]
+        preview = UsdGeom.Mesh(stages["rest"].GetPrimAtPath(f"/Arm/MusclePreviews/{muscle.spec.name}"))
+        np.testing.assert_allclose(np.array(preview.GetPointsAttr().Get(2.0)), carried, atol=1e-4)
+    assert cli.main(["bake", str(tube), "-o", str(tmp_path / "c.usda"), "-q", "--previews", "none",
+                     "--chunk-frames", "2"]) == 2
+    assert not (tmp_path / "c.usda").exists()
+
+
 @pytest.mark.parametrize("suffix", [".usda", ".usdc"])
 def test_bakes_are_byte_identical(tube, tmp_path, suffix):
     first, second = tmp_path / f"a{suffix}", tmp_path / f"b{suffix}"
