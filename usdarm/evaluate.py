@@ -288,10 +288,10 @@ class Evaluator:
 
     def __init__(self, bound: BoundRig, *, muscles: bool = True, volume_mode: str | None = None,
                  previews: str = "animated"):
-        if previews not in PREVIEW_MODES:
-            raise ValueError(f"unknown previews {previews!r}; expected one of {PREVIEW_MODES}")
         if not isinstance(bound, BoundRig):
             raise TypeError(f"Evaluator takes a BoundRig (usdarm.binding.bind(rig)), not {type(bound).__name__}")
+        if previews not in PREVIEW_MODES:
+            raise ValueError(f"unknown previews {previews!r}; expected one of {PREVIEW_MODES}")
         self.bound = bound
         self.rig = rig = bound.rig
         self.muscles = bound.muscles

@@ -23,10 +23,8 @@ states of a muscle shaped by its joints alone: at a non-zero arm:activation the 
 computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles carry their
 tables (BoundMuscle.table); the BoundRig it is given is unchanged.
 
-Storage in a bound layer, as uniform attributes on the muscle prim:
-``arm:poseTable:center`` double[6], ``arm:poseTable:axes`` double[6 k], ``arm:poseTable:low``,
-``:step`` double[k], ``:counts`` int[k], ``:scales``, ``:volumes``, ``:paperVolumes``
-double[nodes], ``:offsets`` point3f[nodes * v] (node-major).
+The tables live in memory only: built once per run, before the first frame (bind-time work),
+and written to no layer.
 """
 
 from __future__ import annotations
