@@ -86,6 +86,25 @@ def test_hold_volume_on_a_flexed_chain():
     assert abs(true_volume(held.shape, MEASURE_RESOLUTION) / rest_true - 1.0) < 0.01
 
 
+@pytest.mark.parametrize("method", HOLD_METHODS)
+@pytest.mark.parametrize("kind", ["ellipsoid", "chain", "sheet"])
+def test_hold_without_points_is_the_same_hold(kind, method):
+    """with_points=False (a hold for the skin alone) gives the same shape, scale and volumes,
+    and no preview points unless the measure moved the preview ("preview")."""
+    rest, now = stretched(kind, 1.3)
+    preview = make_preview(rest, 24)
+    full = hold_volume(preview, rest, now, method=method)
+    bare = hold_volume(preview, rest, now, method=method, with_points=False)
+    assert (bare.scale, bare.volume, bare.paper_volume, bare.evaluations) == (
+        full.scale, full.volume, full.paper_volume, full.evaluations)
+    np.testing.assert_array_equal(bare.shape.radii if kind != "ellipsoid" else bare.shape.axes,
+                                  full.shape.radii if kind != "ellipsoid" else full.shape.axes)
+    if method == "preview":
+        np.testing.assert_array_equal(bare.points, full.points)
+    else:
+        assert bare.points is None and full.points.shape == preview.rest_points.shape
+
+
 if __name__ == "__main__":  # the drift tables at the design's resolution (120)
     import time
 

@@ -27,7 +27,7 @@ class VolumeHold:
     """Result of hold_volume.
 
     shape : the corrected shape, shape_now.scaled(scale).   points : (v, 3) the preview moved
-    onto it (None: hold_volume(with_points=False) with "lattice").   volume : its volume as measured by ``method``.   scale : s (1 = the paper's rule).
+    onto it (None: hold_volume(with_points=False), but for the "preview" measure).   volume : its volume as measured by ``method``.   scale : s (1 = the paper's rule).
     paper_volume : that measure under the paper's rule alone (s = 1).   evaluations : volumes
     measured.   converged : |volume / preview.rest_volume - 1| <= rtol.   method : the measure.
     """
@@ -105,8 +105,8 @@ def hold_volume(
     ----------
     preview : make_preview(rest_shape).   rest_shape : the rest shape.
     shape_now : the deformed shape from the paper's rule (muscles.deform_*).
-    with_points : False leaves the preview unmoved where the measure does not move it
-        (VolumeHold.points None with "lattice"): a hold for the skin alone.
+    with_points : False leaves the preview unmoved unless the measure moves it ("preview"):
+        VolumeHold.points None, a hold for the skin alone.
     """
     if method not in HOLD_METHODS:
         raise ValueError(f"unknown volume method {method!r}; expected one of {HOLD_METHODS}")
@@ -119,7 +119,7 @@ def hold_volume(
         if abs(x) <= tolerance:
             x = 0.0  # the paper's rule already holds it (up to rounding)
         shape = shape_now.scaled(float(np.exp(x)))
-        points = move_preview(preview, rest_shape, shape) if with_points or method != "lattice" else None
+        points = move_preview(preview, rest_shape, shape) if with_points or method == "preview" else None
         if method == "lattice":
             rest_abc = float(np.prod(rest_shape.axes))
             volume = preview.rest_volume * float(np.prod(shape.axes)) / rest_abc
