@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 
@@ -71,7 +72,10 @@ def test_bake_plays_in_plain_usd_core_without_usdarm(tube, tmp_path):
         "print(json.dumps([[list(p) for p in m.GetPointsAttr().Get(t)] for t in (0, 3)]))\n"
         "assert 'usdarm' not in sys.modules\n"
     )
-    result = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True, check=True)
+    # `import usdarm` names its schema in PXR_PLUGINPATH_NAME: a plain process has none of it
+    env = {k: v for k, v in os.environ.items() if k != "PXR_PLUGINPATH_NAME"}
+    result = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True, check=True,
+                            env=env)
     plain = np.array(json.loads(result.stdout))
     ours = Usd.Stage.Open(str(out))
     mesh = UsdGeom.Mesh(ours.GetPrimAtPath("/Arm/Skin"))

@@ -1,5 +1,6 @@
 """The codeless schema: generated files up to date, types, properties, docs and fallbacks."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -135,4 +136,33 @@ def test_schema_loads_in_a_fresh_usd_through_the_plugin_path(tmp_path):
     )
     env = {**os.environ, "PXR_PLUGINPATH_NAME": str(usdarm.schema_path())}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "0.5"
+
+
+def test_import_usdarm_registers_the_schema_without_importing_usd():
+    """`import usdarm` and `usdarm --help` load no USD, numba, scipy or scikit-image; a stage opened
+    after `import usdarm` still knows the schema (PXR_PLUGINPATH_NAME), and so does one opened in a
+    process that imported USD before usdarm (Plug)."""
+    heavy = ("pxr", "numba", "scipy", "skimage", "dask", "pyvista", "numpy")
+    script = (
+        "import sys, usdarm\n"
+        f"loaded = [m for m in {heavy!r} if m in sys.modules]\n"
+        "assert not loaded, loaded\n"
+        "from usdarm import cli\n"
+        "try:\n"
+        "    cli.main(['--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"loaded = [m for m in {heavy!r} if m in sys.modules]\n"
+        "assert not loaded, loaded\n"
+        "from pxr import Usd\n"
+        "stage = Usd.Stage.CreateInMemory()\n"
+        "p = stage.DefinePrim('/M', 'ArmSegmentMuscle')\n"
+        "print(p.GetAttribute('arm:threshold').Get())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PXR_PLUGINPATH_NAME"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "0.5"
+    usd_first = "from pxr import Usd\nimport usdarm\n" + script.split("from pxr import Usd\n", 1)[1]
+    out = subprocess.run([sys.executable, "-c", usd_first], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "0.5"

@@ -1,10 +1,10 @@
 """usdarm: an anatomically based arm rig for USD pipelines (Min et al. 2000).
 
 Importing the package registers the usdArm schema plugin before anything else
-can open a stage (see usdarm._plugin).
+can open a stage, without importing USD itself (see usdarm._plugin).
 """
 
-from ._plugin import register as _register_schema, schema_path
+from ._plugin import register_lazily as _register_schema, schema_path
 
 _register_schema()
 

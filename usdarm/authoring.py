@@ -20,9 +20,11 @@ from typing import Mapping, Sequence
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdSkel, Vt
 
-from . import tokens
+from . import _plugin, tokens
 from .errors import ERROR, Finding, UsdArmError
 from .muscle_spec import KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE, MuscleSpec
+
+_plugin.register()  # the schema is known to every stage this module reads or writes
 
 KIND_OF_TYPE = {
     tokens.POINT_MUSCLE: KIND_POINT,

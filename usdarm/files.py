@@ -20,8 +20,10 @@ from pathlib import Path
 
 from pxr import Sdf, Usd
 
-from . import __version__, tokens
+from . import _plugin, __version__, tokens
 from .errors import UsdArmError
+
+_plugin.register()  # the schema is known to every stage this module reads or writes
 
 #: File extensions of the USD layers usdarm writes.
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
