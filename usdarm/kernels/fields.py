@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.optimize import brentq
 
 from .tolerances import LEVEL_XTOL
 
@@ -173,6 +172,8 @@ def level_distance(name: str, threshold: float) -> float:
         if threshold >= 2.0 / 3.0:
             return float(np.sqrt((1.0 - threshold) / 3.0))
         return float(1.0 - np.sqrt(2.0 * threshold / 3.0))
+    from scipy.optimize import brentq  # imported here: only a shape's bounds need it, and it costs 0.1 s
+
     return float(
         brentq(lambda s: float(function.value(s)) - threshold, 0.0, 1.0, xtol=LEVEL_XTOL)
     )

@@ -21,7 +21,6 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse
-from scipy.spatial import cKDTree
 
 from .meshes import as_topology, face_centroids, unique_edges, vertex_adjacency
 from .tolerances import NORMAL_MIN_LENGTH
@@ -619,6 +618,8 @@ def displacement_smoothing(points, edges, bound, radius_edges: float):
     h = radius_edges * float(np.median(length[length > 0])) if np.any(length > 0) else 0.0
     if not h > 0.0:
         return bound, bound, scipy.sparse.identity(len(bound), format="csr")
+    from scipy.spatial import cKDTree  # imported here: skinning alone (global_skinning) needs no tree
+
     tree = cKDTree(x)
     # every vertex within h of a bound one: its nearest bound vertex is (one query per vertex,
     # not a Python list of neighbours per bound vertex, which took most of this function's time)
