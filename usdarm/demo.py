@@ -34,6 +34,19 @@ def _nearest(times: list[float], wanted: float) -> float:
     return min(times, key=lambda t: (abs(t - wanted), t))
 
 
+def _written_and_bound(folder: Path, stem: str, write):
+    """Write ``stem``.usda with ``write(path)`` and bind it to ``stem``_bound.usda; yields each
+    path as it is written and returns both."""
+    rig_path = folder / f"{stem}.usda"
+    with files.atomic_output(rig_path, inputs=[]) as tmp:
+        write(tmp)
+    yield rig_path
+    bound_path = folder / f"{stem}_bound.usda"
+    bake.bind_file(rig_path, bound_path)
+    yield bound_path
+    return rig_path, bound_path
+
+
 def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
     """Run the demo into ``folder``; yields each path as it is written."""
     folder = Path(folder)
@@ -41,14 +54,7 @@ def run_demo(folder: Path, *, frames: int | None = None, progress: bool = True):
         raise UsdArmError("", "", "exists and is not a folder", file=str(folder))
     folder.mkdir(parents=True, exist_ok=True)
 
-    rig_path = folder / "arm.usda"
-    with files.atomic_output(rig_path, inputs=[]) as tmp:
-        sample.write_sample(tmp)
-    yield rig_path
-
-    bound_path = folder / "arm_bound.usda"
-    bake.bind_file(rig_path, bound_path)
-    yield bound_path
+    rig_path, bound_path = yield from _written_and_bound(folder, "arm", sample.write_sample)
 
     baked_path = folder / "arm_baked.usdc"
     report = bake.bake_file(bound_path, baked_path, times=demo_times(frames), progress=progress)
@@ -103,13 +109,7 @@ def _flex_demo(folder: Path):
     from . import flex
     from .sample_arm import flex as sample_flex
 
-    flex_path = folder / "arm_flex.usda"
-    with files.atomic_output(flex_path, inputs=[]) as tmp:
-        sample_flex.write_flex_sample(tmp)
-    yield flex_path
-    bound_path = folder / "arm_flex_bound.usda"
-    bake.bind_file(flex_path, bound_path)
-    yield bound_path
+    _, bound_path = yield from _written_and_bound(folder, "arm_flex", sample_flex.write_flex_sample)
     png = folder / "arm_flex.png"
     flex.render_flex(bound_path, png, (flex.RISE[0], flex.RISE[1]),
                      titles=("biceps relaxed (activation 0)", "biceps flexed (activation 1)"))
