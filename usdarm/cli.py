@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
 # ---------------------------------------------------------------- usdarm activate
 
 def _add_activate_parser(sub) -> None:
-    from .activate import __doc__ as model, DEFAULT_BODY_MASS, EXTENSION_STRENGTH, FLEXION_STRENGTH
+    from .activate_model import __doc__ as model, DEFAULT_BODY_MASS, EXTENSION_STRENGTH, FLEXION_STRENGTH
 
     p = _sub(sub, "activate", "elbow muscle activation curves from the skeleton's motion, as a layer over the input",
              "usdarm activate arm.usda -o arm_active.usda\nusdarm bake arm_active.usda -o arm_baked.usdc",
