@@ -17,7 +17,8 @@ from usdarm.errors import UsdArmError
 from usdarm.fit.muscles import fit_inside, transfer_muscles
 from usdarm.fit.roles import complete_roles, guess_roles, resolve_roles, split_side
 from usdarm.fit.surface import SkinSurface
-from usdarm.fit.target import build_target, segment_distance
+from usdarm.fit.target import build_target
+from usdarm.metrics import segment_distance
 from usdarm.fit.template import TemplateMap, sample_frames
 from usdarm.fit.writer import rig_file
 from usdarm.evaluate import Evaluator

@@ -22,7 +22,7 @@ from pxr import Usd
 
 import usdarm  # noqa: F401 (registers the schema)
 from usdarm import binding
-from usdarm.fit.target import segment_distance
+from usdarm.metrics import segment_distance
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig

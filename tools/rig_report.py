@@ -26,7 +26,8 @@ import usdarm  # noqa: F401
 from usdarm import binding, metrics
 from usdarm.fit.roles import split_side
 from usdarm.fit.surface import _unit
-from usdarm.fit.target import segment_distance, up_in_skeleton
+from usdarm.fit.target import up_in_skeleton
+from usdarm.metrics import segment_distance
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig

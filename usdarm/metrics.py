@@ -27,6 +27,13 @@ def edge_ratios(rest_points: np.ndarray, points: np.ndarray, edges: np.ndarray) 
     return float(ratio.max()), float(1.0 / max(ratio.min(), 1e-12))
 
 
+def segment_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n,) distance of points (n, 3) from the segment a-b."""
+    ab = b - a
+    t = np.clip(((x - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(x - (a + t[:, None] * ab), axis=1)
+
+
 def point_line_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(n,) distance of points (n, 3) from the infinite line through a and b."""
     axis = (b - a) / np.linalg.norm(b - a)

@@ -32,13 +32,6 @@ from .kernels import surface_distance as kdistance
 ARM_REACH = 0.6
 
 
-def segment_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n,) distance of points (n, 3) from the segment a-b."""
-    ab = b - a
-    t = np.clip(((x - a) @ ab) / (ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(x - (a + t[:, None] * ab), axis=1)
-
-
 @dataclass
 class FrameQuality:
     time: float
@@ -76,7 +69,7 @@ class ArmQuality:
         gh, uh, ra = (bind[self.joint[r]] for r in ("GH", "UH", "RA"))
         x = skin.bind_points
         self.humerus = float(np.linalg.norm(uh - gh))
-        d_arm = np.minimum(segment_distance(x, gh, uh), segment_distance(x, uh, ra))
+        d_arm = np.minimum(metrics.segment_distance(x, gh, uh), metrics.segment_distance(x, uh, ra))
         self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
         self.arm_edges = edges[(d_arm[edges] < ARM_REACH * self.humerus).all(axis=1)]

@@ -10,6 +10,7 @@ from pxr import Usd, UsdGeom
 from .. import tokens
 from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
+from ..metrics import segment_distance
 from .surface import SkinSurface, _unit
 from .template import Frames
 
@@ -94,9 +95,3 @@ def build_target(rig, roles: dict[str, str], side: str) -> Target:
     frames.measure(surface.first_hit)
     return Target(joints=joints, parents=rig.parents, positions=positions, roles=idx, side=side, up=up,
                   skin_index=best, surface=surface, frames=frames, chain=chain)
-
-
-def segment_distance(x, a, b):
-    ab = b - a
-    t = np.clip(((x - a) @ ab) / (ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(x - (a + t[:, None] * ab), axis=1)
