@@ -32,6 +32,7 @@ import numpy as np
 from .kernels import muscles as kmuscles
 from .kernels import joint_weights as kjoint_weights
 from .kernels import preview as kpreview
+from .kernels.fields import smooth_step
 from .kernels.parameterize import parameterize
 from .muscle_spec import control_fractions, shape_of
 from .rig import Muscle, MuscleBinding, Rig, Skin
@@ -187,12 +188,6 @@ def joint_weights_for(rig: Rig, skin: Skin) -> tuple[np.ndarray, np.ndarray]:
         max_influences=MAX_INFLUENCES, smoothing_iterations=smoothing,
     )
     return indices.astype(np.int32), weights.astype(np.float32)
-
-
-def smooth_step(x: np.ndarray) -> np.ndarray:
-    """C1 ramp 0 -> 1 over x in [0, 1]: 3x^2 - 2x^3."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
 
 
 def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) -> MuscleBinding:

@@ -68,3 +68,15 @@ def test_level_distance_known_value_and_errors():
         level_distance("wyvill", 1.0)
     with pytest.raises(ValueError, match="wyvill"):
         field_function("gauss")
+
+
+def test_smooth_step_is_a_clamped_c1_ramp():
+    from usdarm.kernels.fields import smooth_step
+
+    x = np.linspace(-0.5, 1.5, 401)
+    y = smooth_step(x)
+    assert np.all(y[x <= 0] == 0.0) and np.all(y[x >= 1] == 1.0)
+    assert np.all(np.diff(y) >= 0.0)
+    assert smooth_step(np.array([0.5]))[0] == 0.5
+    h = 1e-6  # zero slope at both ends: no kink where a blend starts or stops
+    assert abs(smooth_step(np.array([h]))[0]) / h < 1e-5 and abs(1.0 - smooth_step(np.array([1 - h]))[0]) / h < 1e-5

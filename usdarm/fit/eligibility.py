@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .muscles import ARM_MUSCLES, FittedMuscle
-from .surface import _smooth
+from ..kernels.fields import smooth_step
 from .target import Target
 
 #: A vertex whose UsdSkel weight on a muscle's joints is below 0.25 may not bind to it, above 0.75
@@ -84,7 +84,7 @@ def eligibility(target: Target, skin, muscles: list[FittedMuscle]) -> np.ndarray
     e_arm = (w * arm_joints[skel_index]).sum(axis=1) / total
     e_girdle = (w * girdle_joints[skel_index]).sum(axis=1) / total
     low, width = ELIGIBLE_RAMP
-    rows = [(_smooth((e_arm - low) / width) if fm.name in ARM_MUSCLES else _smooth((e_girdle - low) / width))
+    rows = [(smooth_step((e_arm - low) / width) if fm.name in ARM_MUSCLES else smooth_step((e_girdle - low) / width))
             for fm in muscles]
     return np.array(rows, dtype=np.float32)
 

@@ -16,11 +16,6 @@ def _perp(v, axis):
     return _unit(v - (v @ axis) * axis)
 
 
-def _smooth(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
 class SkinSurface:
     """A triangle skin for ray casts and signed distances (closest point, sign by the normal there)."""
 

@@ -23,7 +23,8 @@ from ..sample_arm import skeleton as sample_skeleton
 from ..sample_arm import skin as sample_skin
 from ..errors import UsdArmError
 from ..kernels.rotations import rotate_minimal
-from .surface import _perp, _smooth, _unit
+from ..kernels.fields import smooth_step
+from .surface import _perp, _unit
 
 # Sample (template) geometry, cm: Y up, +X lateral for its left arm, +Z anterior.
 _S_GH = sample_skeleton.bind_positions()[4]
@@ -203,7 +204,7 @@ class TemplateMap:
         q = base + (k * u)[:, None] * lat + (k * v)[:, None] * ant
         # arm weight: 1 on the arm below the shoulder, 0 on the torso and above the humeral head
         start, width = ARM_RAMP_ALONG
-        w = _smooth((along / s.humerus + start) / width) * _smooth((ARM_RAMP_RADIAL - rho / r_s) / ARM_RAMP_RADIAL_WIDTH)
+        w = smooth_step((along / s.humerus + start) / width) * smooth_step((ARM_RAMP_RADIAL - rho / r_s) / ARM_RAMP_RADIAL_WIDTH)
         return q, w
 
     def _body(self, p):

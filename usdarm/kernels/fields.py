@@ -53,6 +53,7 @@ __all__ = [
     "field_function",
     "field_of_squared",
     "level_distance",
+    "smooth_step",
 ]
 
 #: Token of the default field function and the usual threshold T of the iso-surface f = T.
@@ -177,3 +178,10 @@ def level_distance(name: str, threshold: float) -> float:
     return float(
         brentq(lambda s: float(function.value(s)) - threshold, 0.0, 1.0, xtol=LEVEL_XTOL)
     )
+
+
+def smooth_step(x: np.ndarray) -> np.ndarray:
+    """C1 ramp from 0 to 1 over x in [0, 1], clamped outside: 3x^2 - 2x^3 (every blend and fade
+    of the binding, the fit and the upper arm's hold)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)

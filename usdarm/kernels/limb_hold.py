@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .fields import smooth_step
 from .rotations import any_perpendicular
 from .tolerances import LIMB_BARYCENTRIC_SLACK, LIMB_PARALLEL_DET, LIMB_REST_SLACK, LIMB_SAMPLE_SLACK
 
@@ -60,11 +61,6 @@ MAX_RADIUS = 1.6
 #: move the fastest held vertex 1.6 / 1.0 / 1.0 / 1.5 x as fast as skinning's fastest; the
 #: MakeHuman front of the lower upper arm at full flexion is +3.0 % with each.
 DEPTH_BAND = 0.3
-
-
-def _smoothstep(u: np.ndarray) -> np.ndarray:
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
 
 
 def _first_hits(cylindrical, triangles, points, origins, directions, s_samples, theta_samples):
@@ -200,8 +196,8 @@ class LimbHold:
         median = float(np.median(self.field.radius[middle])) if middle.any() else 0.0
         safe = np.where(known, height, 1.0)
         on_surface = known & (r <= SURFACE_TOLERANCE * safe) & (r >= safe / SURFACE_TOLERANCE)
-        fade = (_smoothstep((s - FADE_IN[0]) / (FADE_IN[1] - FADE_IN[0]))
-                * (1.0 - _smoothstep((s - FADE_OUT[0]) / (FADE_OUT[1] - FADE_OUT[0]))))
+        fade = (smooth_step((s - FADE_IN[0]) / (FADE_IN[1] - FADE_IN[0]))
+                * (1.0 - smooth_step((s - FADE_OUT[0]) / (FADE_OUT[1] - FADE_OUT[0]))))
         fade = fade * np.clip(np.asarray(limb_weight, dtype=np.float64), 0.0, 1.0)
         self.rows = np.flatnonzero(on_surface & (r <= MAX_RADIUS * median) & (fade > 0.0))
         self.rest = rest_points[self.rows]
@@ -212,8 +208,8 @@ class LimbHold:
     def _window(self, s: np.ndarray) -> np.ndarray:
         """Where a vertex now is along the bone: 1 inside the faded span, going smoothly to 0
         within WINDOW_MARGIN past it (the upper arm's surface means nothing beyond)."""
-        return (_smoothstep((s - FADE_IN[0] + WINDOW_MARGIN) / WINDOW_MARGIN)
-                * (1.0 - _smoothstep((s - FADE_OUT[1]) / WINDOW_MARGIN)))
+        return (smooth_step((s - FADE_IN[0] + WINDOW_MARGIN) / WINDOW_MARGIN)
+                * (1.0 - smooth_step((s - FADE_OUT[1]) / WINDOW_MARGIN)))
 
     def depth(self, local: np.ndarray) -> np.ndarray:
         """How much closer to the bone's axis than at rest (a fraction of the rest distance) the
@@ -249,13 +245,13 @@ class LimbHold:
             return points
         fade = self.fade[moving]
         held = local[moving]
-        held = held + (fade * _smoothstep(depth[moving] / DEPTH_BAND))[:, None] * (self.rest[moving] - held)
+        held = held + (fade * smooth_step(depth[moving] / DEPTH_BAND))[:, None] * (self.rest[moving] - held)
         s, _, r = self.field.cylindrical(held)
         rest_radius = self.rest_radius[moving]
         missing = np.maximum(rest_radius - r, 0.0) * fade * self._window(s)
         # no direction to push along on the axis itself: fade the push out within a tenth of
         # the rest distance of it (skin that deep has been brought most of the way by the first move)
-        missing *= _smoothstep(r / (0.1 * rest_radius))
+        missing *= smooth_step(r / (0.1 * rest_radius))
         rel = held - self.field.start
         radial = rel - np.outer(rel @ self.field.axis, self.field.axis)
         with np.errstate(invalid="ignore", divide="ignore"):
