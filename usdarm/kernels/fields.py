@@ -182,6 +182,6 @@ def level_distance(name: str, threshold: float) -> float:
 
 def smooth_step(x: np.ndarray) -> np.ndarray:
     """C1 ramp from 0 to 1 over x in [0, 1], clamped outside: 3x^2 - 2x^3 (every blend and fade
-    of the binding, the fit and the upper arm's hold)."""
+    of the binding, the fit, the upper arm's hold, FoldRelax and the chains' knots)."""
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)

@@ -38,7 +38,7 @@ import numba
 import numpy as np
 import scipy.sparse
 
-from .fields import field_function
+from .fields import field_function, smooth_step
 from .meshes import triangle_cross, unique_edges, vertex_normals
 from .parameterize import packed_field, point_projector, project_to_level
 from .primitives import specialized
@@ -66,11 +66,6 @@ SLIVER_FRACTION = 0.2
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=1, keepdims=True)
     return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
-
-
-def _smooth01(u: np.ndarray) -> np.ndarray:
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
 
 
 def _face_shape_reference(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -240,9 +235,9 @@ class FoldRelax:
         ``compiled=False``: the array version (same numbers, bit for bit)."""
         face_shape = _face_shape if compiled else _face_shape_reference
         cosine, area = face_shape(np.ascontiguousarray(points, dtype=np.float64), self.faces)
-        turned = _smooth01((self.rest_cosine - cosine - COSINE_ALLOWANCE) / COSINE_RAMP)
+        turned = smooth_step((self.rest_cosine - cosine - COSINE_ALLOWANCE) / COSINE_RAMP)
         ratio = np.abs(np.log(np.maximum(area, AREA_FLOOR) / np.maximum(self.rest_area, AREA_FLOOR)))
-        resized = _smooth01((ratio - np.log(AREA_ALLOWANCE)) / np.log(2.0))
+        resized = smooth_step((ratio - np.log(AREA_ALLOWANCE)) / np.log(2.0))
         distortion = np.where(self.judged, np.maximum(turned, resized), 0.0)
         if compiled:
             return _spread(self.faces, distortion, self.edges, self.n_points, RINGS, RING_DECAY)

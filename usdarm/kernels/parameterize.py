@@ -47,7 +47,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .fields import field_function
+from .fields import field_function, smooth_step
 from .muscles import (
     ChainShape,
     EllipsoidShape,
@@ -159,11 +159,6 @@ def _chain_parameterize(shape: ChainShape, x: np.ndarray):
 KNOT_BLEND = 0.25
 
 
-def _smooth01(u):
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
-
-
 def _chain_now_frames(rest: ChainShape, now: ChainShape):
     """Per-segment (d, e1, e2) of the deformed chain that _chain_reconstruct_on rebuilds on."""
     if now.theta_references is not None:
@@ -273,7 +268,7 @@ def _chain_reconstruct_reference(rest: ChainShape, now: ChainShape, j, coords):
         return x
     k = np.where(before[rows], j[rows] - 1, j[rows] + 1)
     near = np.where(before[rows], axial[rows], 1.0 - axial[rows])
-    weight = 0.5 * (1.0 - _smooth01(np.maximum(near, 0.0) / KNOT_BLEND))
+    weight = 0.5 * (1.0 - smooth_step(np.maximum(near, 0.0) / KNOT_BLEND))
     x_rest = _chain_reconstruct_on(rest, rest, j[rows], coords[rows])
     coords_k = _chain_coords_on(rest, k, x_rest)
     x_k = _chain_reconstruct_on(rest, now, k, coords_k)
