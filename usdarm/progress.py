@@ -18,8 +18,12 @@ class ProgressBar:
         self._start = time.monotonic()
 
     def __enter__(self) -> "ProgressBar":
-        self._draw()
-        return self
+        try:
+            self._draw()
+            return self
+        except BaseException:  # a signal while the first line is drawn: end it, as __exit__ would
+            self.__exit__()
+            raise
 
     def __exit__(self, *exc) -> None:
         if self.enabled:
