@@ -16,9 +16,15 @@ Sources:
   4th ed. 2009, table 4.1, after Dempster 1955): mass 0.022 of the body mass, centre of mass
   0.682 of the way from the elbow axis to the ulnar styloid (the RA joint here), radius of
   gyration about the centre of mass 0.468 of that length;
-* maximal isometric elbow torques at 90 degrees of flexion, healthy adult men (Askew, An,
-  Morrey and Chao 1987, "Isometric elbow strength in normal individuals", Clin. Orthop. Relat.
-  Res. 222:261-266): flexion about 70 N m, extension about 45 N m (women about 60 % of these).
+* maximal isometric elbow torques, adult men: Askew, An, Morrey and Chao 1987 ("Isometric
+  elbow strength in normal individuals", Clin. Orthop. Relat. Res. 222:261-266; 104 subjects)
+  give extension at 61 % of flexion and men's strength about twice women's; measured flexion
+  peaks lie between 51 and 77 N m (Harbo, Brincks and Andersen 2012, Eur. J. Appl. Physiol.
+  112:267-275: 50.9 +- 13.6; Frey-Law et al. 2012, J. Appl. Biomech. 28:726-737: 63.0 +- 12.9;
+  the Stanford upper-limb model, Holzbaur, Murray and Delp 2005, Ann. Biomed. Eng. 33:829-840,
+  is checked against about 77 and 52). The defaults, 70 N m flexion and 45 N m (64 %)
+  extension, are round values inside that range; --flexion-strength / --extension-strength
+  set a subject's own (a woman's about half).
 
 Holding a bare forearm level takes about 4 % of the flexors' strength, as it does in a real
 arm; --hand-load adds a weight held at the wrist. Positions come from the skeleton in stage
@@ -31,7 +37,7 @@ the humerus and the side the biceps sits on (as usdarm.flex.bend_elbow turns the
 FOREARM_HAND_MASS_FRACTION = 0.022
 FOREARM_HAND_COM_FRACTION = 0.682
 FOREARM_HAND_GYRATION_FRACTION = 0.468
-#: Maximal isometric elbow torques, N m (Askew et al. 1987, men, elbow at 90 degrees).
+#: Maximal isometric elbow torques, N m: round values inside the published range for men (see above).
 FLEXION_STRENGTH = 70.0
 EXTENSION_STRENGTH = 45.0
 #: Body mass when none is given, kg.
