@@ -1,13 +1,16 @@
 """The bulge of a flex: biceps side of the lower upper arm at a held elbow, activation 0 to 1.
 
     python tools/flex_report.py [RIG.usda] [--degrees 90] [--steps 4] [--export OUT.usda]
+                                [--tissue-scale K]
 
 RIG defaults to the built-in sample. The stage's animation is held (in its session layer) at
 the first time the elbow reaches --degrees of flexion, the rig's biceps gets arm:activation
 0 .. 1 in --steps steps, and for each activation it prints the mean and largest distance of
 the biceps-side skin (metrics.front_of_upper_arm: 50-95 % down the humerus, facing the side
 the forearm folds toward) from the humerus axis, relative to activation 0, and every muscle's
-true volume relative to rest. --png-prefix renders activation 0 and 1 (PREFIX_a0.png, _a1.png).
+true volume relative to rest; then the bulge itself: the largest move of any skin vertex between
+activation 0 and 1 (peak) and the rest area of the skin that moves more than half of that
+(width). --tissue-scale multiplies the skin's primvars:arm:tissueThickness (0: no tissue layer).
 """
 
 from __future__ import annotations
@@ -15,9 +18,10 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from pxr import Usd
+from pxr import Usd, Vt
 
-from usdarm import binding, flex, metrics
+from usdarm import binding, flex, metrics, tokens
+from usdarm.kernels import meshes as kmeshes
 from usdarm.activation import author_activation
 from usdarm.evaluate import Evaluator
 from usdarm.errors import UsdArmError
@@ -25,16 +29,19 @@ from usdarm.rig import Rig
 from usdarm.sample_arm.stage import build_sample
 
 
-def held_flex_stage(path: str | None, degrees: float, steps: int):
+def held_flex_stage(path: str | None, degrees: float, steps: int, tissue_scale: float = 1.0):
     """(stage, times (steps+1,), activations (steps+1,)): the animation held at the flexion,
-    the biceps activation rising linearly over whole frames 0..steps."""
+    the biceps activation rising linearly over whole frames 0..steps; the skins' tissue
+    thickness times ``tissue_scale`` (0: the primvar blocked)."""
     stage = Usd.Stage.Open(path) if path else build_sample(Usd.Stage.CreateInMemory())
     rig = Rig(stage, file=path)
+    stage.SetEditTarget(stage.GetSessionLayer())
+    if tissue_scale != 1.0:
+        scale_tissue(stage, rig, tissue_scale)
     try:
         held, bend = flex.time_at_flexion(rig, degrees), False
     except UsdArmError:  # the animation never reaches it: hold the first pose and bend the elbow
         held, bend = stage.GetStartTimeCode(), True
-    stage.SetEditTarget(stage.GetSessionLayer())
     flex.hold_pose(stage, rig, held)
     if bend:
         flex.bend_elbow(stage, Rig(stage, file=path), degrees)
@@ -44,6 +51,31 @@ def held_flex_stage(path: str | None, degrees: float, steps: int):
     for muscle in flex.elbow_flexor_paths(rig):
         author_activation(stage.GetPrimAtPath(muscle), dict(zip(times.tolist(), activations.tolist())))
     return stage, times, activations
+
+
+def scale_tissue(stage, rig: Rig, factor: float) -> None:
+    """primvars:arm:tissueThickness of every skin times ``factor`` in the stage's edit target
+    (0: blocked, no tissue layer)."""
+    name = f"primvars:{tokens.PV_TISSUE_THICKNESS}"
+    for skin in rig.skins:
+        attr = stage.GetPrimAtPath(skin.path).GetAttribute(name)
+        if skin.tissue_thickness is None:
+            continue
+        if factor == 0.0:
+            attr.Block()
+        else:
+            attr.Set(Vt.FloatArray.FromNumpy((skin.tissue_thickness * factor).astype(np.float32)))
+
+
+def bulge_extent(rest_points: np.ndarray, triangles: np.ndarray, relaxed: np.ndarray, active: np.ndarray):
+    """(peak, width): the largest move of a skin vertex from ``relaxed`` to ``active`` (n, 3), and
+    the rest area (a third of each triangle's per corner) of the vertices moved over half of it."""
+    move = np.linalg.norm(active - relaxed, axis=1)
+    corners = rest_points[triangles]
+    area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    vertex_area = np.bincount(triangles.reshape(-1), weights=np.repeat(area / 3.0, 3), minlength=len(move))
+    peak = float(move.max())
+    return peak, float(vertex_area[move > 0.5 * peak].sum()) if peak > 0 else 0.0
 
 
 def front_rows(rig: Rig, skin, time: float) -> np.ndarray:
@@ -86,8 +118,10 @@ def main(argv=None):
     parser.add_argument("--degrees", type=float, default=flex.HELD_FLEXION_DEG)
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--export", help="write the held, activated stage (flattened) here")
+    parser.add_argument("--tissue-scale", type=float, default=1.0,
+                        help="multiply the skin's tissue thickness (0: no tissue layer)")
     args = parser.parse_args(argv)
-    stage, times, activations = held_flex_stage(args.rig, args.degrees, args.steps)
+    stage, times, activations = held_flex_stage(args.rig, args.degrees, args.steps, args.tissue_scale)
     bound, rows, results = measure(stage, times, file=args.rig)
     base = results[0][0]
     rig = bound.rig
@@ -104,6 +138,13 @@ def main(argv=None):
               f"largest vertex move {change.max():+.2%} of its distance; "
               f"muscle volumes / rest {volumes.min():.4f} .. {volumes.max():.4f}; the {on_biceps.sum()} of them bound "
               f"to the biceps: mean {distance[on_biceps].mean() / base[on_biceps].mean() - 1:+.2%}")
+    thickness = skin.tissue_thickness
+    print("  tissue layer: " + ("none" if thickness is None else
+          f"median {np.median(thickness[thickness > 0]):.4g} over {np.count_nonzero(thickness)} vertices, "
+          f"stiffness length {skin.settings.tissue_stiffness_length:.4g}"))
+    triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+    peak, width = bulge_extent(skin.bind_points, triangles, results[0][2].skin_points[s], results[-1][2].skin_points[s])
+    print(f"  bulge: peak {peak:.4g} (stage units), width {width:.4g} (rest area moved more than half the peak)")
     if args.export:
         stage.Flatten().Export(args.export)
         print(f"  wrote {args.export} (activation 0 at time {times[0]:g}, 1 at time {times[-1]:g})")

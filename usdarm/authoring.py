@@ -62,6 +62,7 @@ class SkinSettings:
     relax_iterations: int = 0
     slide_iterations: int = 0
     limb_hold: str = "upperArm"
+    tissue_stiffness_length: float = 1.0
 
 
 # --------------------------------------------------------------------------- validation
@@ -357,6 +358,7 @@ def apply_skin_settings(
     relax_iterations: int = 0,
     slide_iterations: int = 0,
     limb_hold: str = "upperArm",
+    tissue_stiffness_length: float = 1.0,
 ) -> None:
     """Apply ArmSkinAPI to a skin mesh: the muscles that deform it and how it binds to them."""
     path = str(mesh.GetPath())
@@ -380,6 +382,8 @@ def apply_skin_settings(
         raise UsdArmError(path, tokens.LIMB_HOLD, f"is {limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
         raise UsdArmError(path, tokens.WEIGHT_SMOOTHING, f"is {weight_smoothing}; it must be a whole number >= 0")
+    if not (math.isfinite(tissue_stiffness_length) and tissue_stiffness_length > 0.0):
+        raise UsdArmError(path, tokens.TISSUE_STIFFNESS_LENGTH, f"is {tissue_stiffness_length}; it must be > 0")
     stage = mesh.GetStage()
     for muscle in muscles:
         target = stage.GetPrimAtPath(str(muscle))
@@ -395,6 +399,8 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.RELAX_ITERATIONS).Set(int(relax_iterations))
     mesh.GetAttribute(tokens.SLIDE_ITERATIONS).Set(int(slide_iterations))
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
+    if tissue_stiffness_length != 1.0:  # the fallback is left unauthored
+        mesh.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(float(tissue_stiffness_length))
 
 
 def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
@@ -410,6 +416,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
+        tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),
     )
 
 

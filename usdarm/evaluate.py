@@ -9,7 +9,9 @@ Per frame, in one direction:
        arm's sunken skin brought back (arm:limbHold);
        local = each bound vertex rebuilt from its rest parameters on the
        deformed muscle and projected to its target field value;
-       skin = global + local_weight * (local - global)
+       skin = global + local_weight * (local - global), the local displacement
+       averaged in rest space (spread and damped by the fatty tissue layer,
+       primvars:arm:tissueThickness, where authored)
        -> Delta-Mush (arm:relaxIterations), then skin sliding (arm:slideIterations)
 
 The Evaluator takes a BoundRig (usdarm.binding.bind) and holds the
@@ -32,6 +34,7 @@ from .kernels import delta_mush as kdelta_mush
 from .kernels import skin_slide as kslide
 from .kernels import skinning as kskinning
 from .kernels import preview as kpreview
+from .kernels import tissue as ktissue
 from .kernels import volume_hold as khold
 from .kernels.parameterize import project_to_level, reconstruct
 from .kernels.tolerances import COINCIDENT_JOINTS_REL
@@ -100,7 +103,7 @@ class _SkinEvaluator:
         self.subsets: dict[int, _LocalSubset] = {}
         self.mush = None
         self.slide = None
-        self.smoothing = None
+        self.smoothing = self.tissue = None
         self.hold = self.hold_smoothing = None
         if not muscles or skin.settings is None or binding is None:
             return
@@ -176,6 +179,12 @@ class _SkinEvaluator:
     def _local_smoothing(self, skin, edges: np.ndarray):
         """(rows, bound rows, weights) of kskinning.displacement_smoothing over this skin's bound vertices."""
         bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
+        if skin.tissue_thickness is not None and skin.tissue_thickness.any():
+            # the fatty tissue layer (primvars:arm:tissueThickness): a kernel wider where it is
+            # thicker, and its damping (kernels/tissue.py); without it, plain smoothing
+            self.tissue = ktissue.TissueLayer(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES,
+                                              skin.tissue_thickness, skin.settings.tissue_stiffness_length)
+            return self.tissue.smoothing
         return kskinning.displacement_smoothing(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES)
 
     def points(self, skinning: np.ndarray, shapes: list, time: float = 0.0) -> np.ndarray:
@@ -226,9 +235,11 @@ class _SkinEvaluator:
             # different amounts, and the edge between them stretches more than plain skinning
             # stretches it. A kernel in space, not over mesh neighbours, so that the short edges
             # of an irregular mesh get nearly equal displacements at both ends. Zero displacement
-            # stays zero: exact at rest, and the skin away from the muscles is skinning's.
+            # stays zero: exact at rest, and the skin away from the muscles is skinning's. A tissue
+            # layer spreads and damps it (kernels/tissue.py).
             region, bound, weights = self.smoothing
-            points[region] = global_region + weights @ (points[bound] - global_bound)
+            move = weights @ (points[bound] - global_bound)
+            points[region] = global_region + (move if self.tissue is None else self.tissue.damp(move))
         if self.mush is not None:
             points = self.mush.apply(points, xforms)
         if self.slide is not None:

@@ -102,6 +102,7 @@ class Skin:
     normals_interpolation: str = ""
     skel_to_local: np.ndarray = field(default_factory=lambda: np.eye(4))  # skeleton space -> mesh space
     eligibility: np.ndarray | None = None  # (M, n) primvars:arm:muscleEligibility, None: every vertex
+    tissue_thickness: np.ndarray | None = None  # (n,) primvars:arm:tissueThickness, None: no tissue layer
 
 
 @dataclass
@@ -460,6 +461,9 @@ class Rig:
             if settings.limb_hold not in tokens.LIMB_HOLDS:
                 raise self._error(prim, tokens.LIMB_HOLD,
                                   f"is {settings.limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
+            if not (np.isfinite(settings.tissue_stiffness_length) and settings.tissue_stiffness_length > 0.0):
+                raise self._error(prim, tokens.TISSUE_STIFFNESS_LENGTH,
+                                  f"is {number(settings.tissue_stiffness_length)}; it must be > 0")
 
         normals_attr = mesh.GetNormalsAttr()
         has_normals = bool(normals_attr and normals_attr.HasAuthoredValue())
@@ -481,6 +485,7 @@ class Rig:
         )
         skin.authored = self._read_binding(prim, skin)
         skin.eligibility = self._read_eligibility(prim, skin)
+        skin.tissue_thickness = self._read_tissue_thickness(prim, skin)
         return skin
 
     def _read_eligibility(self, prim: Usd.Prim, skin: Skin) -> np.ndarray | None:
@@ -493,6 +498,22 @@ class Rig:
             raise self._error(prim, f"primvars:{tokens.PV_MUSCLE_ELIGIBILITY}",
                               f"needs {count} finite values per point ({count * len(skin.points)}), has {values.size}")
         return values.reshape(len(skin.points), count).T.copy()
+
+    def _read_tissue_thickness(self, prim: Usd.Prim, skin: Skin) -> np.ndarray | None:
+        """(n,) float64 primvars:arm:tissueThickness of an ArmSkinAPI skin, or None where unauthored."""
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.PV_TISSUE_THICKNESS)
+        if skin.settings is None or not pv or not pv.HasAuthoredValue():
+            return None
+        name = f"primvars:{tokens.PV_TISSUE_THICKNESS}"
+        values = np.array(pv.Get(), dtype=np.float64).reshape(-1)
+        if values.size != len(skin.points):
+            raise self._error(prim, name, f"has {values.size} values for {len(skin.points)} points")
+        if not np.all(np.isfinite(values)):
+            raise self._error(prim, name, f"holds a value that is not finite (point {int(np.flatnonzero(~np.isfinite(values))[0])})")
+        if values.min() < 0:
+            vertex = int(np.flatnonzero(values < 0)[0])
+            raise self._error(prim, name, f"is {number(values[vertex])} at point {vertex}; a thickness must be >= 0")
+        return values
 
     def _read_binding(self, prim: Usd.Prim, skin: Skin) -> SkinBinding | None:
         """The bindings the stage authors (None: no UsdSkel weights); usdarm.binding computes the rest."""

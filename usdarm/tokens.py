@@ -70,6 +70,7 @@ LOCAL_DEFORMATION = "arm:localDeformation"
 RELAX_ITERATIONS = "arm:relaxIterations"
 SLIDE_ITERATIONS = "arm:slideIterations"
 LIMB_HOLD = "arm:limbHold"
+TISSUE_STIFFNESS_LENGTH = "arm:tissueStiffnessLength"
 # Skin binding primvars written by `usdarm bind` (names without the "primvars:" prefix).
 PV_MUSCLE_INDEX = "arm:muscleIndex"
 PV_MUSCLE_ELEMENT = "arm:muscleElement"
@@ -78,6 +79,8 @@ PV_REST_FIELD = "arm:restField"
 PV_LOCAL_WEIGHT = "arm:localWeight"
 # (M per vertex) which arm:muscles targets a vertex may bind to; written by `usdarm rig`
 PV_MUSCLE_ELIGIBILITY = "arm:muscleEligibility"
+# (1 per vertex) the fatty tissue layer's rest thickness, stage units; written by `usdarm rig`
+PV_TISSUE_THICKNESS = "arm:tissueThickness"
 SKIN_PRIMVARS = (PV_MUSCLE_INDEX, PV_MUSCLE_ELEMENT, PV_MUSCLE_COORDS, PV_REST_FIELD, PV_LOCAL_WEIGHT)
 
 # ArmMusclePreviewAPI

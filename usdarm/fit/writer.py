@@ -1,7 +1,8 @@
 """``usdarm rig``: fit the template to a body and write a layer over it.
 
 The output layer holds ArmSkeletonAPI roles and binding offsets, the seven muscles, ArmSkinAPI on
-the skin that carries the chosen arm, that skin's bindings and its muscle eligibility. The skin's
+the skin that carries the chosen arm, that skin's bindings, its muscle eligibility and its fatty
+tissue layer (primvars:arm:tissueThickness, measured on the fitted muscles). The skin's
 UsdSkel weights stay (``rebind`` replaces them by the paper's binding).
 """
 
@@ -19,6 +20,7 @@ from ..sample_arm import skeleton as sample_skeleton
 from ..sample_arm.stage import muscle_prim_name
 from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
+from ..kernels import tissue as ktissue
 from .eligibility import eligibility, muscle_binding
 from .muscles import FittedMuscle, fit_inside, transfer_muscles
 from .roles import ROLES, resolve_roles
@@ -27,6 +29,11 @@ from .template import TemplateMap, sample_frames
 
 MUSCLE_SCOPE = "Muscles"
 ELIGIBILITY = tokens.PV_MUSCLE_ELIGIBILITY
+TISSUE_THICKNESS = tokens.PV_TISSUE_THICKNESS
+#: arm:tissueStiffnessLength of a rigged body, metres (converted to its stage units): a 1 cm layer
+#: of subcutaneous fat passes half of a muscle's bulge (lean upper arms carry 0.3-1 cm over the
+#: biceps, heavy ones 2-4 cm).
+TISSUE_STIFFNESS_M = 0.01
 
 #: Skin sliding for a rigged body whose median edge is at most this fraction of its humerus.
 SLIDE_MAX_EDGE = 0.05
@@ -59,6 +66,7 @@ class RigReport:
     bound_vertices: int
     guessed: bool
     notes: list[str] = field(default_factory=list)
+    tissue_thickness: np.ndarray | None = None  # (n,) the skin's measured tissue layer, stage units
 
     def lines(self) -> list[str]:
         out = [f"{'guessed' if self.guessed else 'mapped'} roles (side {self.side}):"]
@@ -69,6 +77,10 @@ class RigReport:
     def muscle_lines(self) -> list[str]:
         out = []
         out.append(f"skin {self.skin}: {self.bound_vertices} vertices bound to muscles")
+        t = self.tissue_thickness
+        if t is not None and np.any(t > 0):
+            out.append(f"  tissue layer over the muscles: median {np.median(t[t > 0]):.3g}, "
+                       f"largest {t.max():.3g} thick (primvars:{TISSUE_THICKNESS})")
         for fm in self.muscles:
             shrunk = "" if fm.shrink >= 0.999 else f", shrunk x{fm.shrink:.2f}"
             out.append(f"  {fm.name}: {fm.spec.kind}, {fm.spec.origin_joint.rsplit('/', 1)[-1]} -> "
@@ -117,7 +129,8 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     smoothing = int(np.clip(round((SMOOTHING_SPREAD * target.frames.humerus / max(edge, EDGE_FLOOR)) ** 2), *SMOOTHING_PASSES))
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_muscles.ALPHA,
                                   blend_band=sample_muscles.BLEND_BAND, projection_target="restValue",
-                                  weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target))
+                                  weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target),
+                                  tissue_stiffness_length=TISSUE_STIFFNESS_M / UsdGeom.GetStageMetersPerUnit(stage))
 
     # bindings: read the composed result back as a rig, keep (or replace) the joint weights
     rig = Rig(over, file=file)
@@ -130,6 +143,10 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     values = muscle_binding(skins[index].skin, bound_muscles, eligible)
     skins[index] = replace(skins[index], muscles=values, muscles_computed=True)
     skin = skins[index]
+    # the fatty tissue layer: each bound vertex's distance to the nearest rest muscle iso-surface
+    thickness = ktissue.rest_thickness(
+        skin.skin.bind_points, values.local_weight > 0,
+        [(bound_muscles[m].preview.rest_points, bound_muscles[m].preview.faces) for m in skin.skin.muscle_ids])
     bound = kbinding.BoundRig(rig=rig, skins=tuple(skins), muscles=bound_muscles)
     with Sdf.ChangeBlock():
         write_binding(layer, bound)
@@ -144,8 +161,13 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
         attr.SetInfo("interpolation", "vertex")
         attr.SetInfo("elementSize", len(muscles))
         attr.default = Vt.FloatArray.FromNumpy(np.ascontiguousarray(eligible.T.reshape(-1)))
+        name = f"primvars:{TISSUE_THICKNESS}"
+        attr = spec.attributes.get(name) or Sdf.AttributeSpec(spec, name, Sdf.ValueTypeNames.FloatArray)
+        attr.SetInfo("interpolation", "vertex")
+        attr.default = Vt.FloatArray.FromNumpy(thickness.astype(np.float32))
     return RigReport(roles=roles, side=side, skin=skin.path, muscles=muscles,
-                     bound_vertices=int((values.local_weight > 0).sum()), guessed=guessed, notes=list(notes))
+                     bound_vertices=int((values.local_weight > 0).sum()), guessed=guessed, notes=list(notes),
+                     tissue_thickness=thickness)
 
 
 def rig_file(input_path: Path, output_path: Path, *, joint_map: Path | None = None, side: str | None = None,

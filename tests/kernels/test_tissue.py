@@ -1,0 +1,92 @@
+"""kernels/tissue.py: rest thickness, the thickness-wide smoothing and the layer's damping."""
+
+import numpy as np
+import pytest
+
+from usdarm.kernels import meshes as kmeshes
+from usdarm.kernels import skinning as kskinning
+from usdarm.kernels import tissue as ktissue
+
+
+def _grid(n=21, spacing=1.0):
+    """(points (n*n, 3), edges) of a flat square grid in z = 0."""
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    points = np.stack([i.ravel() * spacing, j.ravel() * spacing, np.zeros(n * n)], axis=1)
+    quads = np.array([[a * n + b, (a + 1) * n + b, (a + 1) * n + b + 1, a * n + b + 1]
+                      for a in range(n - 1) for b in range(n - 1)])
+    edges = kmeshes.unique_edges(np.full(len(quads), 4), quads.reshape(-1))
+    return points, edges
+
+
+def _push(points, layer, centre, height=1.0, sigma=1.5):
+    """The layer's output for a Gaussian push along +z on the bound vertices, over all points."""
+    region, bound, weights = layer.smoothing
+    raw = np.zeros((len(points), 3))
+    raw[:, 2] = height * np.exp(-np.sum((points - centre) ** 2, axis=1) / (2 * sigma**2))
+    out = np.zeros_like(raw)
+    out[region] = layer.damp(weights @ raw[bound])
+    return out[:, 2]
+
+
+def test_rest_thickness_is_the_distance_to_the_nearest_muscle_surface_for_bound_vertices():
+    # a unit cube (closed, outward triangles) as the muscle surface
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    skin = np.array([[0.5, 0.5, 3.0], [0.5, 0.5, 1.25], [0.5, 0.5, 0.5], [4.0, 0.5, 0.5]])
+    bound = np.array([True, True, True, False])
+    t = ktissue.rest_thickness(skin, bound, [(corners, faces)])
+    np.testing.assert_allclose(t, [2.0, 0.25, 0.0, 0.0], atol=1e-12)  # inside reads 0, unbound 0
+    far = corners + [0.0, 0.0, 10.0]
+    np.testing.assert_allclose(ktissue.rest_thickness(skin, bound, [(far, faces), (corners, faces)])[:2], [2.0, 0.25])
+
+
+def test_zero_thickness_is_the_plain_displacement_smoothing():
+    points, edges = _grid()
+    bound = np.flatnonzero(np.linalg.norm(points[:, :2] - 10.0, axis=1) < 5.0)
+    layer = ktissue.TissueLayer(points, edges, bound, 2.5, np.zeros(len(points)), 1.0)
+    region, rows, weights = kskinning.displacement_smoothing(points, edges, bound, 2.5)
+    np.testing.assert_array_equal(layer.smoothing[0], region)
+    np.testing.assert_allclose(layer.smoothing[2].toarray(), weights.toarray(), rtol=1e-14, atol=0)
+    move = np.random.default_rng(3).normal(size=(len(region), 3))
+    np.testing.assert_array_equal(layer.damp(move), move)
+
+
+def test_a_thicker_layer_gives_a_smaller_and_broader_bulge():
+    points, edges = _grid(31)
+    centre = np.array([15.0, 15.0, 0.0])
+    bound = np.flatnonzero(np.linalg.norm(points - centre, axis=1) < 6.0)
+    peaks, widths = [], []
+    for thickness in (0.0, 0.5, 2.0):
+        t = np.zeros(len(points))
+        t[bound] = thickness
+        z = _push(points, ktissue.TissueLayer(points, edges, bound, 2.5, t, 1.0), centre)
+        peaks.append(z.max())
+        widths.append(int(np.count_nonzero(z > 0.5 * z.max())))
+    assert peaks[0] > peaks[1] > peaks[2] > 0.0, peaks
+    assert widths[0] < widths[1] < widths[2], widths
+
+
+def test_the_layer_is_never_squeezed_below_half_its_rest_thickness():
+    points, edges = _grid()
+    bound = np.arange(len(points))
+    t = np.full(len(points), 0.2)
+    layer = ktissue.TissueLayer(points, edges, bound, 2.5, t, 0.01)  # stiffness alone passes ~5 %
+    move = np.zeros((len(layer.smoothing[0]), 3))
+    move[:, 2] = np.linspace(0.0, 3.0, len(move))
+    out = layer.damp(move)
+    lag = move[:, 2] - out[:, 2]
+    assert np.all(lag <= (1.0 - ktissue.MIN_CLEARANCE) * 0.2 + 1e-12)
+    assert np.all(out[:, 2] >= layer.scale * move[:, 2] - 1e-12)
+    np.testing.assert_array_equal(layer.damp(np.zeros_like(move)), 0.0)  # rest stays rest
+
+
+@pytest.mark.parametrize("bad", [np.nan, -0.1])
+def test_the_layer_refuses_a_bad_thickness(bad):
+    points, edges = _grid(5)
+    t = np.zeros(len(points))
+    t[3] = bad
+    with pytest.raises(ValueError):
+        ktissue.TissueLayer(points, edges, np.arange(5), 2.5, t, 1.0)
+    with pytest.raises(ValueError):
+        ktissue.TissueLayer(points, edges, np.arange(5), 2.5, np.zeros(len(points)), 0.0)

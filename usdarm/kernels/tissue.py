@@ -1,0 +1,125 @@
+"""The fatty tissue layer between the muscles and the skin: thickness at bind time, damping per frame.
+
+    rest_thickness(skin_points, bound, surfaces)                 -> (n,) at bind time
+    TissueLayer(points, edges, bound, radius_edges, thickness, stiffness_length)
+        .smoothing -> (rows (r,), bound (b,), weights (r, b) CSR)  as skinning.displacement_smoothing
+        .damp(move (r, 3)) -> (r, 3)                                 per frame
+
+Thickness t (n,), stage units: each skin vertex's distance to the nearest muscle iso-surface
+(0 where it is bound to no muscle: no muscle pushes it through tissue).
+
+What a muscle pushes through the layer (the local displacement: skin minus skinning) is, per
+vertex i of the smoothing's rows,
+
+    averaged over a rest-space kernel (1 - (d / w_i)^2)^3 of width w_i = w_0 + SPREAD * t_i
+        (w_0: the skin's own smoothing width; a load pressed through an elastic layer spreads
+        over about the layer's thickness), then
+    scaled by s_i = 1 / (1 + t_i / l), l the tissue's stiffness length (arm:tissueStiffnessLength:
+        a layer l thick passes half the push),
+    with s_i raised where the layer would be squeezed thinner than MIN_CLEARANCE of its rest
+        thickness: the skin lags the full push u by (1 - s) |u|, the layer's thickness then
+        t - (1 - s) |u| >= MIN_CLEARANCE t, so s >= 1 - (1 - MIN_CLEARANCE) t / |u|.
+
+Thick tissue: a smaller, broader bulge. t = 0 everywhere gives the kernel width w_0 and s = 1,
+the skin's plain displacement smoothing (the Evaluator then does not build a layer at all, and
+its result is today's bit for bit). Zero displacement stays zero: exact at rest and under rigid
+motion. Pure numpy and scipy, no ``pxr``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+from scipy.spatial import cKDTree
+
+from .surface_distance import signed_distance
+
+__all__ = ["MIN_CLEARANCE", "SPREAD", "TissueLayer", "rest_thickness"]
+
+#: The layer may be squeezed to this fraction of its rest thickness and no thinner: fat is nearly
+#: incompressible, so what a bulge presses out of one place goes sideways, not away.
+MIN_CLEARANCE = 0.5
+#: Kernel width added per unit of thickness: a push through an elastic layer spreads over about
+#: the layer's thickness.
+SPREAD = 1.0
+
+
+def rest_thickness(skin_points: np.ndarray, bound: np.ndarray, surfaces) -> np.ndarray:
+    """(n,) float64 tissue thickness of every skin vertex at rest, stage units.
+
+    skin_points : (n, 3) rest points (the muscles' space).
+    bound       : (n,) bool, the vertices bound to a muscle (the others read 0).
+    surfaces    : per muscle of the skin (points (p, 3), triangles (t, 3)), its closed rest
+                  iso-surface (the preview mesh).
+    Each bound vertex's distance to the nearest muscle surface, outside it (a vertex inside a
+    muscle reads 0): the layer between the skin and the muscles, whichever muscle moves it.
+    """
+    x = np.asarray(skin_points, dtype=np.float64)
+    rows = np.flatnonzero(np.asarray(bound, dtype=bool))
+    out = np.zeros(len(x))
+    if rows.size == 0:
+        return out
+    nearest = np.full(rows.size, np.inf)
+    for points, triangles in surfaces:
+        if len(triangles):
+            nearest = np.minimum(nearest, signed_distance(points, triangles, x[rows]))
+    out[rows] = np.where(np.isfinite(nearest), np.maximum(nearest, 0.0), 0.0)
+    return out
+
+
+class TissueLayer:
+    """The layer's rest-space smoothing (wider where thicker) and its per-vertex damping.
+
+    points       : (n, 3) rest points.   edges : (e, 2) mesh edges (their median sets w_0).
+    bound        : (b,) sorted vertices that carry a displacement (elsewhere it is 0).
+    radius_edges : w_0 in median edge lengths.
+    thickness    : (n,) rest tissue thickness t >= 0, stage units.
+    stiffness_length : l > 0, stage units.
+    """
+
+    def __init__(self, points, edges, bound, radius_edges: float, thickness, stiffness_length: float):
+        x = np.asarray(points, dtype=np.float64)
+        bound = np.asarray(bound, dtype=np.int64)
+        t = np.asarray(thickness, dtype=np.float64)
+        if t.shape != (len(x),) or not np.all(np.isfinite(t)) or np.any(t < 0):
+            raise ValueError("thickness needs one finite value >= 0 per point")
+        if not (np.isfinite(stiffness_length) and stiffness_length > 0):
+            raise ValueError(f"stiffness_length must be > 0, got {stiffness_length}")
+        edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        length = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+        w0 = radius_edges * float(np.median(length[length > 0])) if np.any(length > 0) else 0.0
+        width = w0 + SPREAD * t
+        if not width.max(initial=0.0) > 0.0 or bound.size == 0:
+            region, weights = bound, scipy.sparse.identity(len(bound), format="csr")
+        else:
+            reach = float(width.max())
+            nearest, _ = cKDTree(x[bound]).query(x, k=1, distance_upper_bound=np.nextafter(reach, np.inf))
+            region = np.flatnonzero(nearest < width)
+            region = np.union1d(region, bound)
+            pairs = cKDTree(x).sparse_distance_matrix(cKDTree(x[region]), reach, output_type="coo_matrix").T.tocoo()
+            rows, cols, d = pairs.row, pairs.col, pairs.data  # (region row, vertex, distance)
+            w_row = width[region][rows]
+            near = d < w_row
+            rows, cols = rows[near], cols[near]
+            kernel = (1.0 - (d[near] / w_row[near]) ** 2) ** 3
+            total = np.bincount(rows, weights=kernel, minlength=len(region)) + 1.0  # + the vertex itself
+            column = np.full(len(x), -1, dtype=np.int64)
+            column[bound] = np.arange(len(bound))
+            keep = column[cols] >= 0
+            self_rows = np.flatnonzero(column[region] >= 0)
+            data = np.concatenate([kernel[keep], np.ones(len(self_rows))])
+            r_idx = np.concatenate([rows[keep], self_rows])
+            c_idx = np.concatenate([column[cols[keep]], column[region[self_rows]]])
+            weights = scipy.sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)),
+                                              shape=(len(region), len(bound)))
+        self.smoothing = (region, bound, weights)
+        self.thickness = t[region]
+        self.scale = 1.0 / (1.0 + self.thickness / float(stiffness_length))
+
+    def damp(self, move: np.ndarray) -> np.ndarray:
+        """(r, 3) the smoothed displacement of the smoothing's rows passed through the layer."""
+        size = np.linalg.norm(move, axis=1)
+        squeezed = np.divide((1.0 - MIN_CLEARANCE) * self.thickness, size,
+                             out=np.full(len(size), np.inf), where=size > 0.0)
+        scale = np.maximum(self.scale, 1.0 - squeezed)
+        return move * scale[:, None]
