@@ -6,7 +6,7 @@ activate; its biceps lies on the +Z side of the upper arm, which does not move.
 
 import numpy as np
 import pytest
-from pxr import Usd
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdarm import activation, authoring, binding, check, flex, tokens
 from usdarm.evaluate import Evaluator
@@ -227,3 +227,118 @@ def test_activate_cli_writes_a_layer_over_the_input(tmp_path):
     assert len(values) == 5 and all(0.0 <= v <= 1.0 for v in values) and max(values) > 0.0
     assert not check.check_stage(stage) or all(f.attribute != tokens.ACTIVATION for f in check.check_stage(stage))
     assert cli.main(["activate", str(source), "-o", str(out), "--body-mass", "-1"]) == 2
+
+
+# --------------------------------------------------------------------------- the fatty tissue layer
+
+
+def _author_tissue(stage, thickness_of_bound: float, length: float = 1.0) -> None:
+    """primvars:arm:tissueThickness = ``thickness_of_bound`` (cm) on the tube's muscle-bound vertices."""
+    bound = binding.bind(Rig(stage)).skins[0]
+    t = np.where(bound.muscles.local_weight > 0, thickness_of_bound, 0.0).astype(np.float32)
+    prim = stage.GetPrimAtPath(bound.path)
+    UsdGeom.PrimvarsAPI(prim).CreatePrimvar(tokens.PV_TISSUE_THICKNESS, Sdf.ValueTypeNames.FloatArray,
+                                            UsdGeom.Tokens.vertex).Set(Vt.FloatArray.FromNumpy(t))
+    prim.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(length)
+
+
+def _flex_frames(thickness=None, levels=(0.0, 1.0)):
+    stage = _held_tube(levels=list(levels), muscles=MUSCLES[:1])
+    if thickness is not None:
+        _author_tissue(stage, thickness)
+    bound = binding.bind(Rig(stage))
+    evaluator = Evaluator(bound)
+    return bound, [evaluator.evaluate(float(f)) for f in range(len(levels))]
+
+
+def _bulge(frames):
+    """(peak move, vertices moved over half of it) from the first frame to the last."""
+    move = np.linalg.norm(frames[-1].skin_points[0] - frames[0].skin_points[0], axis=1)
+    return move.max(), int(np.count_nonzero(move > 0.5 * move.max()))
+
+
+def test_a_thicker_tissue_layer_gives_a_smaller_and_wider_bulge_for_the_same_muscle_change():
+    results = [_flex_frames(t) for t in (0.2, 1.0, 3.0)]
+    bulges = [_bulge(frames) for _, frames in results]
+    peaks, widths = zip(*bulges)
+    assert peaks[0] > peaks[1] > peaks[2] > 0.0, bulges
+    assert widths[0] < widths[1] < widths[2], bulges
+    # the same muscle change under each layer: the biceps's shape does not see the tissue
+    for (_, frames) in results[1:]:
+        np.testing.assert_array_equal(frames[-1].muscle_points[0], results[0][1][-1].muscle_points[0])
+
+
+def test_zero_tissue_thickness_is_no_tissue_layer_exactly():
+    _, plain = _flex_frames(None, levels=LEVELS)
+    _, zero = _flex_frames(0.0, levels=LEVELS)
+    for a, b in zip(plain, zero):
+        np.testing.assert_array_equal(a.skin_points[0], b.skin_points[0])
+
+
+def test_tissue_keeps_rest_and_rigid_motion_exact():
+    # at rest the layer adds nothing to what the skin is without it (the tube's own rest is its
+    # rest points to 1.4e-6 cm: float32 bind transforms)
+    plain = binding.bind(Rig(make_tube_rig()))
+    stage = make_tube_rig()
+    _author_tissue(stage, 1.5)
+    bound = binding.bind(Rig(stage))
+    assert Evaluator(bound).skins[0].tissue is not None and Evaluator(plain).skins[0].tissue is None
+    np.testing.assert_allclose(Evaluator(bound).evaluate(0.0).skin_points[0], Evaluator(plain).evaluate(0.0).skin_points[0],
+                               atol=1e-8)
+    # the whole skeleton turned and moved rigidly: the skin follows it, as it does without tissue
+    points = []
+    for thickness in (None, 1.5):
+        rigid = make_tube_rig(flex_deg=0.0)
+        if thickness is not None:
+            _author_tissue(rigid, thickness)
+        anim = UsdSkel.Animation(rigid.GetPrimAtPath("/Arm/Skel/Anim"))
+        turn = Gf.Quatf(Gf.Rotation(Gf.Vec3d(0.3, 1, 0.2), 40.0).GetQuat())
+        rotations = anim.GetRotationsAttr().Get(2.0)
+        rotations[0] = turn
+        anim.GetRotationsAttr().Set(rotations, 2.0)
+        translations = anim.GetTranslationsAttr().Get()
+        translations[0] = Gf.Vec3f(3, -4, 5)
+        anim.GetTranslationsAttr().Set(translations)
+        bound = binding.bind(Rig(rigid))
+        points.append(Evaluator(bound).evaluate(2.0).skin_points[0])
+    matrix = np.array(Gf.Matrix4d(Gf.Rotation(turn), Gf.Vec3d(3, -4, 5)))
+    expected = bound.skins[0].skin.points @ matrix[:3, :3] + matrix[3, :3]
+    np.testing.assert_allclose(points[1], expected, atol=1e-5)  # float32 joint rotations
+    np.testing.assert_allclose(points[1], points[0], atol=1e-6)  # the same float32 noise, damped
+
+
+def test_rising_activation_under_tissue_raises_the_biceps_side_monotonically_and_crosses_no_more_faces():
+    from usdarm.kernels import self_intersect
+
+    bound, frames = _flex_frames(1.0, levels=LEVELS)
+    skin = bound.rig.skins[0]
+    x = skin.bind_points
+    rows = np.flatnonzero((x[:, 2] > 2.0) & (x[:, 1] < -8.0) & (x[:, 1] > -22.0))
+    distance = [np.linalg.norm(f.skin_points[0][rows][:, [0, 2]], axis=1).mean() for f in frames]
+    assert np.all(np.diff(distance) > 0.0), distance
+    triangles = Evaluator(bound).skins[0].triangles
+    rest = self_intersect.crossing_faces(skin.points, triangles)
+    crossings = [self_intersect.crossing_count_beyond(skin.points, f.skin_points[0], triangles, rest) for f in frames]
+    assert max(crossings) <= crossings[0] + 4, crossings
+
+
+@pytest.mark.parametrize("values, message", [
+    ("negative", "must be >= 0"), ("nan", "not finite"), ("short", "values for"),
+])
+def test_check_refuses_a_bad_tissue_thickness_in_one_line(values, message):
+    stage = make_tube_rig()
+    n = len(Rig(stage).skins[0].points)
+    t = np.full(n - 1 if values == "short" else n, 0.5, dtype=np.float32)
+    t[3] = {"negative": -0.25, "nan": np.nan}.get(values, 0.5)
+    prim = stage.GetPrimAtPath(Rig(stage).skins[0].path)
+    UsdGeom.PrimvarsAPI(prim).CreatePrimvar(tokens.PV_TISSUE_THICKNESS, Sdf.ValueTypeNames.FloatArray,
+                                            UsdGeom.Tokens.vertex).Set(Vt.FloatArray.FromNumpy(t))
+    name = f"primvars:{tokens.PV_TISSUE_THICKNESS}"
+    findings = [f for f in check.check_stage(stage) if f.attribute == name]
+    assert findings and message in findings[0].message and "\n" not in str(findings[0])
+
+
+def test_check_refuses_a_tissue_stiffness_length_of_0():
+    stage = make_tube_rig()
+    stage.GetPrimAtPath(Rig(stage).skins[0].path).GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(0.0)
+    assert any(f.attribute == tokens.TISSUE_STIFFNESS_LENGTH for f in check.check_stage(stage))

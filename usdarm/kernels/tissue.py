@@ -6,7 +6,8 @@
         .damp(move (r, 3)) -> (r, 3)                                 per frame
 
 Thickness t (n,), stage units: each skin vertex's distance to the nearest muscle iso-surface
-(0 where it is bound to no muscle: no muscle pushes it through tissue).
+(0 where it is bound to no muscle: no muscle pushes it through tissue). Within the smoothing's
+reach of the bound vertices, an unbound vertex of thickness 0 takes its nearest bound vertex's.
 
 What a muscle pushes through the layer (the local displacement: skin minus skinning) is, per
 vertex i of the smoothing's rows,
@@ -88,14 +89,21 @@ class TissueLayer:
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         length = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
         w0 = radius_edges * float(np.median(length[length > 0])) if np.any(length > 0) else 0.0
+        t = t.copy()
+        if bound.size:
+            # the layer goes on past the bound vertices: an unbound vertex of no thickness takes its
+            # nearest bound one's (else the bulge's rim, under no tissue, would rise above its middle)
+            reach = w0 + SPREAD * float(t.max())
+            nearest, index = cKDTree(x[bound]).query(x, k=1, distance_upper_bound=np.nextafter(reach, np.inf))
+            take = np.isfinite(nearest) & (t == 0.0)
+            take[bound] = False
+            t[take] = t[bound[index[take]]]
         width = w0 + SPREAD * t
-        if not width.max(initial=0.0) > 0.0 or bound.size == 0:
+        if bound.size == 0 or not w0 + SPREAD * float(t.max()) > 0.0:
             region, weights = bound, scipy.sparse.identity(len(bound), format="csr")
         else:
-            reach = float(width.max())
-            nearest, _ = cKDTree(x[bound]).query(x, k=1, distance_upper_bound=np.nextafter(reach, np.inf))
-            region = np.flatnonzero(nearest < width)
-            region = np.union1d(region, bound)
+            region = np.flatnonzero(np.isfinite(nearest) & (nearest <= width))
+            reach = float(width[region].max())
             pairs = cKDTree(x).sparse_distance_matrix(cKDTree(x[region]), reach, output_type="coo_matrix").T.tocoo()
             rows, cols, d = pairs.row, pairs.col, pairs.data  # (region row, vertex, distance)
             w_row = width[region][rows]
