@@ -200,8 +200,14 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
                 # first move it inward (keeps its size), then shrink b and c
                 if moved < FIT_MAX_MOVE * min(fm.spec.axes[1], fm.spec.axes[2]):
                     step = FIT_STEP_OVERSHOOT * over[worst] * normal[worst]
-                    fm.spec.origin_point = fm.spec.origin_point - step
-                    fm.spec.insertion_point = fm.spec.insertion_point - step
+                    # turned about the end farther from the overreach (moved by the step where it
+                    # reaches out, less toward that end): the part that is inside stays in place
+                    o, i = fm.spec.origin_point, fm.spec.insertion_point
+                    t = float(np.clip((verts[worst] - o) @ (i - o) / ((i - o) @ (i - o)), 0.0, 1.0))
+                    if t <= 0.5:
+                        fm.spec.origin_point = o - step / (1.0 - t)
+                    else:
+                        fm.spec.insertion_point = i - step / t
                     moved += float(np.linalg.norm(step))
                 else:
                     factor = max(FIT_MIN_SHRINK, 1.0 - over.max() / min(fm.spec.axes[1], fm.spec.axes[2]))

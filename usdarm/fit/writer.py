@@ -30,10 +30,10 @@ from .template import TemplateMap, sample_frames
 MUSCLE_SCOPE = "Muscles"
 ELIGIBILITY = tokens.PV_MUSCLE_ELIGIBILITY
 TISSUE_THICKNESS = tokens.PV_TISSUE_THICKNESS
-#: arm:tissueStiffnessLength of a rigged body, metres (converted to its stage units): a 1 cm layer
-#: of subcutaneous fat passes half of a muscle's bulge (lean upper arms carry 0.3-1 cm over the
-#: biceps, heavy ones 2-4 cm).
-TISSUE_STIFFNESS_M = 0.01
+#: arm:tissueStiffnessLength of a rigged body, metres (converted to its stage units): fat is nearly
+#: incompressible, so a layer passes a push much wider than itself nearly whole; one as thick as
+#: the biceps's half-width (about 3 cm) passes half of its bulge.
+TISSUE_STIFFNESS_M = 0.03
 
 #: Skin sliding for a rigged body whose median edge is at most this fraction of its humerus.
 SLIDE_MAX_EDGE = 0.05
