@@ -10,7 +10,7 @@ the biceps-side skin (metrics.front_of_upper_arm: 50-95 % down the humerus, faci
 the forearm folds toward) from the humerus axis, relative to activation 0, and every muscle's
 true volume relative to rest; then the bulge itself: the largest move of any skin vertex between
 activation 0 and 1 (peak) and the rest area of the skin that moves more than half of that
-(width). --tissue-scale multiplies the skin's primvars:arm:tissueThickness (0: no tissue layer).
+(width), and the skin faces crossing another beyond rest at each activation. --tissue-scale multiplies the skin's primvars:arm:tissueThickness (0: no tissue layer).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pxr import Usd, Vt
 
 from usdarm import binding, flex, metrics, tokens
 from usdarm.kernels import meshes as kmeshes
+from usdarm.kernels import self_intersect
 from usdarm.activation import author_activation
 from usdarm.evaluate import Evaluator
 from usdarm.errors import UsdArmError
@@ -145,6 +146,10 @@ def main(argv=None):
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     peak, width = bulge_extent(skin.bind_points, triangles, results[0][2].skin_points[s], results[-1][2].skin_points[s])
     print(f"  bulge: peak {peak:.4g} (stage units), width {width:.4g} (rest area moved more than half the peak)")
+    rest_crossing = self_intersect.crossing_faces(skin.points, triangles)
+    crossings = [self_intersect.crossing_count_beyond(skin.points, r[2].skin_points[s], triangles, rest_crossing)
+                 for r in results]
+    print(f"  skin faces crossing another beyond rest, per activation: {crossings}")
     if args.export:
         stage.Flatten().Export(args.export)
         print(f"  wrote {args.export} (activation 0 at time {times[0]:g}, 1 at time {times[-1]:g})")
