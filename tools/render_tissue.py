@@ -5,8 +5,7 @@
 RIG: a rig whose skin authors primvars:arm:tissueThickness (`usdarm rig` output). One row per
 --scales factor on that thickness (0: no tissue layer); in each row the skin relaxed (activation
 0) and with the biceps fully active (1), both coloured by how far each vertex moved from the
-relaxed skin (one colour scale for the whole picture, in millimetres), the relaxed silhouette
-drawn as a wire over the active one. The camera looks along the normal of the flexion plane at
+relaxed skin (one colour scale for the whole picture, in millimetres). The camera looks along the normal of the flexion plane at
 the lower upper arm; only the skin within 0.6 humerus lengths of the arm's bones is drawn.
 Off-screen (pyvista), run by hand; not used by CI.
 """
@@ -55,7 +54,7 @@ def main(argv=None) -> int:
     rows = [_row(args.rig, k, args.degrees) for k in args.scales]
     moves = [np.linalg.norm(f[1] - f[0], axis=1) * m * 1000.0 for f, _, _, m in rows]
     top = max(float(m.max()) for m in moves)
-    plotter = pv.Plotter(off_screen=True, shape=(len(rows), 2), window_size=(2 * args.size, len(rows) * args.size))
+    plotter = pv.Plotter(off_screen=True, border=True, shape=(len(rows), 2), window_size=(2 * args.size, len(rows) * args.size))
     for k, ((relaxed, active), triangles, (gh, uh, ra), _), move, scale in zip(
             range(len(rows)), rows, moves, args.scales):
         humerus = float(np.linalg.norm(uh - gh))
@@ -64,19 +63,18 @@ def main(argv=None) -> int:
         faces = np.hstack([np.full((len(keep), 1), 3), keep]).ravel()
         normal = np.cross(uh - gh, ra - uh)
         normal /= np.linalg.norm(normal)
-        centre = gh + 0.72 * (uh - gh)
+        centre = gh + 0.65 * (uh - gh)
         label = "no tissue layer" if scale == 0 else f"tissue thickness x{scale:g}"
         for column, (points, title) in enumerate(((relaxed, "relaxed"), (active, "biceps fully active"))):
             plotter.subplot(k, column)
             mesh = pv.PolyData(points, faces)
             mesh["move (mm)"] = move if column else np.zeros(len(points))
-            plotter.add_mesh(mesh, scalars="move (mm)", clim=(0.0, top), cmap="magma", smooth_shading=True,
+            plotter.add_mesh(mesh, scalars="move (mm)", clim=(0.0, top), cmap="YlOrRd", smooth_shading=True,
                              show_scalar_bar=(k == 0 and column == 1))
-            if column:
-                plotter.add_mesh(pv.PolyData(relaxed, faces), style="wireframe", color="white", opacity=0.08)
-            plotter.add_text(f"{label}: {title}, peak {move.max() if column else 0.0:.1f} mm", font_size=10)
+            plotter.add_text(f"{label}: {title}" + (f", peak {move.max():.1f} mm" if column else ""),
+                             position="upper_edge", font_size=9, color="black")
             plotter.camera.focal_point = centre
-            plotter.camera.position = centre + 1.1 * humerus * normal
+            plotter.camera.position = centre + 1.7 * humerus * normal
             plotter.camera.up = (gh - uh) / humerus
     plotter.screenshot(args.output)
     print(f"wrote {args.output}: peak move {', '.join(f'{m.max():.2f}' for m in moves)} mm (scales {args.scales})")

@@ -177,7 +177,8 @@ class _SkinEvaluator:
     LOCAL_SMOOTHING_EDGES = 2.5
 
     def _local_smoothing(self, skin, edges: np.ndarray):
-        """(rows, bound rows, weights) of kskinning.displacement_smoothing over this skin's bound vertices."""
+        """(rows, bound rows, weights) of kskinning.displacement_smoothing over this skin's bound vertices
+        (the tissue layer's, ktissue.TissueLayer, where the skin authors a tissue thickness)."""
         bound = np.unique(np.concatenate([subset.rows for subset in self.subsets.values()]))
         if skin.tissue_thickness is not None and skin.tissue_thickness.any():
             # the fatty tissue layer (primvars:arm:tissueThickness): a kernel wider where it is

@@ -9,8 +9,9 @@ re-laid under the target's skin at the mapped depth.
 
 Inside the skin (fit_inside): each muscle's iso-surface is polygonized and its vertices' signed
 distances to the target skin measured (closest point, sign by the interpolated vertex normal); a
-muscle reaching closer than a clearance to the skin is shrunk (ellipsoid b, c; chain radii) or
-pushed deeper (sheets) until it is inside.
+muscle reaching closer than a clearance to the skin is moved inward (an ellipsoid turned about its
+end farther from where it reaches out; chain points), then shrunk (ellipsoid b, c; chain radii),
+or pushed deeper (sheets) until it is inside.
 """
 
 from __future__ import annotations
