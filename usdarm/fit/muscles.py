@@ -9,8 +9,9 @@ re-laid under the target's skin at the mapped depth.
 
 Inside the skin (fit_inside): each muscle's iso-surface is polygonized and its vertices' signed
 distances to the target skin measured (closest point, sign by the interpolated vertex normal); a
-muscle reaching closer than a clearance to the skin is shrunk (ellipsoid b, c; chain radii) or
-pushed deeper (sheets) until it is inside.
+muscle reaching closer than a clearance to the skin is moved inward (an ellipsoid turned about its
+end farther from where it reaches out; chain points), then shrunk (ellipsoid b, c; chain radii),
+or pushed deeper (sheets) until it is inside.
 """
 
 from __future__ import annotations
@@ -200,8 +201,14 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
                 # first move it inward (keeps its size), then shrink b and c
                 if moved < FIT_MAX_MOVE * min(fm.spec.axes[1], fm.spec.axes[2]):
                     step = FIT_STEP_OVERSHOOT * over[worst] * normal[worst]
-                    fm.spec.origin_point = fm.spec.origin_point - step
-                    fm.spec.insertion_point = fm.spec.insertion_point - step
+                    # turned about the end farther from the overreach (moved by the step where it
+                    # reaches out, less toward that end): the part that is inside stays in place
+                    o, i = fm.spec.origin_point, fm.spec.insertion_point
+                    t = float(np.clip((verts[worst] - o) @ (i - o) / ((i - o) @ (i - o)), 0.0, 1.0))
+                    if t <= 0.5:
+                        fm.spec.origin_point = o - step / (1.0 - t)
+                    else:
+                        fm.spec.insertion_point = i - step / t
                     moved += float(np.linalg.norm(step))
                 else:
                     factor = max(FIT_MIN_SHRINK, 1.0 - over.max() / min(fm.spec.axes[1], fm.spec.axes[2]))
