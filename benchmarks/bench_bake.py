@@ -153,10 +153,11 @@ def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Sta
 
 
 def bind_in_memory(stage: Usd.Stage) -> None:
-    """usdarm.binding.bind, its joint weights and muscle binding authored on the stage."""
+    """usdarm.binding.bind, its joint weights, muscle binding and rest previews authored on the
+    stage (what `usdarm bind` writes)."""
     bound = binding.bind(Rig(stage))
     with Sdf.ChangeBlock():
-        bake.write_binding(stage.GetRootLayer(), bound)
+        bake.write_binding(stage.GetRootLayer(), bound, previews=True)
 
 
 # --------------------------------------------------------------------------- Loop subdivision

@@ -77,6 +77,64 @@ def test_bound_rig_round_trips_through_usdarm_bind(tube_files):
                                   Evaluator(from_file).evaluate(t).skin_points[0])
 
 
+PREVIEW_ARRAYS = ("faces", "rest_points", "element", "coords")
+PREVIEW_MEASURES = ("spacing", "rest_volume", "lattice_spacing", "lattice_volume", "volume_exponent")
+
+
+def _assert_same_preview(a, b):
+    for name in PREVIEW_ARRAYS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert getattr(a, name).dtype == getattr(b, name).dtype, name
+    for name in PREVIEW_MEASURES:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x == y or (np.isnan(x) and np.isnan(y)), name
+    np.testing.assert_array_equal(a.relax.mean.toarray(), b.relax.mean.toarray())
+    np.testing.assert_array_equal(a.relax.judged, b.relax.judged)
+
+
+def test_usdarm_bind_stores_the_rest_previews_a_bake_reuses(tube_files):
+    """The rest previews `usdarm bind` stores read back as the very arrays binding builds: a bind
+    from the bound layer polygonizes nothing and evaluates the same frames, bit for bit."""
+    rig_path, bound_path = tube_files
+    in_memory = binding.bind(Rig(Usd.Stage.Open(str(rig_path))))
+    rig = Rig(Usd.Stage.Open(str(bound_path)))
+    assert all(m.stored_preview is not None for m in rig.muscles)
+    from_file = binding.bind(rig)
+    assert all(m.preview_computed for m in in_memory.muscles)
+    assert not any(m.preview_computed for m in from_file.muscles), "a stored preview is reused, not rebuilt"
+    for a, b in zip(in_memory.muscles, from_file.muscles):
+        _assert_same_preview(a.preview, b.preview)
+    for t in (1.0, 2.0):
+        a, b = Evaluator(in_memory).evaluate(t), Evaluator(from_file).evaluate(t)
+        for x, y in zip(a.muscle_points, b.muscle_points):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(a.muscle_volumes, b.muscle_volumes)
+
+
+def test_a_stored_preview_of_another_shape_is_rebuilt(tube_files, caplog):
+    """A muscle edited after `usdarm bind` (its radii here) does not get the stale stored preview."""
+    from pxr import Vt
+
+    _, bound_path = tube_files
+    stage = Usd.Stage.Open(str(bound_path))
+    muscle = next(m for m in Rig(stage).muscles if m.spec.radii is not None)
+    stage.SetEditTarget(stage.GetSessionLayer())
+    radii = stage.GetPrimAtPath(muscle.spec.path).GetAttribute("arm:radii")
+    radii.Set(Vt.FloatArray([float(r) * 1.1 for r in radii.Get()]))
+    edited = Rig(stage)
+    with caplog.at_level("WARNING", logger="usdarm"):
+        bound = binding.bind(edited)
+    index = [m.spec.path for m in edited.muscles].index(muscle.spec.path)
+    assert bound.muscles[index].preview_computed
+    assert "stored rest preview" in caplog.text
+    fresh = binding.bind_muscle(edited.muscles[index].__class__(
+        spec=edited.muscles[index].spec, origin_joint=edited.muscles[index].origin_joint,
+        insertion_joint=edited.muscles[index].insertion_joint))
+    _assert_same_preview(bound.muscles[index].preview, fresh.preview)
+    others = [m for i, m in enumerate(bound.muscles) if i != index]
+    assert not any(m.preview_computed for m in others)
+
+
 def test_rebind_recomputes_what_the_stage_authors(tube_files):
     _, bound_path = tube_files
     rig = Rig(Usd.Stage.Open(str(bound_path)))

@@ -110,9 +110,15 @@ def _points_and_extent(points: np.ndarray) -> tuple[Vt.Vec3fArray, Vt.Vec3fArray
 # --------------------------------------------------------------------------- bind
 
 
-def write_binding(layer: Sdf.Layer, bound: BoundRig) -> None:
+def write_binding(layer: Sdf.Layer, bound: BoundRig, *, previews: bool = False) -> None:
     """Author the bindings that bind computed (BoundSkin.joints_computed, muscles_computed) into
-    ``layer`` (Sdf only); what the stage authors already is not written again."""
+    ``layer`` (Sdf only); what the stage authors already is not written again. previews: also
+    the rest preview of every muscle whose preview bind built (BoundMuscle.preview_computed;
+    write_rest_preview), as `usdarm bind` does so that a bake reuses them."""
+    if previews:
+        for muscle in bound.muscles:
+            if muscle.preview_computed:
+                write_rest_preview(layer, muscle)
     for binding in bound.skins:
         skin = binding.skin
         prim = _over(layer, skin.path)
@@ -146,6 +152,44 @@ def write_binding(layer: Sdf.Layer, bound: BoundRig) -> None:
             prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=api))
 
 
+def write_rest_preview(layer: Sdf.Layer, muscle) -> None:
+    """Author a BoundMuscle's rest preview on its muscle prim (tokens.REST_PREVIEW_*: custom,
+    uniform; points and coordinates as doubles, so that rig.read_stored_preview gives back the
+    very arrays, and a bake from them the bytes of one that polygonizes again)."""
+    from .binding import preview_resolution_for
+    from .kernels.polygonize import grid_spacing
+    from .kernels.preview import preview_key
+
+    preview = muscle.preview
+    resolution = preview_resolution_for(muscle.shape)
+    if preview.spacing != grid_spacing(muscle.shape, resolution):
+        return  # built at another resolution than bind's own (bind(preview_resolution=)): not stored
+    key = preview_key(muscle.shape, resolution)
+    prim = _over(layer, muscle.spec.path)
+    values = [
+        (tokens.REST_PREVIEW_KEY, Sdf.ValueTypeNames.String, key),
+        (tokens.REST_PREVIEW_FACES, Sdf.ValueTypeNames.IntArray,
+         Vt.IntArray.FromNumpy(np.ascontiguousarray(preview.faces.reshape(-1), dtype=np.int32))),
+        (tokens.REST_PREVIEW_POINTS, Sdf.ValueTypeNames.Double3Array,
+         Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(preview.rest_points, dtype=np.float64))),
+        (tokens.REST_PREVIEW_ELEMENTS, Sdf.ValueTypeNames.IntArray,
+         Vt.IntArray.FromNumpy(np.ascontiguousarray(preview.element, dtype=np.int32))),
+        (tokens.REST_PREVIEW_COORDS, Sdf.ValueTypeNames.Double3Array,
+         Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(preview.coords, dtype=np.float64))),
+        (tokens.REST_PREVIEW_SPACING, Sdf.ValueTypeNames.Double, float(preview.spacing)),
+        (tokens.REST_PREVIEW_VOLUME, Sdf.ValueTypeNames.Double, float(preview.rest_volume)),
+    ]
+    for name, value in ((tokens.REST_PREVIEW_LATTICE_SPACING, preview.lattice_spacing),
+                        (tokens.REST_PREVIEW_LATTICE_VOLUME, preview.lattice_volume),
+                        (tokens.REST_PREVIEW_VOLUME_EXPONENT, preview.volume_exponent)):
+        if np.isfinite(value):  # nan for an ellipsoid: not authored (check refuses non-finite values)
+            values.append((name, Sdf.ValueTypeNames.Double, float(value)))
+    for name, type_name, value in values:
+        spec = _attribute(prim, name, type_name, uniform=True)
+        spec.custom = True
+        spec.default = value
+
+
 @terminate_as_interrupt
 def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> None:
     """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings."""
@@ -159,7 +203,7 @@ def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> N
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
         with Sdf.ChangeBlock():
-            write_binding(layer, bound)
+            write_binding(layer, bound, previews=True)
         layer.Save()
 
 

@@ -83,6 +83,8 @@ class BoundMuscle:
         rest_volume in stage units cubed).
     table: muscle_tables.MuscleTable, the muscle's states over a range of motion
         (muscle_tables.tabulate), or None: every state computed exactly.
+    preview_computed: whether bind built the preview (False: the one the stage stores,
+        Muscle.stored_preview; a layer written from this binding stores the built ones only).
     """
 
     muscle: Muscle
@@ -90,6 +92,7 @@ class BoundMuscle:
     fractions: np.ndarray | None
     preview: object
     table: object = None
+    preview_computed: bool = True
 
     @property
     def spec(self):
@@ -167,10 +170,22 @@ class BoundRig:
 
 def bind_muscle(muscle: Muscle, *, preview_resolution: int | None = None) -> BoundMuscle:
     """The rest state of one muscle: shape, control fractions, preview mesh (resolution by default
-    preview_resolution_for the shape)."""
+    preview_resolution_for the shape). The preview the stage stores (Muscle.stored_preview,
+    written by `usdarm bind`) is used where it was built for this shape and resolution
+    (kpreview.preview_key): the same arrays make_preview gives, without polygonizing again."""
     shape = shape_of(muscle.spec)
     fractions = control_fractions(muscle.spec, shape)
     resolution = preview_resolution or preview_resolution_for(shape)
+    stored = muscle.stored_preview
+    if stored is not None:
+        if stored.key == kpreview.preview_key(shape, resolution):
+            preview = kpreview.restore_preview(
+                stored.faces, stored.rest_points, stored.element, stored.coords, stored.spacing, stored.volume,
+                stored.lattice_spacing, stored.lattice_volume, stored.volume_exponent)
+            return BoundMuscle(muscle=muscle, shape=shape, fractions=fractions, preview=preview,
+                               preview_computed=False)
+        log.warning("%s: its stored rest preview was built for another shape or resolution; rebuilt "
+                    "(run `usdarm bind` again to store this one)", muscle.spec.path)
     return BoundMuscle(muscle=muscle, shape=shape, fractions=fractions,
                        preview=kpreview.make_preview(shape, resolution))
 

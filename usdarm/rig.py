@@ -104,13 +104,69 @@ class Skin:
     eligibility: np.ndarray | None = None  # (M, n) primvars:arm:muscleEligibility, None: every vertex
 
 
+@dataclass(frozen=True, eq=False)
+class StoredPreview:
+    """A muscle's rest preview mesh as `usdarm bind` stores it on the muscle prim (arm:restPreview:*).
+
+    key: kernels.preview.preview_key of the shape and resolution it was built for (binding
+    reuses it only while that matches). faces (t, 3) int32; rest_points (v, 3) float64
+    (skeleton bind space); element (v,) int32 and coords (v, 3) float64 (its parameterization);
+    spacing, volume, and for chains and sheets lattice_spacing, lattice_volume, volume_exponent
+    (nan where not authored): kernels.preview.PreviewMesh's measures.
+    """
+
+    key: str
+    faces: np.ndarray
+    rest_points: np.ndarray
+    element: np.ndarray
+    coords: np.ndarray
+    spacing: float
+    volume: float
+    lattice_spacing: float = math.nan
+    lattice_volume: float = math.nan
+    volume_exponent: float = math.nan
+
+
+def read_stored_preview(prim: Usd.Prim) -> StoredPreview | None:
+    """The arm:restPreview:* data authored on a muscle prim, None where any part is missing or
+    the arrays disagree in length (a preview that is not whole is rebuilt, not read)."""
+    def get(name):
+        attr = prim.GetAttribute(name)
+        return attr.Get() if attr and attr.HasAuthoredValue() else None
+
+    key, faces, points, element, coords = (get(name) for name in (
+        tokens.REST_PREVIEW_KEY, tokens.REST_PREVIEW_FACES, tokens.REST_PREVIEW_POINTS,
+        tokens.REST_PREVIEW_ELEMENTS, tokens.REST_PREVIEW_COORDS))
+    spacing, volume = get(tokens.REST_PREVIEW_SPACING), get(tokens.REST_PREVIEW_VOLUME)
+    if any(v is None for v in (key, faces, points, element, coords, spacing, volume)):
+        return None
+    faces = np.asarray(faces, dtype=np.int32)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    element = np.asarray(element, dtype=np.int32)
+    coords = np.asarray(coords, dtype=np.float64).reshape(-1, 3)
+    if (faces.size % 3 or len(element) != len(points) or len(coords) != len(points)
+            or (faces.size and not 0 <= int(faces.min()) <= int(faces.max()) < len(points))):
+        return None
+    measures = {}
+    for name, attribute in (("lattice_spacing", tokens.REST_PREVIEW_LATTICE_SPACING),
+                            ("lattice_volume", tokens.REST_PREVIEW_LATTICE_VOLUME),
+                            ("volume_exponent", tokens.REST_PREVIEW_VOLUME_EXPONENT)):
+        value = get(attribute)
+        if value is not None:
+            measures[name] = float(value)
+    return StoredPreview(str(key), faces.reshape(-1, 3), points, element, coords, float(spacing), float(volume),
+                         **measures)
+
+
 @dataclass
 class Muscle:
-    """A muscle as authored: its spec and the skeleton indices of its two joints."""
+    """A muscle as authored: its spec, the skeleton indices of its two joints and the rest preview
+    `usdarm bind` stored for it (None: none stored)."""
 
     spec: MuscleSpec
     origin_joint: int  # index into the skeleton's joint order
     insertion_joint: int
+    stored_preview: StoredPreview | None = None
 
 
 class Rig:
@@ -325,7 +381,8 @@ class Rig:
             if errors:
                 raise UsdArmError.from_finding(errors[0], file=self.file)
             muscle = Muscle(spec=spec, origin_joint=self.joints.index(spec.origin_joint),
-                            insertion_joint=self.joints.index(spec.insertion_joint))
+                            insertion_joint=self.joints.index(spec.insertion_joint),
+                            stored_preview=read_stored_preview(prim))
             self._validate_muscle_fits(prim, muscle)
             muscles.append(muscle)
         return muscles

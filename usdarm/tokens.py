@@ -80,6 +80,19 @@ PV_LOCAL_WEIGHT = "arm:localWeight"
 PV_MUSCLE_ELIGIBILITY = "arm:muscleEligibility"
 SKIN_PRIMVARS = (PV_MUSCLE_INDEX, PV_MUSCLE_ELEMENT, PV_MUSCLE_COORDS, PV_REST_FIELD, PV_LOCAL_WEIGHT)
 
+# A muscle's rest preview mesh as `usdarm bind` stores it on the muscle prim (custom, uniform),
+# so that a bake reuses it instead of polygonizing again (binding.bind_muscle).
+REST_PREVIEW_KEY = "arm:restPreview:key"  # string: preview.preview_key of the shape it was built for
+REST_PREVIEW_FACES = "arm:restPreview:faceVertexIndices"  # int[] (3t), triangles
+REST_PREVIEW_POINTS = "arm:restPreview:points"  # double3[] rest points, skeleton bind space
+REST_PREVIEW_ELEMENTS = "arm:restPreview:elements"  # int[] parameterization element per point
+REST_PREVIEW_COORDS = "arm:restPreview:coords"  # double3[] parameterization coordinates per point
+REST_PREVIEW_SPACING = "arm:restPreview:spacing"  # double: polygonizing grid cell, stage units
+REST_PREVIEW_VOLUME = "arm:restPreview:volume"  # double: closed mesh volume, stage units cubed
+REST_PREVIEW_LATTICE_SPACING = "arm:restPreview:latticeSpacing"  # double (chains and sheets only)
+REST_PREVIEW_LATTICE_VOLUME = "arm:restPreview:latticeVolume"  # double (chains and sheets only)
+REST_PREVIEW_VOLUME_EXPONENT = "arm:restPreview:volumeExponent"  # double (chains and sheets only)
+
 # ArmMusclePreviewAPI
 PREVIEW_MUSCLE = "arm:muscle"
 

@@ -6,10 +6,15 @@
                    coordinates, projected onto f = T, and relaxed where that folded the mesh
                    (fold_relax.FoldRelax). The topology never changes, so a viewer can play it.
 ``preview_volume`` the moved vertices and their closed mesh volume.
+``preview_key``    a digest of what ``make_preview`` builds from (the rest shape, the resolution,
+                   PREVIEW_FORMAT), so that a stored preview is reused only for the shape it was
+                   built for; ``restore_preview`` rebuilds a PreviewMesh from stored arrays.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,13 +29,19 @@ from .polygonize import grid_spacing, polygonize
 __all__ = [
     "PREVIEW_RESOLUTION",
     "PreviewMesh",
+    "PREVIEW_FORMAT",
     "make_preview",
     "move_preview",
+    "preview_key",
     "preview_volume",
+    "restore_preview",
 ]
 
 #: Grid cells along the longest side of the rest solid's bounding box (make_preview's default).
 PREVIEW_RESOLUTION = 40
+#: The version of what make_preview computes (polygonizing, parameterizing, the lattice measure),
+#: part of preview_key: a change to those makes every stored preview stale.
+PREVIEW_FORMAT = 1
 
 
 @dataclass(eq=False)
@@ -99,3 +110,36 @@ def preview_volume(
     """(moved preview vertices (v, 3), their mesh volume) on shape_now."""
     points = move_preview(preview, rest_shape, shape_now)
     return points, closed_mesh_volume(points, preview.faces)
+
+
+def preview_key(rest_shape: MuscleShape, resolution: int) -> str:
+    """A hex digest of everything make_preview(rest_shape, resolution) depends on: the shape's
+    kind and every field's value (bytes of its float64 / int64 array), the resolution and
+    PREVIEW_FORMAT. Equal keys: make_preview gives the same preview."""
+    digest = hashlib.sha256(f"{PREVIEW_FORMAT} {type(rest_shape).__name__} {int(resolution)}".encode())
+    for item in dataclasses.fields(rest_shape):
+        value = getattr(rest_shape, item.name)
+        digest.update(item.name.encode())
+        if value is None or isinstance(value, str):
+            digest.update(repr(value).encode())
+        else:
+            array = np.asarray(value)
+            array = array.astype(np.int64 if array.dtype.kind in "biu" else np.float64)
+            digest.update(repr(array.shape).encode())
+            digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
+def restore_preview(faces: np.ndarray, rest_points: np.ndarray, element: np.ndarray, coords: np.ndarray,
+                    spacing: float, rest_volume: float, lattice_spacing: float = float("nan"),
+                    lattice_volume: float = float("nan"), volume_exponent: float = float("nan")) -> PreviewMesh:
+    """The PreviewMesh make_preview built, from its stored arrays (faces (f, 3), rest_points (v, 3),
+    element (v,), coords (v, 3)) and measures; its FoldRelax is rebuilt from the rest mesh
+    (a function of rest_points and faces alone)."""
+    faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
+    rest_points = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
+    return PreviewMesh(
+        faces, rest_points, np.ascontiguousarray(element, dtype=np.int64).reshape(-1),
+        np.ascontiguousarray(coords, dtype=np.float64).reshape(-1, 3), float(spacing), float(rest_volume),
+        float(lattice_spacing), float(lattice_volume), float(volume_exponent), FoldRelax(rest_points, faces),
+    )
