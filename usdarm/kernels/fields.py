@@ -160,8 +160,10 @@ def level_distance(name: str, threshold: float) -> float:
     """s_T in (0, 1) with C(s_T) = T: the normalized distance of the iso-surface f = T.
 
     An isolated primitive of iso-surface radius r therefore has support R = r / s_T.
-    Closed form for "nishimura"; Brent's method on [0, 1] otherwise (C is strictly decreasing
-    there, C(0) = 1 > T > 0 = C(1)), to ``LEVEL_XTOL``. Wyvill at T = 0.5 gives exactly 0.5.
+    Closed form for "nishimura"; bisection of [0, 1] otherwise (C is strictly decreasing
+    there, C(0) = 1 > T > 0 = C(1)) until the bracket is ``LEVEL_XTOL`` wide or a midpoint is
+    the root, which the first one is for Wyvill at T = 0.5 (exactly 0.5). No solver library:
+    a bake's start-up does not import one for the ~50 halvings a threshold takes.
 
     Raises ValueError unless 0 < T < 1.
     """
@@ -173,11 +175,16 @@ def level_distance(name: str, threshold: float) -> float:
         if threshold >= 2.0 / 3.0:
             return float(np.sqrt((1.0 - threshold) / 3.0))
         return float(1.0 - np.sqrt(2.0 * threshold / 3.0))
-    from scipy.optimize import brentq  # imported here: only a shape's bounds need it, and it costs 0.1 s
-
-    return float(
-        brentq(lambda s: float(function.value(s)) - threshold, 0.0, 1.0, xtol=LEVEL_XTOL)
-    )
+    low, high = 0.0, 1.0
+    while True:
+        middle = 0.5 * (low + high)
+        excess = float(function.value(middle)) - threshold
+        if excess == 0.0 or high - low <= LEVEL_XTOL or middle in (low, high):
+            return middle
+        if excess > 0.0:
+            low = middle
+        else:
+            high = middle
 
 
 def smooth_step(x: np.ndarray) -> np.ndarray:

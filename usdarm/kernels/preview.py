@@ -41,7 +41,7 @@ __all__ = [
 PREVIEW_RESOLUTION = 40
 #: The version of what make_preview computes (polygonizing, parameterizing, the lattice measure),
 #: part of preview_key: a change to those makes every stored preview stale.
-PREVIEW_FORMAT = 1
+PREVIEW_FORMAT = 2
 
 
 @dataclass(eq=False)
