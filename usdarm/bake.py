@@ -407,6 +407,25 @@ def release_freed_memory() -> None:
     trim(0)
 
 
+#: Blocks from this size on are mapped on their own and handed back when freed (glibc's
+#: M_MMAP_THRESHOLD). glibc's default threshold rises to the largest block freed, so a frame's
+#: point arrays (the sample's 0.7 MB) come to live in the heap, where the frames in flight leave
+#: it fragmented: a fresh `usdarm bake` of the sample peaks ~25 MB higher with it.
+MMAP_THRESHOLD_BYTES = 512 * 1024
+
+
+def map_large_blocks() -> None:
+    """Have glibc's malloc map blocks of MMAP_THRESHOLD_BYTES and more on their own (mallopt;
+    elsewhere nothing), for this process: `usdarm bake` sets it before binding."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    m_mmap_threshold = -3  # glibc's malloc.h
+    mallopt(m_mmap_threshold, MMAP_THRESHOLD_BYTES)
+
+
 def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
                 progress=None, threads: int | None = None, previews: str = "animated"):
     """Evaluate every time, yielding FrameResults in time order (no writes).
@@ -479,6 +498,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     """
     from .progress import ProgressBar
 
+    map_large_blocks()
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
