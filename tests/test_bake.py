@@ -83,6 +83,29 @@ def test_bake_plays_in_plain_usd_core_without_usdarm(tube, tmp_path):
     assert not np.allclose(plain[0], plain[1]), "the arm moves"
 
 
+def test_a_bake_of_a_bound_layer_polygonizes_nothing_and_imports_no_solver(tube, tmp_path):
+    """A fresh `usdarm bake` of `usdarm bind`'s layer takes every rest preview from it (no marching
+    cubes, no parameterization) and loads no scipy.optimize, dask or pyvista: a
+    process's start-up is the bake's."""
+    bound = tmp_path / "bound.usda"
+    bake.bind_file(tube, bound)
+    script = (
+        "import sys\n"
+        "from usdarm.kernels import preview\n"
+        "def refuse(*args, **kwargs):\n"
+        "    raise AssertionError('make_preview called on a bound layer')\n"
+        "preview.make_preview = refuse\n"
+        "from usdarm import cli\n"
+        "code = cli.main(['bake', '-q', sys.argv[1], '-o', sys.argv[2], '--start', '2', '--end', '2'])\n"
+        "heavy = ('scipy.optimize', 'dask', 'pyvista')\n"
+        "loaded = [m for m in heavy if m in sys.modules]\n"
+        "assert not loaded, loaded\n"
+        "sys.exit(code)\n"
+    )
+    subprocess.run([sys.executable, "-c", script, str(bound), str(tmp_path / "one.usda")], check=True)
+    assert (tmp_path / "one.usda").is_file()
+
+
 def test_bake_previews_and_pose_tables(tube, tmp_path):
     """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
     --previews rest writes the rest previews carried by their origin joints; --pose-tables
