@@ -143,6 +143,22 @@ def test_chunked_bake_on_a_scheduler_rebakes_in_place_and_moves_with_its_folder(
     _no_temporaries(moved / "sched")
 
 
+def test_a_chunked_bake_with_pose_tables_plays_like_a_serial_one(shot, threads_cluster):
+    """Every chunk builds its pose tables over the whole shot's poses, so the stitched bake equals
+    the serial `usdarm bake --pose-tables` (frame for frame), and differs from the exact bake."""
+    folder, rig, serial = shot
+    tabled = folder / "tabled.usdc"
+    bake_file(rig, tabled, progress=False, pose_tables=True)
+    out = folder / "tables" / "shot.usdc"
+    out.parent.mkdir()
+    farm.bake_chunked(rig, out, chunk_frames=4, scheduler=threads_cluster, workers=0, progress=False,
+                      pose_tables=True)
+    assert_plays_like(out, tabled)
+    a, b = Usd.Stage.Open(str(serial)), Usd.Stage.Open(str(tabled))
+    assert any(not np.array_equal(_points(a, path, t), _points(b, path, t))
+               for path in PREVIEWS for t in range(FRAMES)), "the tables interpolate: not the exact bake"
+
+
 def test_a_failed_chunk_is_retried_then_reported_and_nothing_is_replaced(shot, threads_cluster, monkeypatch):
     folder, rig, serial = shot
     out = folder / "fail" / "shot.usda"

@@ -488,13 +488,17 @@ def bake_rig_frames(bound: BoundRig, times: list[float], *, volume_mode: str | N
 @terminate_as_interrupt
 def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volume_mode=None,
               progress: bool = True, clip_range: bool = False, times: list[float] | None = None,
-              previews: str = "animated", pose_tables: bool = False) -> BakeReport:
+              previews: str = "animated", pose_tables: bool = False,
+              pose_table_times: list[float] | None = None) -> BakeReport:
     """``usdarm bake``: evaluate every time sample in range, write one layer over the input.
 
     times: evaluate exactly these time codes (sorted) instead of every one in [start, end].
     previews: evaluate.PREVIEW_MODES ("none": no muscle preview meshes or volumes written).
     pose_tables: interpolate the muscles' states in tables over the baked poses
     (muscle_tables.tabulate, built before the first frame) instead of holding each exactly.
+    pose_table_times: the times whose poses the tables span (default: the baked times); a
+    chunk of a farm bake gives the whole shot's, so that every chunk builds the same tables
+    and bakes what the serial bake does.
     """
     from .progress import ProgressBar
 
@@ -512,7 +516,8 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     if pose_tables:
         from . import muscle_tables
 
-        bound = muscle_tables.tabulate(bound, times, volume_mode=volume_mode)
+        table_times = times if pose_table_times is None else sorted(float(t) for t in pose_table_times)
+        bound = muscle_tables.tabulate(bound, table_times, volume_mode=volume_mode)
     others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")

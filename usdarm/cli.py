@@ -271,8 +271,8 @@ def _cmd_bake(args) -> int:
     if args.chunk_frames is not None:
         from . import farm
 
-        if args.previews != "animated" or args.pose_tables:
-            raise UsdArmError("", "", "--previews and --pose-tables apply to a bake without --chunk-frames")
+        if args.previews != "animated":
+            raise UsdArmError("", "", "--previews applies to a bake without --chunk-frames")
 
         if args.chunk_frames < 1:
             raise UsdArmError("", "", f"--chunk-frames must be >= 1, got {args.chunk_frames}")
@@ -281,7 +281,7 @@ def _cmd_bake(args) -> int:
         farm_report = farm.bake_chunked(
             args.input, args.output, start=args.start, end=args.end, chunk_frames=args.chunk_frames,
             workers=2 if args.workers is None else args.workers, scheduler=args.scheduler,
-            volume_mode=volume_mode, progress=not args.quiet)
+            volume_mode=volume_mode, progress=not args.quiet, pose_tables=args.pose_tables)
         _done(args, f"wrote {args.output} and its chunk layers in {farm.chunk_folder(args.output).name}/: "
                     f"{farm_report.summary_lines()[0]}")
         return EXIT_OK

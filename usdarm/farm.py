@@ -129,14 +129,16 @@ class ChunkFailed(RuntimeError):
 
 
 def _bake_chunk(input_path: str, chunk_path: str, start: float, end: float, expected: list[float],
-                volume_mode: str | None) -> tuple:
+                volume_mode: str | None, pose_table_times: list[float] | None = None) -> tuple:
     """The Dask task: bake one time range of the input into one clip layer; returns (its times,
-    muscle names, (F, M) volumes, (M,) rest volumes) as plain lists, for the volume report."""
+    muscle names, (F, M) volumes, (M,) rest volumes) as plain lists, for the volume report.
+    pose_table_times: bake with pose tables over these times (the whole shot's); None: exact."""
     from .bake import bake_file
 
     try:
         report = bake_file(Path(input_path), Path(chunk_path), start=start, end=end, volume_mode=volume_mode,
-                           progress=False, clip_range=True)
+                           progress=False, clip_range=True, pose_tables=pose_table_times is not None,
+                           pose_table_times=pose_table_times)
     except (ChunkFailed, KeyboardInterrupt):
         raise
     except Exception as exc:  # UsdArmError does not pickle (its __init__ takes more than its args)
@@ -214,7 +216,7 @@ def _quiet_dask():
 
 
 def _run_chunks(client, jobs: list[tuple[int, list[float], Path]], *, input_path: Path, volume_mode, retries: int,
-                progress: bool) -> list[tuple]:
+                progress: bool, pose_table_times: list[float] | None = None) -> list[tuple]:
     """Submit one task per chunk, wait for all; the first chunk that still fails raises. Returns
     each chunk's _bake_chunk result, in chunk order."""
     from dask.distributed import as_completed
@@ -225,7 +227,7 @@ def _run_chunks(client, jobs: list[tuple[int, list[float], Path]], *, input_path
     futures, results = {}, {}
     for index, times, path in jobs:
         future = client.submit(_bake_chunk, str(input_path), str(path), times[0], times[-1], times, volume_mode,
-                               key=f"usdarm-chunk-{index:04d}-{token}", retries=retries, pure=False)
+                               pose_table_times, key=f"usdarm-chunk-{index:04d}-{token}", retries=retries, pure=False)
         futures[future] = (index, times)
     try:
         with ProgressBar(len(futures), label="chunks", enabled=progress) as bar:
@@ -261,7 +263,7 @@ def _volume_report(chunk_volumes: list[tuple]):
 
 def bake_chunked(input, output, *, start=None, end=None, chunk_frames: int, workers: int = 2,
                  scheduler: str | None = None, volume_mode: str | None = None, progress: bool = True,
-                 retries: int = DEFAULT_RETRIES) -> FarmReport:
+                 retries: int = DEFAULT_RETRIES, pose_tables: bool = False) -> FarmReport:
     """``usdarm bake --chunk-frames N``: bake chunks of N time codes on Dask, stitch them with value clips.
 
     The chunk layers go to ``<output_stem>.chunks/<output_stem>.<i:04d>.usdc``
@@ -273,17 +275,21 @@ def bake_chunked(input, output, *, start=None, end=None, chunk_frames: int, work
     scheduler: address of a running Dask scheduler (``tcp://host:8786``);
     None starts a LocalCluster of ``workers`` processes, one thread each.
     retries: extra tries per failed chunk before the bake fails.
+    pose_tables: every chunk interpolates the muscles' states in pose tables over the whole
+    shot's poses (bake.bake_file's pose_table_times), so the chunks bake what a serial
+    ``usdarm bake --pose-tables`` does.
     """
     try:
         with terminate_as_exception():  # SIGTERM from a farm: clean up like Ctrl-C, then stop
             return _bake_chunked(input, output, start=start, end=end, chunk_frames=chunk_frames, workers=workers,
-                                 scheduler=scheduler, volume_mode=volume_mode, progress=progress, retries=retries)
+                                 scheduler=scheduler, volume_mode=volume_mode, progress=progress, retries=retries,
+                                 pose_tables=pose_tables)
     except Terminated:
         raise KeyboardInterrupt from None
 
 
 def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler, volume_mode, progress,
-                  retries) -> FarmReport:
+                  retries, pose_tables=False) -> FarmReport:
     from .rig import Rig, layer_stack_paths, open_stage
 
     t_total = time.perf_counter()
@@ -321,7 +327,8 @@ def _bake_chunked(input, output, *, start, end, chunk_frames, workers, scheduler
             try:
                 t0 = time.perf_counter()
                 chunk_volumes = _run_chunks(client, jobs, input_path=input_path, volume_mode=volume_mode,
-                                            retries=retries, progress=progress)
+                                            retries=retries, progress=progress,
+                                            pose_table_times=times if pose_tables else None)
                 report.volumes = _volume_report(chunk_volumes)
                 report.seconds["bake"] = time.perf_counter() - t0
             finally:
