@@ -1,5 +1,7 @@
 """binding.bind: new data from a Rig (the Rig unchanged), equal to what `usdarm bind` authors."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pxr import Usd
@@ -127,9 +129,7 @@ def test_a_stored_preview_of_another_shape_is_rebuilt(tube_files, caplog):
     index = [m.spec.path for m in edited.muscles].index(muscle.spec.path)
     assert bound.muscles[index].preview_computed
     assert "stored rest preview" in caplog.text
-    fresh = binding.bind_muscle(edited.muscles[index].__class__(
-        spec=edited.muscles[index].spec, origin_joint=edited.muscles[index].origin_joint,
-        insertion_joint=edited.muscles[index].insertion_joint))
+    fresh = binding.bind_muscle(dataclasses.replace(edited.muscles[index], stored_preview=None))
     _assert_same_preview(bound.muscles[index].preview, fresh.preview)
     others = [m for i, m in enumerate(bound.muscles) if i != index]
     assert not any(m.preview_computed for m in others)
