@@ -21,8 +21,10 @@ from .polygonize import PAD_CELLS
 from .tolerances import PLANE_SLOPE_EPS, SCALE_SLACK_REL
 from .primitives import (
     PACKED_SEGMENTS,
+    PACKED_SHELLS,
     PACKED_TRIANGLES,
     _packed_segment_to,
+    _packed_shell,
     _packed_triangle,
     pack_segments,
     pack_triangles,
@@ -132,7 +134,9 @@ def _cut_tables():
 
 _CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES = _cut_tables()
 #: (d^2, x - nearest) of a lattice point to primitive j of each packed kind (the fill's ``nearest``)
-_NEAREST = {PACKED_SEGMENTS: _packed_segment_to, PACKED_TRIANGLES: _packed_triangle}
+_NEAREST = {
+    PACKED_SEGMENTS: _packed_segment_to, PACKED_TRIANGLES: _packed_triangle, PACKED_SHELLS: _packed_shell,
+}
 #: Bracketed Newton steps of an edge crossing after the linear guess. Two measured best on the
 #: sample's muscles at the lattice spacing (volume ratios within 0.3 % of a 10-cells-per-radius
 #: reference where one step leaves 1.7 % on the deltoid; more steps change little).
@@ -328,6 +332,23 @@ def _lattice_compact(idx, u, w, n, counts, slot, mark):
 
 
 @numba.njit(cache=True, nogil=True)
+def _nearest_pairs(start, u, w):
+    """Per lattice point (pairs start[q]:start[q + 1], regrouped) its pair of smallest u only:
+    (start (count + 1,), u (count,), w (count, 3)), the field of a union (a smooth sheet)."""
+    count = start.shape[0] - 1
+    u_out = np.empty(count)
+    w_out = np.empty((count, 3))
+    for q in range(count):
+        best = start[q]
+        for p in range(start[q] + 1, start[q + 1]):
+            if u[p] < u[best]:
+                best = p
+        u_out[q] = u[best]
+        w_out[q, 0], w_out[q, 1], w_out[q, 2] = w[best, 0], w[best, 1], w[best, 2]
+    return np.arange(count + 1), u_out, w_out
+
+
+@numba.njit(cache=True, nogil=True)
 def _lattice_volume(
     start, u, w, corners, inv_s2, code, threshold, iterations, f, g, need, cut, offsets,
     edges, crossings, cut_count, cut_edges, cut_ends, tet_case, tet_edges,
@@ -487,11 +508,16 @@ class LatticeVolume:
         if isinstance(shape, ChainShape):
             kind, geometry, support, _, _ = pack_segments(shape.points[:-1], shape.points[1:], shape.support)
             ends = [geometry[:, 0:3], geometry[:, 0:3] + geometry[:, 3:6]]
+        elif shape.smooth:
+            kind, geometry, support, _, _ = shape.shells()
+            ends = list(shape.corners)
         else:
             a, b, c = shape.corners
             kind, geometry, support, _, _ = pack_triangles(a, b, c, shape.support)
             ends = [a, b, c]
         radius = (self.reach * support)[:, None]
+        if kind == PACKED_SHELLS:
+            radius = radius + geometry[:, 28:29]  # each shell rises off its plane by its height
         low = np.minimum.reduce(ends) - radius
         high = np.maximum.reduce(ends) + radius
         lo = np.maximum(np.ceil(low / h).astype(np.int64) - first, 0)
@@ -507,6 +533,9 @@ class LatticeVolume:
         self._start, self._u, self._w, self._corners = _lattice_compact(
             idx, u, w, n, counts, _work("slot", (grid,), np.int32, -1), _work("mark", (grid,), np.uint8, 0)
         )
+        if kind == PACKED_SHELLS:
+            # the union of shells: a point's field is its nearest shell's (C decreases in u)
+            self._start, self._u, self._w = _nearest_pairs(self._start, self._u, self._w)
         count = len(self._start) - 1
         self.points = count
         self.cells = len(self._corners)

@@ -21,6 +21,7 @@ __all__ = [
     "as_topology",
     "closed_mesh_volume",
     "edge_length_ratios",
+    "face_dihedral_angles",
     "face_centroids",
     "face_corner_faces",
     "face_half_edges",
@@ -316,6 +317,34 @@ def edge_length_ratios(rest_points, points, edges) -> np.ndarray:
     now = np.linalg.norm(points[edges[:, 1]] - points[edges[:, 0]], axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(rest > 0.0, now / np.where(rest > 0.0, rest, 1.0), np.nan)
+
+
+def face_dihedral_angles(points, triangles) -> tuple[np.ndarray, np.ndarray]:
+    """Angles between the unit normals of the two faces of each edge of a triangle mesh.
+
+    points (m, 3), triangles (t, 3). Returns (pairs (e, 2) int64, the two faces of each edge
+    that has exactly two, angles (e,) degrees in [0, 180]; 0 where the faces are coplanar).
+    Faces of zero area count as normal 0 (angle 90).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    p = points[triangles]
+    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(cross, axis=1, keepdims=True)
+    normals = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+    half = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    face = np.tile(np.arange(len(triangles)), 3)
+    key = np.sort(half, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, face = key[order], face[order]
+    start = np.r_[True, np.any(key[1:] != key[:-1], axis=1)]
+    group = np.cumsum(start) - 1
+    size = np.bincount(group)
+    first = np.flatnonzero(start)
+    two = first[size == 2]
+    pairs = np.stack([face[two], face[two + 1]], axis=1)
+    cosine = np.clip(np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]), -1.0, 1.0)
+    return pairs, np.degrees(np.arccos(cosine))
 
 
 def vertex_normals(points, triangles) -> np.ndarray:

@@ -4,7 +4,7 @@ Shapes are plain dataclasses of float64 arrays in stage units (CONTRACTS.md):
 
     EllipsoidShape(center (3,), frame (3, 3) rows = unit a-, b-, c-directions, axes (3,))   S^P
     ChainShape(points (n+1, 3), radii (n,))                                                 S^L
-    TriangleMeshShape(points (m, 3), triangles (k, 3) int64, radii (k,))                    S^T
+    TriangleMeshShape(points (m, 3), triangles (k, 3) int64, radii (k,) [, vertex_radii (m,)])  S^T
 
 each with the field function token and threshold T, ``field``, ``field_and_gradient`` and
 ``scaled``. Sizes (axes, radii) are ISO-SURFACE sizes: an isolated primitive's surface f = T lies
@@ -26,7 +26,7 @@ from typing import Union
 import numpy as np
 
 from .fields import DEFAULT_FIELD_FUNCTION, DEFAULT_THRESHOLD, field_function, level_distance
-from .primitives import ellipsoid_field, segments_field, triangles_field
+from .primitives import ellipsoid_field, field_of_packed, pack_shells, segments_field, triangles_field
 from .rotations import (
     any_perpendicular,
     minimal_rotation,
@@ -248,26 +248,49 @@ class TriangleMeshShape(_SoftObject):
     """S^T: triangles of a mesh, each with its iso-surface radius.
 
     points : (m, 3).   triangles : (k, 3) int64 indices into points.   radii : (k,) stage units.
+    vertex_radii : optional (m,) iso-surface radii per vertex: a SMOOTH sheet, the union of one
+        curved shell per triangle (primitives.pack_shells: the triangle lifted onto a patch
+        through its corners that follows the vertex normals, thickened by the radius
+        interpolated from its corners), so the surface has no ridge where triangles meet and
+        its thickness tapers with the radii. ``radii`` are then each triangle's largest corner
+        radius (set from vertex_radii; what is passed is ignored). None: the paper's sum over
+        flat triangles of radii ``radii``.
     """
 
     points: np.ndarray
     triangles: np.ndarray
-    radii: np.ndarray
+    radii: np.ndarray | None = None
+    vertex_radii: np.ndarray | None = None
 
     def __post_init__(self):
         self.points = _f64(self.points).reshape(-1, 3)
         self.triangles = np.array(self.triangles, dtype=np.int64).reshape(-1, 3)
+        if self.triangles.size and (
+            self.triangles.min() < 0 or self.triangles.max() >= len(self.points)
+        ):
+            raise ValueError("triangle indices out of range of the points")
+        if self.vertex_radii is not None:
+            self.vertex_radii = _f64(self.vertex_radii).reshape(-1)
+            if len(self.vertex_radii) != len(self.points):
+                raise ValueError(
+                    f"{len(self.points)} points need as many vertex radii, got {len(self.vertex_radii)}"
+                )
+            _check_sizes(self.vertex_radii, "vertex radii")
+            self.radii = self.vertex_radii[self.triangles].max(axis=1)
+        if self.radii is None:
+            raise ValueError("a triangle mesh needs radii or vertex_radii")
         self.radii = _f64(self.radii).reshape(-1)
         if len(self.radii) != len(self.triangles):
             raise ValueError(
                 f"{len(self.triangles)} triangles need as many radii, got {len(self.radii)}"
             )
-        if self.triangles.size and (
-            self.triangles.min() < 0 or self.triangles.max() >= len(self.points)
-        ):
-            raise ValueError("triangle indices out of range of the points")
         _check_sizes(self.radii, "triangle radii")
         super().__post_init__()
+
+    @property
+    def smooth(self) -> bool:
+        """True for a smooth sheet (vertex radii: the union of curved shells)."""
+        return self.vertex_radii is not None
 
     @property
     def support(self) -> np.ndarray:
@@ -280,7 +303,22 @@ class TriangleMeshShape(_SoftObject):
         p = self.points[self.triangles]
         return p[:, 0], p[:, 1], p[:, 2]
 
+    def shells(self):
+        """The smooth sheet's packed shells (primitives.pack_shells), kept on the shape while
+        its points, triangles and vertex radii hold the same numbers (read-only arrays)."""
+        return self.kept(
+            "shells",
+            lambda: pack_shells(self.points, self.triangles, self.vertex_radii / self.level),
+            ("points", "triangles", "vertex_radii", "field_function", "threshold"),
+        )
+
     def _evaluate(self, x, gradient):
+        if self.smooth:
+            kind, *arrays = self.shells()
+            return field_of_packed(
+                (kind, *(np.array(a) for a in arrays)), x, field_function(self.field_function),
+                gradient=gradient,
+            )
         a, b, c = self.corners
         return triangles_field(
             x, a, b, c, self.support, field_function(self.field_function), gradient=gradient
@@ -288,12 +326,19 @@ class TriangleMeshShape(_SoftObject):
 
     def scaled(self, s: float) -> "TriangleMeshShape":
         """A copy with every radius times s (it keeps this one's kept values)."""
+        if self.smooth:
+            return self._share_kept(replace(self, vertex_radii=self.vertex_radii * s))
         return self._share_kept(replace(self, radii=self.radii * s))
 
     def bounds(self, above: float = 0.0) -> np.ndarray:
         """(2, 3) axis-aligned box holding the set f > above (0: the support, T: the solid)."""
         p = self.points[self.triangles]  # (k, 3, 3)
-        r = (self.support * self._reach(above, len(self.radii)))[:, None]
+        if self.smooth:
+            # the union: one shell's term alone decides, each lifted by its patch's height
+            lift = self.shells()[1][:, 28]
+            r = (self.support * self._reach(above, 1) + lift)[:, None]
+        else:
+            r = (self.support * self._reach(above, len(self.radii)))[:, None]
         return np.stack([(p.min(axis=1) - r).min(axis=0), (p.max(axis=1) + r).max(axis=0)])
 
 
@@ -486,12 +531,23 @@ def deform_chain(
 def deform_mesh(rest: TriangleMeshShape, points_now: np.ndarray) -> TriangleMeshShape:
     """S^T with moved points (m, 3) and the paper's rule r_k' = r_k S_k / S_k' (areas S).
 
-    A collapsing triangle's area is floored at COLLAPSE_FLOOR_REL of its rest area.
+    A collapsing triangle's area is floored at COLLAPSE_FLOOR_REL of its rest area. A smooth
+    sheet's vertex radius takes the ratio of the summed rest area of the triangles around the
+    vertex to their summed floored area now (so its radii stay one smooth field).
     """
     points_now = np.asarray(points_now, dtype=np.float64).reshape(rest.points.shape)
-    ratio = _floored_ratio(
-        _triangle_areas(rest.points, rest.triangles), _triangle_areas(points_now, rest.triangles)
-    )
+    rest_areas = _triangle_areas(rest.points, rest.triangles)
+    areas = _triangle_areas(points_now, rest.triangles)
+    if rest.smooth:
+        floored = np.maximum(areas, COLLAPSE_FLOOR_REL * rest_areas)
+        around_rest = np.zeros(len(rest.points))
+        around_now = np.zeros(len(rest.points))
+        for c in range(3):
+            np.add.at(around_rest, rest.triangles[:, c], rest_areas)
+            np.add.at(around_now, rest.triangles[:, c], floored)
+        ratio = np.divide(around_rest, around_now, out=np.ones_like(around_rest), where=around_now > 0.0)
+        return replace(rest, points=points_now, vertex_radii=rest.vertex_radii * ratio)
+    ratio = _floored_ratio(rest_areas, areas)
     return replace(rest, points=points_now, radii=rest.radii * ratio)
 
 
@@ -594,4 +650,6 @@ def with_sizes_of(shape: MuscleShape, sizes_from: MuscleShape) -> MuscleShape:
         axes = np.array(shape.axes, dtype=np.float64)
         axes[1:] = np.asarray(sizes_from.axes, dtype=np.float64)[1:]
         return replace(shape, axes=axes)
+    if isinstance(shape, TriangleMeshShape) and shape.smooth:
+        return replace(shape, vertex_radii=np.array(sizes_from.vertex_radii, dtype=np.float64))
     return replace(shape, radii=np.array(sizes_from.radii, dtype=np.float64))

@@ -463,6 +463,9 @@ def packed_field(shape: MuscleShape):
     if isinstance(shape, ChainShape):
         depends = ("points", "radii", "field_function", "threshold")
     elif isinstance(shape, TriangleMeshShape):
+        if shape.smooth:
+            kind, *arrays = shape.shells()
+            return (kind, *(np.array(a) for a in arrays))
         depends = ("points", "triangles", "radii", "field_function", "threshold")
     else:
         return _pack(shape)

@@ -34,6 +34,7 @@ from .tolerances import DEGENERATE_REL
 
 __all__ = [
     "FIELD_AT",
+    "PACKED_SHELLS",
     "ellipsoid_field",
     "field_of_packed",
     "flat_triangles",
@@ -41,9 +42,12 @@ __all__ = [
     "nearest_triangle",
     "pack_ellipsoid",
     "pack_segments",
+    "pack_shells",
     "pack_triangles",
     "segment_nearest",
     "segments_field",
+    "shell_heights",
+    "shells_at",
     "specialized",
     "triangle_nearest",
     "triangle_nearest_paired",
@@ -684,3 +688,214 @@ def pack_ellipsoid(center, frame, axes, level):
     geometry[0, 12:15] = np.asarray(axes, dtype=np.float64).reshape(3)
     geometry[0, 15] = float(level) ** 2
     return (PACKED_ELLIPSOID, geometry, np.zeros(1), np.zeros((1, 3)), np.zeros(1))
+
+
+# --------------------------------------------------------------------------------------------
+# smooth sheets: curved shells over the triangles, their union
+#
+# A smooth sheet (muscles.TriangleMeshShape with vertex radii) is the union of one shell per
+# triangle: the points within R(p) of the triangle's curved patch, R interpolated
+# barycentrically from the vertices' supports at the nearest point p. The patch lifts the flat
+# triangle along its unit normal n by the quadratic height
+#     H(l_a, l_b, l_c) = 4 (H_ab l_a l_b + H_bc l_b l_c + H_ca l_c l_a)     (barycentrics l)
+# zero at the corners; H_ij is the height over the midpoint of edge i -> j of the cubic Hermite
+# curve whose tangents at i and j are the edge made perpendicular to the vertex normals
+# n_i, n_j: H_ij = ((e . n_j)(n_j . n) - (e . n_i)(n_i . n)) / 8, e = p_j - p_i (``shell_heights``).
+# It depends on the edge's two vertices alone, so the two triangles of an edge lift it alike (up
+# to the turn between their normals), and on an arc of radius rho it is the arc's sagitta to
+# second order. The distance to a patch is measured from the flat triangle's nearest point
+# (v, w): d^2 = |x - p - (x - p).n n|^2 + ((x - p).n - H(v, w))^2, so a point over the triangle
+# is |height - H| from it. The field is C at the LARGEST of the shells' normalized closeness
+# (the smallest d / R): no sum, so no ridge where triangles meet and no bump over a vertex;
+# the iso-surface f = T is the sheet's offset by r = R s_T, tapering where the radii do.
+
+#: Packed shells: the triangle columns (0:22), vertex supports R_a, R_b, R_c (22:25), edge
+#: heights H_ab, H_bc, H_ca (25:28), the largest |height| (28), the triangle's support
+#: max(R_a, R_b, R_c) (29).
+PACKED_SHELLS = 3
+_SHELL_COLUMNS = 30
+
+
+def shell_heights(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(k, 3) heights H_ab, H_bc, H_ca of each triangle's patch over its edge midpoints, along its
+    unit normal (section comment), from the area-weighted vertex normals of points (m, 3)."""
+    points = np.asarray(points, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    p = points[triangles]
+    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    normals = np.zeros_like(points)
+    for c in range(3):
+        np.add.at(normals, triangles[:, c], cross)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    area2 = np.linalg.norm(cross, axis=1, keepdims=True)
+    n = np.divide(cross, area2, out=np.zeros_like(cross), where=area2 > 0)
+    heights = np.empty((len(triangles), 3))
+    for column, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        e = p[:, j] - p[:, i]
+        ni, nj = normals[triangles[:, i]], normals[triangles[:, j]]
+        heights[:, column] = (
+            np.einsum("ij,ij->i", e, nj) * np.einsum("ij,ij->i", nj, n)
+            - np.einsum("ij,ij->i", e, ni) * np.einsum("ij,ij->i", ni, n)
+        ) / 8.0
+    return heights
+
+
+def pack_shells(points, triangles, vertex_support, heights=None):
+    """Packed shells of a smooth sheet: points (m, 3), triangles (k, 3), supports R per vertex
+    (m,), patch heights (k, 3) (default shell_heights). Each triangle's support is the largest
+    of its corners'; its bounding sphere grows by its largest height too."""
+    points = np.asarray(points, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    vertex_support = np.asarray(vertex_support, dtype=np.float64)
+    if heights is None:
+        heights = shell_heights(points, triangles)
+    a, b, c = (points[triangles[:, i]] for i in range(3))
+    _, tri_geometry, _, _, _ = pack_triangles(a, b, c, np.ones(len(triangles)))
+    corner_support = vertex_support[triangles]
+    # a degenerate triangle has no plane to lift from: its edges, flat
+    heights = np.where(tri_geometry[:, 21:22] != 0.0, heights, 0.0)
+    geometry = np.zeros((len(triangles), _SHELL_COLUMNS))
+    geometry[:, :22] = tri_geometry
+    geometry[:, 22:25] = corner_support
+    geometry[:, 25:28] = heights
+    geometry[:, 28] = np.abs(heights).max(axis=1) if len(heights) else 0.0
+    support = np.ascontiguousarray(corner_support.max(axis=1))
+    geometry[:, 29] = support
+    corners = np.stack([a, b, c], axis=1)
+    centers, reach2 = _bounding_spheres(corners, support + geometry[:, 28])
+    return (PACKED_SHELLS, geometry, support, centers, reach2)
+
+
+@numba.njit(cache=True, nogil=True)
+def _packed_shell(xi, yi, zi, g, k, limit2):
+    """(d_eff^2, r) of a point to packed shell k: d_eff = d R_k / R(p), d the distance to the
+    patch measured from the flat triangle's nearest point p, R(p) the interpolated support and
+    R_k the triangle's (so d_eff^2 / R_k^2 = d^2 / R(p)^2), and r = grad(d_eff^2) / 2 (the
+    summed kernels' "x - nearest"). d_eff^2 = inf where the point is farther than
+    sqrt(limit2) plus the largest height from the plane (the shell holds no such point)."""
+    wx, wy, wz = xi - g[k, 0], yi - g[k, 1], zi - g[k, 2]
+    real = g[k, 21] != 0.0
+    nx = ny = nz = dn = 0.0
+    # (v, w) barycentrics of the nearest flat point and their gradients
+    v = w = 0.0
+    vx = vy = vz = wgx = wgy = wgz = 0.0
+    inside = False
+    if real:
+        nx, ny, nz = g[k, 9], g[k, 10], g[k, 11]
+        dn = wx * nx + wy * ny + wz * nz
+        lim = np.sqrt(limit2) + g[k, 28]
+        if dn * dn >= lim * lim:
+            return np.inf, 0.0, 0.0, 0.0
+        v = wx * g[k, 12] + wy * g[k, 13] + wz * g[k, 14]
+        w = wx * g[k, 15] + wy * g[k, 16] + wz * g[k, 17]
+        if v >= 0.0 and w >= 0.0 and v + w <= 1.0:
+            inside = True
+            vx, vy, vz = g[k, 12], g[k, 13], g[k, 14]
+            wgx, wgy, wgz = g[k, 15], g[k, 16], g[k, 17]
+    tx = ty = tz = 0.0  # in-plane offset from the nearest point (0 inside)
+    if not inside:
+        check_ab = check_ac = check_bc = True
+        if real:
+            check_ab, check_ac, check_bc = w < 0.0, v < 0.0, v + w > 1.0
+        best = np.inf
+        edge = -1
+        t_best = 0.0
+        for candidate in range(3):
+            if candidate == 0:
+                if not check_ab:
+                    continue
+                ox, oy, oz = wx, wy, wz
+                ex, ey, ez, inv = g[k, 3], g[k, 4], g[k, 5], g[k, 18]
+            elif candidate == 1:
+                if not check_ac:
+                    continue
+                ox, oy, oz = wx, wy, wz
+                ex, ey, ez, inv = g[k, 6], g[k, 7], g[k, 8], g[k, 19]
+            else:
+                if not check_bc:
+                    continue
+                ox, oy, oz = wx - g[k, 3], wy - g[k, 4], wz - g[k, 5]
+                ex, ey, ez = g[k, 6] - g[k, 3], g[k, 7] - g[k, 4], g[k, 8] - g[k, 5]
+                inv = g[k, 20]
+            t = min(1.0, max(0.0, (ox * ex + oy * ey + oz * ez) * inv))
+            rx, ry, rz = ox - t * ex, oy - t * ey, oz - t * ez
+            d2 = rx * rx + ry * ry + rz * rz
+            if d2 < best:
+                best, edge, t_best = d2, candidate, t
+                tx, ty, tz = rx, ry, rz
+        t = t_best
+        free = 0.0 < t < 1.0  # the nearest point slides along the edge with x
+        if edge == 0:
+            v, w = t, 0.0
+            if free:
+                vx, vy, vz = g[k, 3] * g[k, 18], g[k, 4] * g[k, 18], g[k, 5] * g[k, 18]
+        elif edge == 1:
+            v, w = 0.0, t
+            if free:
+                wgx, wgy, wgz = g[k, 6] * g[k, 19], g[k, 7] * g[k, 19], g[k, 8] * g[k, 19]
+        else:
+            v, w = 1.0 - t, t
+            if free:
+                ex = (g[k, 6] - g[k, 3]) * g[k, 20]
+                ey = (g[k, 7] - g[k, 4]) * g[k, 20]
+                ez = (g[k, 8] - g[k, 5]) * g[k, 20]
+                vx, vy, vz = -ex, -ey, -ez
+                wgx, wgy, wgz = ex, ey, ez
+        # the offset's part along the normal is the height, measured apart
+        tx, ty, tz = tx - dn * nx, ty - dn * ny, tz - dn * nz
+    la = 1.0 - v - w
+    hab, hbc, hca = g[k, 25], g[k, 26], g[k, 27]
+    height = 4.0 * (hab * la * v + hbc * v * w + hca * w * la)
+    dh_dv = 4.0 * (hab * (la - v) + hbc * w - hca * w)
+    dh_dw = 4.0 * (-hab * v + hbc * v + hca * (la - w))
+    h = dn - height
+    d2 = tx * tx + ty * ty + tz * tz + h * h
+    # grad(d^2) / 2 = t + h (n - grad H)
+    gx = tx + h * (nx - dh_dv * vx - dh_dw * wgx)
+    gy = ty + h * (ny - dh_dv * vy - dh_dw * wgy)
+    gz = tz + h * (nz - dh_dv * vz - dh_dw * wgz)
+    ra, rb, rc = g[k, 22], g[k, 23], g[k, 24]
+    radius = la * ra + v * rb + w * rc
+    dr_dv, dr_dw = rb - ra, rc - ra
+    scale = g[k, 29] / radius
+    s2 = scale * scale
+    # d_eff^2 = d^2 s^2 with s = R_k / R(p): grad / 2 = s^2 (grad(d^2) / 2 - d^2 grad(R) / R)
+    c = d2 / radius
+    return (
+        d2 * s2,
+        s2 * (gx - c * (dr_dv * vx + dr_dw * wgx)),
+        s2 * (gy - c * (dr_dv * vy + dr_dw * wgy)),
+        s2 * (gz - c * (dr_dv * vz + dr_dw * wgz)),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def shells_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
+    """(f, df/dx, df/dy, df/dz) of packed shells at one point: C at the smallest normalized
+    distance over the shells whose bounding sphere holds it (the union of the shells)."""
+    best = 1.0
+    bx = by = bz = 0.0
+    inv_best = 0.0
+    for j in range(geometry.shape[0]):
+        if (
+            (xi - centers[j, 0]) ** 2 + (yi - centers[j, 1]) ** 2 + (zi - centers[j, 2]) ** 2
+            >= reach2[j]
+        ):
+            continue
+        r2 = support[j] * support[j]
+        d2, rx, ry, rz = _packed_shell(xi, yi, zi, geometry, j, r2 * best)
+        u = d2 / r2
+        if u < best:
+            best, bx, by, bz, inv_best = u, rx, ry, rz, 1.0 / r2
+    if best >= 1.0:
+        return 0.0, 0.0, 0.0, 0.0
+    value, slope = field_of_squared(code, best)
+    if not want_gradient:
+        return value, 0.0, 0.0, 0.0
+    c = 2.0 * slope * inv_best
+    return value, c * bx, c * by, c * bz
+
+
+FIELD_AT[PACKED_SHELLS] = shells_at
+_KIND_NAMES[PACKED_SHELLS] = "shells"
