@@ -346,6 +346,10 @@ CASES: list[Case] = [
     # --- zero and negative sizes
     Case("radii_zero", _edited(_replace_item(CHAIN, tokens.RADII, 1, 0.0)), CHAIN, tokens.RADII),
     Case("radii_negative", _edited(_replace_item(SHEET, tokens.RADII, 1, -0.8)), SHEET, tokens.RADII),
+    Case("vertex_radii_zero", _edited(_set(SHEET, tokens.VERTEX_RADII, Vt.FloatArray([0.5, 0.0, 0.5, 0.5]))),
+         SHEET, tokens.VERTEX_RADII),
+    Case("vertex_radii_count", _edited(_set(SHEET, tokens.VERTEX_RADII, Vt.FloatArray([0.5, 0.5, 0.5]))),
+         SHEET, tokens.VERTEX_RADII),
     Case("axes_zero", _edited(_component(BICEPS, tokens.AXES, 1, 0.0)), BICEPS, tokens.AXES),
     Case("axes_negative", _edited(_component(BICEPS, tokens.AXES, 2, -1.6)), BICEPS, tokens.AXES),
     # --- names that name nothing

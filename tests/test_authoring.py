@@ -69,6 +69,7 @@ def test_round_trip_through_usda(tmp_path):
     np.testing.assert_allclose(sheet.radii, [0.5, 0.7])
     for spec in (biceps, chain, sheet):
         assert authoring.muscle_findings(spec, JOINTS) == []
+    assert sheet.vertex_radii is None  # unauthored: the paper's sheet
 
     settings = authoring.read_skeleton_settings(again.GetPrimAtPath("/Arm/Skel"))
     assert settings.roles["GH"] == "Root/Upper" and settings.roles["SC"] == ""
@@ -102,6 +103,36 @@ def test_bad_point_arguments_name_prim_and_attribute(overrides, attribute):
     assert isinstance(info.value, UsdArmError)
     assert f"/Arm/Muscles/Biceps.{attribute}" in str(info.value)
     assert not stage.GetPrimAtPath("/Arm/Muscles/Biceps"), "nothing is authored when validation fails"
+
+
+def test_smooth_sheet_round_trip(tmp_path):
+    """arm:vertexRadii is authored (and arm:radii is not), read back, and makes the shape smooth."""
+    from usdarm.muscle_spec import shape_of
+
+    stage, _, _ = _stage()
+    prim = authoring.define_muscle(stage, "/Arm/Muscles/Sheet", authoring.MuscleSpec(
+        "triangle", skeleton="/Arm/Skel", origin_joint="Root", origin_point=(0, 0, 0),
+        insertion_joint="Root/Upper", insertion_point=(0, 5, 5),
+        points=[(0, 0, 0), (4, 0, 0), (0, 4, 0), (4, 4, 1)], triangles=[(0, 1, 2), (1, 3, 2)],
+        vertex_radii=[0.3, 0.6, 0.6, 0.3],
+    ))
+    assert prim.GetAttribute(tokens.VERTEX_RADII).HasAuthoredValue()
+    assert not prim.GetAttribute(tokens.RADII).HasAuthoredValue()
+    path = tmp_path / "smooth.usda"
+    stage.GetRootLayer().Export(str(path))
+    again = Usd.Stage.Open(str(path))
+    sheet = authoring.read_muscle(again.GetPrimAtPath("/Arm/Muscles/Sheet"))
+    np.testing.assert_allclose(sheet.vertex_radii, [0.3, 0.6, 0.6, 0.3])
+    assert authoring.muscle_findings(sheet, JOINTS) == []
+    shape = shape_of(sheet)
+    assert shape.smooth and np.allclose(shape.radii, [0.6, 0.6])
+    with pytest.raises(UsdArmError, match=r"/Arm/Muscles/Bad\.arm:vertexRadii: has 3 values for 4 points"):
+        authoring.define_muscle(stage, "/Arm/Muscles/Bad", authoring.MuscleSpec(
+            "triangle", skeleton="/Arm/Skel", origin_joint="Root", origin_point=(0, 0, 0),
+            insertion_joint="Root/Upper", insertion_point=(0, 5, 5),
+            points=[(0, 0, 0), (4, 0, 0), (0, 4, 0), (4, 4, 1)], triangles=[(0, 1, 2), (1, 3, 2)],
+            vertex_radii=[0.3, 0.6, 0.6],
+        ))
 
 
 def test_bad_chain_and_sheet_arguments():

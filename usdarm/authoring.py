@@ -155,7 +155,17 @@ def muscle_findings(spec: MuscleSpec, joints: Sequence[str] | None = None) -> li
     if points_ok and (tris.min() < 0 or tris.max() >= len(points)):
         bad(tokens.TRIANGLE_INDICES, f"holds indices outside [0, {len(points)})")
         return found
-    if radii.size != len(tris):
+    vertex_radii = spec.vertex_radii
+    if vertex_radii is not None:
+        vertex_radii = np.asarray(vertex_radii, dtype=np.float64).reshape(-1)
+        if points_ok and vertex_radii.size != len(points):
+            bad(tokens.VERTEX_RADII, f"has {vertex_radii.size} values for {len(points)} points")
+        if not _finite(vertex_radii) or np.any(vertex_radii <= 0):
+            smallest = number(np.nanmin(vertex_radii)) if _finite(vertex_radii) else "not finite"
+            bad(tokens.VERTEX_RADII, f"must be finite and > 0; smallest is {smallest}")
+        if radii.size and radii.size != len(tris):  # unused beside vertex radii, but readable
+            bad(tokens.RADII, f"has {radii.size} values for {len(tris)} triangles")
+    elif radii.size != len(tris):
         bad(tokens.RADII, f"has {radii.size} values for {len(tris)} triangles")
     if points_ok:
         corners = points[tris]
@@ -241,8 +251,14 @@ KIND_ATTRIBUTES = {
         (tokens.POINTS, "points", _write_points, _read_points, []),
         (tokens.RADII, "radii", _write_floats, _read_floats, []),
         (tokens.TRIANGLE_INDICES, "triangles", _write_triangles, _read_triangles, []),
+        (tokens.VERTEX_RADII, "vertex_radii", _write_floats, _read_floats, []),
     ),
 }
+
+
+#: Kind attributes left unauthored where the spec has none: a smooth sheet's arm:vertexRadii
+#: (None: the paper's sheet) and the arm:radii it replaces.
+_OPTIONAL_ATTRIBUTES = (tokens.VERTEX_RADII, tokens.RADII)
 
 
 def define_muscle(stage: Usd.Stage, path: str, spec: MuscleSpec) -> Usd.Prim:
@@ -268,7 +284,10 @@ def define_muscle(stage: Usd.Stage, path: str, spec: MuscleSpec) -> Usd.Prim:
     if np.float32(spec.max_shortening) != np.float32(DEFAULT_MAX_SHORTENING):  # the (float) fallback stays unauthored
         prim.GetAttribute(tokens.MAX_SHORTENING).Set(float(spec.max_shortening))
     for attribute, name, write, _, _ in KIND_ATTRIBUTES[spec.kind]:
-        prim.GetAttribute(attribute).Set(write(getattr(spec, name)))
+        value = getattr(spec, name)
+        if value is None and attribute in _OPTIONAL_ATTRIBUTES:
+            continue  # unauthored: its fallback
+        prim.GetAttribute(attribute).Set(write(value))
     return prim
 
 

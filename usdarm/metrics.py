@@ -82,3 +82,40 @@ def skin_frame_metrics(rest_points, points, triangles, edges, front_rows, gh_now
         front_distance=float(point_line_distance(points[front_rows], gh_now, uh_now).mean()),
         finite=finite,
     )
+
+
+@dataclass
+class SheetSmoothness:
+    """Dihedral angles (degrees) between adjacent faces of a sheet muscle's preview mesh, away
+    from the sheet's rim: mean, 99th percentile and largest, over ``edges`` preview edges. A
+    sheet that shows its control triangles has ridges and valleys along them (large angles on
+    a few edges, a larger mean); a smooth one bends a little at every edge."""
+
+    mean: float
+    p99: float
+    largest: float
+    edges: int
+
+
+def sheet_interior_faces(control_points, control_triangles, rest_points, faces, margin) -> np.ndarray:
+    """(f,) bool: preview faces (f, 3) of rest points (v, 3) whose centroid lies farther than
+    ``margin`` from every boundary edge of the control mesh (the sheet's rim, where the surface
+    turns round its thickness, is not what smoothness is about)."""
+    from .kernels.primitives import nearest_segment
+
+    tris = np.asarray(control_triangles, dtype=np.int64)
+    sides = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
+    unique, count = np.unique(sides, axis=0, return_counts=True)
+    rim = unique[count == 1]
+    points = np.asarray(control_points, dtype=np.float64)
+    centroids = np.asarray(rest_points, dtype=np.float64)[np.asarray(faces)].mean(axis=1)
+    _, _, d2 = nearest_segment(centroids, points[rim[:, 0]], points[rim[:, 1]])
+    return np.sqrt(d2) > margin
+
+
+def sheet_smoothness(points, faces, interior) -> SheetSmoothness:
+    """SheetSmoothness of a preview mesh (points (v, 3), faces (f, 3)) over the edges between two
+    ``interior`` faces (f,) bool (sheet_interior_faces, chosen at rest for every frame)."""
+    pairs, angles = kmeshes.face_dihedral_angles(points, faces)
+    angles = angles[np.asarray(interior)[pairs].all(axis=1)]
+    return SheetSmoothness(float(angles.mean()), float(np.percentile(angles, 99)), float(angles.max()), len(angles))

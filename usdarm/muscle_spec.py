@@ -40,7 +40,8 @@ class MuscleSpec:
     kind: "point", "segment" or "triangle"; path: the prim's path ("" before it is authored).
     Only the fields of that kind are used: point -> axes (3,) iso-surface semi-axes (a along origin -> insertion), b_direction (3,),
     center_fraction; segment -> points (n+1, 3), radii (n,); triangle -> points (m, 3),
-    triangles (k, 3), radii (k,). max_shortening: the belly's shortening at full activation
+    triangles (k, 3), radii (k,) or vertex_radii (m,) (arm:vertexRadii: a smooth sheet, whose
+    radii are not used). max_shortening: the belly's shortening at full activation
     (arm:maxShortening, a fraction in [0, 1)); the activation itself is animated, read from the
     stage at each time (usdarm.rig.Rig.muscle_activations). Values are converted to those dtypes (and chains and sheets to
     those shapes) on construction; muscle_findings (usdarm.authoring) says what is wrong with them.
@@ -64,6 +65,7 @@ class MuscleSpec:
     radii: np.ndarray | None = None
     triangles: np.ndarray | None = None
     max_shortening: float = DEFAULT_MAX_SHORTENING
+    vertex_radii: np.ndarray | None = None
 
     def __post_init__(self):
         self.path, self.skeleton = str(self.path), str(self.skeleton)
@@ -79,6 +81,9 @@ class MuscleSpec:
         self.points = _array(self.points, np.float64, (-1, 3))
         self.radii = _array(self.radii, np.float64, (-1,))
         self.triangles = _array(self.triangles, np.int64, (-1, 3))
+        self.vertex_radii = _array(self.vertex_radii, np.float64, (-1,))
+        if self.vertex_radii is not None and self.vertex_radii.size == 0:
+            self.vertex_radii = None  # unauthored: the paper's sheet
 
     @property
     def name(self) -> str:
@@ -106,6 +111,10 @@ def shape_of(spec: MuscleSpec) -> kmuscles.MuscleShape:
         return kmuscles.EllipsoidShape(center=center, frame=np.stack([a_dir, b_dir, c_dir]), axes=spec.axes, **common)
     if spec.kind == KIND_SEGMENT:
         return kmuscles.ChainShape(points=spec.points, radii=spec.radii, **common)
+    if spec.vertex_radii is not None:
+        return kmuscles.TriangleMeshShape(
+            points=spec.points, triangles=spec.triangles, vertex_radii=spec.vertex_radii, **common
+        )
     return kmuscles.TriangleMeshShape(points=spec.points, triangles=spec.triangles, radii=spec.radii, **common)
 
 

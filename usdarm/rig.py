@@ -353,7 +353,7 @@ class Rig:
                               f"names {spec.insertion_joint!r}, which is not on one chain with arm:originJoint "
                               f"{spec.origin_joint!r} (neither is an ancestor of the other)")
         extent = self.skeleton_extent()
-        sizes = [(tokens.AXES, spec.axes), (tokens.RADII, spec.radii)]
+        sizes = [(tokens.AXES, spec.axes), (tokens.RADII, spec.radii), (tokens.VERTEX_RADII, spec.vertex_radii)]
         for attribute, values in sizes:
             if values is None or np.size(values) == 0:
                 continue

@@ -36,6 +36,7 @@ CENTER_FRACTION = "arm:centerFraction"
 # ArmSegmentMuscle / ArmTriangleMuscle
 POINTS = "arm:points"
 RADII = "arm:radii"
+VERTEX_RADII = "arm:vertexRadii"
 TRIANGLE_INDICES = "arm:triangleIndices"
 
 # Allowed token values.

@@ -1,8 +1,8 @@
 """The template's muscles on a target body: transferred by the template map, then fitted inside its skin.
 
 Sizes (transfer_muscles): an ellipsoid's a scales with its length, b and c with the map's stretch
-across it; chain radii with the stretch across each segment; sheet radii with the stretch along the
-skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
+across it; chain radii with the stretch across each segment; sheet radii (a smooth sheet's per vertex)
+with the stretch along the skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
 (whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb. A right
 arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the sample's skin are
 re-laid under the target's skin at the mapped depth.
@@ -146,9 +146,17 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             mapped = template_map.map(pts)
             corners = pts[tris]
             normals = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
-            k = template_map.stretch(corners.mean(axis=1), normals)
-            fm.spec.radii = m.spec.radii * k
-            fm.spec.points = _relay_sheet(target, pts, mapped, m.spec.radii, template_map)
+            if m.spec.vertex_radii is not None:
+                # a smooth sheet: each vertex radius with the stretch along its vertex normal
+                around = np.zeros_like(pts)
+                for c in range(3):
+                    np.add.at(around, tris[:, c], normals)
+                fm.spec.vertex_radii = m.spec.vertex_radii * template_map.stretch(pts, _unit(around))
+                thickest = m.spec.vertex_radii
+            else:
+                fm.spec.radii = m.spec.radii * template_map.stretch(corners.mean(axis=1), normals)
+                thickest = m.spec.radii
+            fm.spec.points = _relay_sheet(target, pts, mapped, thickest, template_map)
             fm.spec.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
         out.append(fm)
     return out
@@ -232,7 +240,10 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
                 _, _, n_pts = target.surface.signed_distance(fm.spec.points)
                 fm.spec.points = fm.spec.points - push[:, None] * n_pts
                 if round_ >= max_rounds - FIT_SHEET_SHRINK_ROUNDS:
-                    fm.spec.radii = fm.spec.radii * FIT_SHEET_SHRINK
+                    if fm.spec.vertex_radii is not None:
+                        fm.spec.vertex_radii = fm.spec.vertex_radii * FIT_SHEET_SHRINK
+                    else:
+                        fm.spec.radii = fm.spec.radii * FIT_SHEET_SHRINK
                     fm.shrink *= FIT_SHEET_SHRINK
         if fm.clearance < 0:
             log.warning("%s: still reaches %.3g outside the skin after shrinking", fm.name, -fm.clearance)

@@ -49,17 +49,6 @@ THRESHOLD = 0.5
 WYVILL = field_function(FIELD_FUNCTION)
 
 
-def _wyvill_inverse(y):
-    """s in [0, 1] with C(s) = y (C decreases on [0, 1]), by bisection."""
-    y = np.asarray(y, dtype=np.float64)
-    lo, hi = np.zeros_like(y), np.ones_like(y)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        above = WYVILL.value(mid) > y
-        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
-    return 0.5 * (lo + hi)
-
-
 def _frame_from(axis, hint):
     """Rows (a, b, c): a = unit axis, b = hint made perpendicular, c = a x b."""
     a = np.asarray(axis, dtype=np.float64)

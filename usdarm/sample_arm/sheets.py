@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.primitives import triangles_field
+from ..kernels.muscles import TriangleMeshShape
 from ..muscle_spec import KIND_TRIANGLE
-from .muscles import THRESHOLD, WYVILL, _wyvill_inverse, sample_muscle
+from .muscles import FIELD_FUNCTION, THRESHOLD, sample_muscle
 from .skeleton import ANTERIOR, ARM_DISTAL, ARM_LATERAL, _arm
 from .skin import skin_signed_distance
 
@@ -15,16 +15,12 @@ from .skin import skin_signed_distance
 _SHEET_CLEARANCE = 0.25
 
 
-def _sheet_field(points, tris, radius, x):
-    """(n,) summed Wyvill field of a sheet (iso radius ``radius``, T = 0.5) at points x (n, 3).
-
-    At T = 0.5 an isolated Wyvill primitive's iso-surface lies at half its support, so each
-    triangle's support is 2 radius.
-    """
-    tris = np.asarray(tris)
-    corners = [np.asarray(points)[tris[:, c]] for c in range(3)]
-    support = np.full(len(tris), 2.0 * radius)
-    return triangles_field(np.asarray(x, dtype=np.float64), *corners, support, WYVILL, gradient=False)
+def _sheet_field(points, tris, vertex_radii, x):
+    """(n,) field of a smooth sheet (iso radii ``vertex_radii`` per vertex, Wyvill, T = 0.5) at
+    points x (n, 3): the union of its triangles' curved shells (kernels.muscles.TriangleMeshShape)."""
+    shape = TriangleMeshShape(points, tris, vertex_radii=vertex_radii, field_function=FIELD_FUNCTION,
+                              threshold=THRESHOLD)
+    return shape.field(np.asarray(x, dtype=np.float64))
 
 
 def _skin_value_and_gradient(p):
@@ -41,19 +37,18 @@ def _skin_normals(p):
     return g / np.linalg.norm(g, axis=1, keepdims=True)
 
 
-def _lay_sheet(place, tris, n_points, radius, free):
+def _lay_sheet(place, tris, n_points, vertex_radii, free):
     """Points (n, 3) of a sheet laid under the skin so that its TRUE iso-surface clears the skin.
 
     place(depth (n,)) -> (n, 3) puts each vertex ``depth`` under the skin (vertices not in
     ``free``, e.g. insertions deep inside the arm, stay where ``place`` puts them). Start: the
-    iso height of a flat sheet over a vertex shared by k triangles, 2 r C^-1(T / k), plus the
-    clearance. Then, a few times over: at every vertex, edge midpoint and face centroid, find the
-    summed field's iso-surface along the skin normal, read the skin's signed distance there, and
-    push the vertices of any sample that is short of the clearance deeper by the shortfall.
+    iso height of a smooth sheet over a vertex, its radius, plus the clearance. Then, a few times
+    over: at every vertex, edge midpoint and face centroid, find the sheet's iso-surface along
+    the skin normal, read the skin's signed distance there, and push the vertices of any sample
+    that is short of the clearance deeper by the shortfall.
     """
     tris = np.asarray(tris)
-    k = np.bincount(tris.ravel(), minlength=n_points)
-    depth = 2.0 * radius * _wyvill_inverse(THRESHOLD / np.maximum(k, 1)) + _SHEET_CLEARANCE
+    depth = np.asarray(vertex_radii, dtype=np.float64) + _SHEET_CLEARANCE
     edges = np.unique(np.sort(np.vstack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1), axis=0)
     # samples as (m, 3) vertex-weight rows over up to three vertices
     idx = np.vstack([np.stack([np.arange(n_points)] * 3, 1), np.c_[edges, edges[:, :1]], tris])
@@ -63,6 +58,7 @@ def _lay_sheet(place, tris, n_points, radius, free):
     is_free[free] = True
     use = is_free[idx].any(axis=1)
     idx, wts = idx[use], wts[use]
+    radius = float(np.max(vertex_radii))
     for _ in range(4):
         points = place(depth)
         q = (points[idx] * wts[:, :, None]).sum(axis=1)
@@ -71,7 +67,7 @@ def _lay_sheet(place, tris, n_points, radius, free):
         hi = np.full(len(q), 4.0 * radius)
         for _ in range(16):  # the field decreases along the normal beyond the sheet
             mid = 0.5 * (lo + hi)
-            inside = _sheet_field(points, tris, radius, q + mid[:, None] * n) > THRESHOLD
+            inside = _sheet_field(points, tris, vertex_radii, q + mid[:, None] * n) > THRESHOLD
             lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
         short = skin_signed_distance(q + hi[:, None] * n) + _SHEET_CLEARANCE
         push = np.zeros(n_points)
@@ -82,6 +78,17 @@ def _lay_sheet(place, tris, n_points, radius, free):
         depth = depth + np.where(is_free, np.maximum(push, 0.0), 0.0)
     return place(depth)
 
+
+#: A sheet's iso radius at its origin and insertion rows, as a fraction of its belly's: the
+#: muscle thins into its aponeurosis and tendon there.
+SHEET_END_TAPER = 0.5
+
+
+def _tapered_radii(t, radius):
+    """(n,) vertex iso radii of a sheet whose vertices have row fractions t (n,): ``radius`` on
+    the belly, SHEET_END_TAPER of it on the origin (t = 0) and insertion (t = 1) rows."""
+    t = np.asarray(t, dtype=np.float64)
+    return np.where((t > 0.0) & (t < 1.0), radius, SHEET_END_TAPER * radius)
 
 
 def _under_skin(start, direction, depth):
@@ -145,17 +152,18 @@ def _four_rows(origin_row, origin_dirs, insertion_row, insertion_dirs, depth):
     return np.vstack(rows + [insertion_row])
 
 
-def _sheet_muscle(name, origin_role, origin_point, insertion_role, insertion_point, points, tris, radius, t, note):
+def _sheet_muscle(name, origin_role, origin_point, insertion_role, insertion_point, points, tris, vertex_radii, t,
+                  note):
     points = np.asarray(points, dtype=np.float64)
     corners = points[tris]
     areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
-    radii = np.full(len(tris), float(radius))
+    vertex_radii = np.asarray(vertex_radii, dtype=np.float64)
     return sample_muscle(name, KIND_TRIANGLE, origin_role, origin_point, insertion_role, insertion_point,
-                         points=points, triangles=tris, radii=radii, t=t,
-                         approx_volume=(2.0 * areas * radii).sum(), note=note)
+                         points=points, triangles=tris, vertex_radii=vertex_radii, t=t,
+                         approx_volume=(2.0 * areas * vertex_radii[tris].mean(axis=1)).sum(), note=note)
 
 
-_DELTOID_RADIUS = 0.52
+_DELTOID_RADIUS = 0.7
 _PECTORALIS_RADIUS = 0.75
 _TRAPEZIUS_RADIUS = 0.6
 
@@ -181,10 +189,11 @@ def _deltoid():
     def place(depth):
         return np.vstack([_under_skin(starts, dirs, depth[:21]), apex[None]])
 
-    points = _lay_sheet(place, tris, 22, r, np.arange(21))
     t = np.r_[np.zeros(7), np.full(7, 0.4), np.full(7, 0.7), 1.0]
+    radii = _tapered_radii(t, r)
+    points = _lay_sheet(place, tris, 22, radii, np.arange(21))
     origin = _arm(-3.2, 1.2, -0.6)  # acromion (lateral border), the middle of the origin line
-    return _sheet_muscle("deltoid", "AC", origin, "GH", apex, points, tris, r, t,
+    return _sheet_muscle("deltoid", "AC", origin, "GH", apex, points, tris, radii, t,
                          "Holzbaur et al. 2007: ~15% of the limb's muscle volume, 200-250 cm^3; paper volume sum 2 A r")
 
 
@@ -208,10 +217,11 @@ def _pectoralis():
         origin_row = _under_skin(ostart, odir, depth[0])
         return _four_rows(origin_row, odir, ins, idir, depth)
 
-    points = _lay_sheet(place, tris, 24, r, np.arange(18))
     t = np.repeat([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], 6)
+    radii = _tapered_radii(t, r)
+    points = _lay_sheet(place, tris, 24, radii, np.arange(18))
     origin = points[2:4].mean(axis=0)  # manubrium / body of the sternum
-    return _sheet_muscle("pectoralisMajor", "thorax", origin, "GH", ins.mean(axis=0), points, tris, r, t,
+    return _sheet_muscle("pectoralisMajor", "thorax", origin, "GH", ins.mean(axis=0), points, tris, radii, t,
                          "chosen ~300 cm^3 (clavicular + sternocostal heads); paper volume sum 2 A r")
 
 
@@ -241,9 +251,10 @@ def _trapezius():
         ins_row = _under_skin(ins_guess - 3.0 * idir, idir, depth[3])
         return _four_rows(origin_row, odir, ins_row, idir, depth)
 
-    points = _lay_sheet(place, tris, 24, r, np.arange(24))
     t = np.repeat([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], 6)
+    radii = _tapered_radii(t, r)
+    points = _lay_sheet(place, tris, 24, radii, np.arange(24))
     origin = points[1:3].mean(axis=0)  # spinous processes C7 - T1
     insertion = points[19].copy()  # acromion
-    return _sheet_muscle("trapezius", "thorax", origin, "AC", insertion, points, tris, r, t,
+    return _sheet_muscle("trapezius", "thorax", origin, "AC", insertion, points, tris, radii, t,
                          "chosen ~190 cm^3 (upper + middle fibres, one side); paper volume sum 2 A r")
