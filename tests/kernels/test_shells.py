@@ -1,5 +1,5 @@
-"""Smooth sheets: TriangleMeshShape with vertex radii, the smooth union of curved shells
-(primitives.pack_shells, shells_at, union_closeness)."""
+"""Smooth sheets: TriangleMeshShape with vertex radii, the union of curved shells
+(primitives.pack_shells, shells_at)."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from usdarm.kernels.lattice_volume import LatticeVolume, lattice_spacing
 from usdarm.kernels.meshes import closed_mesh_volume
 from usdarm.kernels.parameterize import parameterize, project_to_level, reconstruct
 from usdarm.kernels.fields import field_function
-from usdarm.kernels.primitives import SHELL_BLEND, field_of_packed, pack_shells, shell_heights, union_closeness
+from usdarm.kernels.primitives import field_of_packed, pack_shells, shell_heights
 
 SQUARE = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [0.0, 4.0, 0.0], [4.0, 4.0, 0.0]])
 SQUARE_TRIANGLES = np.array([[0, 1, 2], [1, 3, 2]])
@@ -56,17 +56,14 @@ def test_gradient_is_the_field_derivative():
 
 
 def test_flat_sheet_is_its_offset_without_a_ridge_where_triangles_meet():
-    """Over a flat sheet the iso-surface lies at the interpolated radius: exactly r inside a
-    triangle, at most SHELL_BLEND's 5.4 % more over the shared edge; the paper's sum of the same
-    triangles rises 30 % there."""
+    """Over a flat sheet the iso-surface lies at the radius, inside a triangle and over the
+    edge two triangles share alike; the paper's sum of the same triangles rises 30 % there."""
     smooth = km.TriangleMeshShape(SQUARE, SQUARE_TRIANGLES, vertex_radii=np.ones(4))
     summed = km.TriangleMeshShape(SQUARE, SQUARE_TRIANGLES, radii=np.ones(2))
-    up = np.tile([0.0, 0.0, 1.0], (1, 1))
-    inside = _iso_height(smooth, np.array([[1.0, 1.0, 0.0]]), up, 3.0)
-    edge_smooth = _iso_height(smooth, np.array([[2.0, 2.0, 0.0]]), up, 3.0)
-    edge_summed = _iso_height(summed, np.array([[2.0, 2.0, 0.0]]), up, 3.0)
-    assert inside[0] == pytest.approx(1.0, abs=1e-9)
-    assert 1.0 < edge_smooth[0] <= 1.0 + 0.055
+    up = np.tile([0.0, 0.0, 1.0], (2, 1))
+    heights = _iso_height(smooth, np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 0.0]]), up, 3.0)
+    edge_summed = _iso_height(summed, np.array([[2.0, 2.0, 0.0]]), up[:1], 3.0)
+    np.testing.assert_allclose(heights, 1.0, atol=1e-9)
     assert edge_summed[0] > 1.3
 
 
@@ -95,21 +92,9 @@ def test_patch_follows_the_arc_of_a_curved_control_mesh():
     base = np.c_[np.zeros((len(phi), 2)), np.full(len(phi), 4.0)] + (radius - 1.0) * directions
     outer = _iso_height(shape, base, directions, 3.0) + radius - 1.0
     outer_flat = _iso_height(flat, base, directions, 3.0) + radius - 1.0
-    assert outer.max() - outer.min() < 0.4 * sagitta
+    assert outer.max() - outer.min() < 0.2 * sagitta
     assert outer_flat.max() - outer_flat.min() > 0.8 * sagitta
-    assert outer.mean() == pytest.approx(radius + 0.5, abs=0.4 * sagitta)
-
-
-def test_union_closeness_is_continuous_and_fades_at_the_support():
-    u = np.linspace(0.0, 1.2, 601)
-    values = np.array([union_closeness(0.3, b, SHELL_BLEND)[0] for b in u[u >= 0.3]])
-    assert np.abs(np.diff(values)).max() < 1e-2
-    assert union_closeness(0.3, 1.0, SHELL_BLEND) == (0.3, 1.0, 0.0)
-    assert union_closeness(0.3, np.inf, SHELL_BLEND) == (0.3, 1.0, 0.0)
-    assert union_closeness(1.0, 1.0, SHELL_BLEND)[0] == 1.0
-    tie = union_closeness(0.25, 0.25, SHELL_BLEND)
-    assert tie[0] == pytest.approx(1.0 - 0.75 * np.exp(SHELL_BLEND / 4.0))
-    assert tie[1] == pytest.approx(tie[2])
+    assert outer.mean() == pytest.approx(radius + 0.5, abs=0.2 * sagitta)
 
 
 def test_field_is_continuous_across_shell_supports():
@@ -127,7 +112,7 @@ def test_lattice_volume_ratios_match_the_polygonized_ones():
     shape = km.TriangleMeshShape(points, tris, vertex_radii=np.linspace(0.4, 0.8, len(points)))
     lattice = LatticeVolume(shape, lattice_spacing(shape), 1.15)
     rest = kp.true_volume(shape)
-    assert lattice.volume(1.0) == pytest.approx(rest, rel=0.03)  # what the hold uses is the ratio
+    assert lattice.volume(1.0) == pytest.approx(rest, rel=0.01)
     for s in (0.94, 1.06):
         assert lattice.volume(s) / lattice.volume(1.0) == pytest.approx(kp.true_volume(shape.scaled(s)) / rest, rel=3e-3)
 

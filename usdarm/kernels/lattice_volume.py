@@ -23,14 +23,12 @@ from .primitives import (
     PACKED_SEGMENTS,
     PACKED_SHELLS,
     PACKED_TRIANGLES,
-    SHELL_BLEND,
     _packed_segment_to,
     _packed_shell,
     _packed_triangle,
     pack_segments,
     pack_triangles,
     specialized,
-    union_closeness,
 )
 
 __all__ = [
@@ -336,33 +334,25 @@ def _lattice_compact(idx, u, w, n, counts, slot, mark):
 
 @numba.njit(cache=True, nogil=True)
 def _nearest_pairs(start, u, w):
-    """Per lattice point (pairs start[q]:start[q + 1], regrouped) its two pairs of smallest u,
-    nearest first (the second u = inf, w = 0 where it has one): (start (count + 1,) in steps
-    of 2, u (2 count,), w (2 count, 3)), what the union of a smooth sheet's shells needs."""
+    """Per lattice point (pairs start[q]:start[q + 1], regrouped) its pair of smallest u only:
+    (start (count + 1,), u (count,), w (count, 3)), the field of a union (a smooth sheet)."""
     count = start.shape[0] - 1
-    u_out = np.empty(2 * count)
-    w_out = np.zeros((2 * count, 3))
+    u_out = np.empty(count)
+    w_out = np.empty((count, 3))
     for q in range(count):
-        first = second = -1
-        for p in range(start[q], start[q + 1]):
-            if first < 0 or u[p] < u[first]:
-                second, first = first, p
-            elif second < 0 or u[p] < u[second]:
-                second = p
-        u_out[2 * q] = u[first]
-        w_out[2 * q, 0], w_out[2 * q, 1], w_out[2 * q, 2] = w[first, 0], w[first, 1], w[first, 2]
-        if second >= 0:
-            u_out[2 * q + 1] = u[second]
-            w_out[2 * q + 1, 0], w_out[2 * q + 1, 1], w_out[2 * q + 1, 2] = w[second, 0], w[second, 1], w[second, 2]
-        else:
-            u_out[2 * q + 1] = np.inf
-    return 2 * np.arange(count + 1), u_out, w_out
+        best = start[q]
+        for p in range(start[q] + 1, start[q + 1]):
+            if u[p] < u[best]:
+                best = p
+        u_out[q] = u[best]
+        w_out[q, 0], w_out[q, 1], w_out[q, 2] = w[best, 0], w[best, 1], w[best, 2]
+    return np.arange(count + 1), u_out, w_out
 
 
 @numba.njit(cache=True, nogil=True)
 def _lattice_volume(
     start, u, w, corners, inv_s2, code, threshold, iterations, f, g, need, cut, offsets,
-    edges, crossings, cut_count, cut_edges, cut_ends, tet_case, tet_edges, blend,
+    edges, crossings, cut_count, cut_edges, cut_ends, tet_case, tet_edges,
 ):
     """Volume in cells of the polyhedron {f > T} of the scaled shape (inv_s2 = 1 / s^2).
 
@@ -371,19 +361,13 @@ def _lattice_volume(
     end and its direction (the corner bits it adds: every Kuhn edge goes from a corner to a
     superset of its bits), and reused -- the same inputs, so the same numbers. An empty
     crossings (0, 8) computes every crossing where it is used (the reference). cut_count ...
-    tet_edges: _cut_tables(), the cut edges and tetrahedron cases of each above-pattern.
-    blend > 0: a smooth sheet's union of shells (primitives.union_closeness of width blend) of
-    each point's two pairs (_nearest_pairs) instead of the sum."""
+    tet_edges: _cut_tables(), the cut edges and tetrahedron cases of each above-pattern."""
     count = start.shape[0] - 1
     cached = crossings.shape[0] > 0
     for q in range(count):  # the field at every touched point
         value = 0.0
-        if blend > 0.0:
-            p = start[q]
-            value = field_of_squared(code, union_closeness(u[p] * inv_s2, u[p + 1] * inv_s2, blend)[0])[0]
-        else:
-            for p in range(start[q], start[q + 1]):
-                value += field_of_squared(code, u[p] * inv_s2)[0]
+        for p in range(start[q], start[q + 1]):
+            value += field_of_squared(code, u[p] * inv_s2)[0]
         f[q] = value
     total = 0.0
     n_cut = 0
@@ -411,19 +395,11 @@ def _lattice_volume(
                 for d in range(8):
                     crossings[q, d] = -1.0  # not computed in this evaluation
             gx = gy = gz = 0.0
-            if blend > 0.0:
-                p = start[q]
-                united, c1, c2 = union_closeness(u[p] * inv_s2, u[p + 1] * inv_s2, blend)
-                slope = field_of_squared(code, united)[1] * inv_s2
-                gx = slope * (c1 * w[p, 0] + c2 * w[p + 1, 0])
-                gy = slope * (c1 * w[p, 1] + c2 * w[p + 1, 1])
-                gz = slope * (c1 * w[p, 2] + c2 * w[p + 1, 2])
-            else:
-                for p in range(start[q], start[q + 1]):
-                    slope = field_of_squared(code, u[p] * inv_s2)[1] * inv_s2
-                    gx += slope * w[p, 0]
-                    gy += slope * w[p, 1]
-                    gz += slope * w[p, 2]
+            for p in range(start[q], start[q + 1]):
+                slope = field_of_squared(code, u[p] * inv_s2)[1] * inv_s2
+                gx += slope * w[p, 0]
+                gy += slope * w[p, 1]
+                gz += slope * w[p, 2]
             g[q, 0], g[q, 1], g[q, 2] = gx, gy, gz
     # each cut cell through the tables of its above-pattern (_cut_tables): _tet_inside's and
     # the edge loop's arithmetic, in their order, without their per-cell case analysis
@@ -559,11 +535,9 @@ class LatticeVolume:
         self._start, self._u, self._w, self._corners = _lattice_compact(
             idx, u, w, n, counts, _work("slot", (grid,), np.int32, -1), _work("mark", (grid,), np.uint8, 0)
         )
-        self._blend = 0.0
         if kind == PACKED_SHELLS:
-            # the smooth union of shells: a point's field is its two nearest shells'
+            # the union of shells: a point's field is its nearest shell's (C decreases in u)
             self._start, self._u, self._w = _nearest_pairs(self._start, self._u, self._w)
-            self._blend = SHELL_BLEND
         count = len(self._start) - 1
         self.points = count
         self.cells = len(self._corners)
@@ -584,6 +558,6 @@ class LatticeVolume:
             _work("g", (count, 3), np.float64), _work("need", (count,), np.uint8),
             _work("cut", (self.cells,), np.int64), _CUBE_OFFSETS, _KUHN_EDGES,
             _work("crossings", (count if self._share_crossings else 0, 8), np.float64),
-            _CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES, self._blend,
+            _CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES,
         )
         return cells * self.spacing**3

@@ -26,14 +26,7 @@ from typing import Union
 import numpy as np
 
 from .fields import DEFAULT_FIELD_FUNCTION, DEFAULT_THRESHOLD, field_function, level_distance
-from .primitives import (
-    SHELL_BLEND,
-    ellipsoid_field,
-    field_of_packed,
-    pack_shells,
-    segments_field,
-    triangles_field,
-)
+from .primitives import ellipsoid_field, field_of_packed, pack_shells, segments_field, triangles_field
 from .rotations import (
     any_perpendicular,
     minimal_rotation,
@@ -341,14 +334,9 @@ class TriangleMeshShape(_SoftObject):
         """(2, 3) axis-aligned box holding the set f > above (0: the support, T: the solid)."""
         p = self.points[self.triangles]  # (k, 3, 3)
         if self.smooth:
-            # the union of the two nearest shells (primitives.union_closeness) is f > above
-            # only where the nearer one's closeness 1 - u is at least that of one shell alone
-            # there, less the blend's most, exp(-SHELL_BLEND / 4); each rises off its plane by
-            # its patch's height
-            alone = self._reach(above, 1)
-            reach = np.sqrt(1.0 - (1.0 - alone * alone) * np.exp(-0.25 * SHELL_BLEND))
+            # the union: one shell's term alone decides, each lifted by its patch's height
             lift = self.shells()[1][:, 28]
-            r = (self.support * reach + lift)[:, None]
+            r = (self.support * self._reach(above, 1) + lift)[:, None]
         else:
             r = (self.support * self._reach(above, len(self.radii)))[:, None]
         return np.stack([(p.min(axis=1) - r).min(axis=0), (p.max(axis=1) + r).max(axis=0)])

@@ -49,11 +49,9 @@ __all__ = [
     "shell_heights",
     "shells_at",
     "specialized",
-    "SHELL_BLEND",
     "triangle_nearest",
     "triangle_nearest_paired",
     "triangles_field",
-    "union_closeness",
 ]
 
 
@@ -707,10 +705,9 @@ def pack_ellipsoid(center, frame, axes, level):
 # to the turn between their normals), and on an arc of radius rho it is the arc's sagitta to
 # second order. The distance to a patch is measured from the flat triangle's nearest point
 # (v, w): d^2 = |x - p - (x - p).n n|^2 + ((x - p).n - H(v, w))^2, so a point over the triangle
-# is |height - H| from it. The field is C at the smooth union of the two nearest shells
-# (union_closeness: nearly the smallest d / R), not a sum: no ridge where triangles meet and
-# no bump over a vertex (a rise of at most 5.4 % of r at T = 0.5), and the kink where two patches meet
-# is rounded; the iso-surface f = T is the sheet's offset by r = R s_T, tapering with the radii.
+# is |height - H| from it. The field is C at the LARGEST of the shells' normalized closeness
+# (the smallest d / R): no sum, so no ridge where triangles meet and no bump over a vertex;
+# the iso-surface f = T is the sheet's offset by r = R s_T, tapering where the radii do.
 
 #: Packed shells: the triangle columns (0:22), vertex supports R_a, R_b, R_c (22:25), edge
 #: heights H_ab, H_bc, H_ca (25:28), the largest |height| (28), the triangle's support
@@ -874,73 +871,30 @@ def _packed_shell(xi, yi, zi, g, k, limit2):
 
 
 @numba.njit(cache=True, nogil=True)
-def union_closeness(u1, u2, blend):
-    """The blended normalized squared distance of a point to its two nearest shells, u1 <= u2
-    (u = d^2 / R^2; u2 = inf where there is one), and its weights (c1, c2): grad u = c1 grad u1
-    + c2 grad u2.
-
-    The closeness q = 1 - u (0 at and beyond the support) of the two is blended by a smooth
-    maximum of log q of width ``blend``: log q = log q1 + (blend - D)^2 / (4 blend) where
-    D = log q1 - log q2 < blend, else q1. A point as near to both (a shared edge, a vertex)
-    is at most blend / 4 closer in log q (SHELL_BLEND: 5.4 % of r thicker there at T = 0.5); where q2
-    goes to 0 the blend does, so the field stays continuous at every shell's support."""
-    q1 = 1.0 - u1
-    if q1 <= 0.0:
-        return 1.0, 0.0, 0.0
-    q2 = 1.0 - u2
-    if q2 <= 0.0:
-        return u1, 1.0, 0.0
-    gap = np.log(q1) - np.log(q2)
-    if gap >= blend:
-        return u1, 1.0, 0.0
-    h = (blend - gap) / blend
-    q = q1 * np.exp(0.25 * blend * h * h)
-    # d log q / d log q1 = 1 - h / 2, / d log q2 = h / 2; d q_i = -d u_i
-    return 1.0 - q, q * (1.0 - 0.5 * h) / q1, q * 0.5 * h / q2
-
-
-#: Width (in log closeness) of the smooth union of a sheet's shells (union_closeness): wide
-#: enough to round the kink where two patches meet, narrow enough that the surface over a
-#: shared edge rises by at most 5.4 % of the radius (T = 0.5).
-SHELL_BLEND = 0.15
-#: exp(-SHELL_BLEND): a shell whose closeness is below this fraction of the nearest's is not blended.
-_SHELL_KEEP = float(np.exp(-SHELL_BLEND))
-
-
-@numba.njit(cache=True, nogil=True)
 def shells_at(xi, yi, zi, geometry, support, centers, reach2, code, want_gradient):
-    """(f, df/dx, df/dy, df/dz) of packed shells at one point: C at the smooth union of the
-    two nearest shells (union_closeness) over those whose bounding sphere holds it."""
-    u1 = u2 = 1.0
-    ax = ay = az = bx = by = bz = 0.0
+    """(f, df/dx, df/dy, df/dz) of packed shells at one point: C at the smallest normalized
+    distance over the shells whose bounding sphere holds it (the union of the shells)."""
+    best = 1.0
+    bx = by = bz = 0.0
+    inv_best = 0.0
     for j in range(geometry.shape[0]):
         if (
             (xi - centers[j, 0]) ** 2 + (yi - centers[j, 1]) ** 2 + (zi - centers[j, 2]) ** 2
             >= reach2[j]
         ):
             continue
-        # a shell matters if it is nearer than the second, and within the blend of the first
-        limit = min(u2, 1.0 - (1.0 - u1) * _SHELL_KEEP)
         r2 = support[j] * support[j]
-        d2, rx, ry, rz = _packed_shell(xi, yi, zi, geometry, j, r2 * limit)
+        d2, rx, ry, rz = _packed_shell(xi, yi, zi, geometry, j, r2 * best)
         u = d2 / r2
-        if u >= limit:
-            continue
-        c = 2.0 / r2  # grad u = 2 r / R^2
-        if u < u1:
-            u2, bx, by, bz = u1, ax, ay, az
-            u1, ax, ay, az = u, c * rx, c * ry, c * rz
-        else:
-            u2, bx, by, bz = u, c * rx, c * ry, c * rz
-    if u1 >= 1.0:
+        if u < best:
+            best, bx, by, bz, inv_best = u, rx, ry, rz, 1.0 / r2
+    if best >= 1.0:
         return 0.0, 0.0, 0.0, 0.0
-    u, c1, c2 = union_closeness(u1, u2, SHELL_BLEND)
-    value, slope = field_of_squared(code, u)
+    value, slope = field_of_squared(code, best)
     if not want_gradient:
         return value, 0.0, 0.0, 0.0
-    return (
-        value, slope * (c1 * ax + c2 * bx), slope * (c1 * ay + c2 * by), slope * (c1 * az + c2 * bz),
-    )
+    c = 2.0 * slope * inv_best
+    return value, c * bx, c * by, c * bz
 
 
 FIELD_AT[PACKED_SHELLS] = shells_at

@@ -12,23 +12,25 @@ threshold 0.5), origin_role / insertion_role, approx_volume (cm^3, the paper's f
   segment  : points (n+1, 3) from origin to insertion (points[0] = origin_point, points[-1] =
              insertion_point), radii (n,); the record's t (n+1,) arc-length fractions.
   triangle : points (m, 3), triangles (k, 3) int64 wound counter-clockwise seen from outside
-             (normals toward the skin), radii (k,); the record's t (m,) row fractions (0 on the
-             origin line, 1 on the insertion).
+             (normals toward the skin), vertex_radii (m,) (smooth sheets: arm:vertexRadii); the
+             record's t (m,) row fractions (0 on the origin line, 1 on the insertion).
 
-Volumes (cm^3): paper's approximation (4/3 pi a b c; sum pi r^2 L; sum 2 A r) and, measured by
-marching cubes, the true volume inside f = T of the summed Wyvill field:
+Volumes (cm^3): paper's approximation (4/3 pi a b c; sum pi r^2 L; sum 2 A r, r the mean of a
+triangle's corner radii) and, measured by marching cubes, the true volume inside f = T of the
+Wyvill field:
 
     muscle            paper   true   source of the size
-    bicepsBrachii       140    139   Holzbaur et al. 2007 (~140)
-    tricepsBrachii      365    363   Holzbaur et al. 2007 (~370)
+    bicepsBrachii       140    140   Holzbaur et al. 2007 (~140)
+    tricepsBrachii      365    364   Holzbaur et al. 2007 (~370)
     brachialis           97    111   chosen (kept below Holzbaur's to fit under the biceps)
-    brachioradialis      61     65   chosen (Holzbaur ~65)
-    deltoid             241    487   Holzbaur: ~15 % of the limb's muscle volume, 200-250
-    pectoralisMajor     316    495   chosen (clavicular + sternocostal heads)
-    trapezius           189    286   chosen (upper and middle fibres, one side)
+    brachioradialis      61     66   chosen (Holzbaur ~65)
+    deltoid             186    211   Holzbaur: ~15 % of the limb's muscle volume, 200-250
+    pectoralisMajor     290    320   chosen (clavicular + sternocostal heads, ~300)
+    trapezius           161    176   chosen (upper and middle fibres, one side, ~190)
 
-The sheets' true volumes are ~1.5-2x the paper's 2 A r: their triangles' fields add up where
-triangles meet, so the iso-surface lies at up to 1.62 r over a shared vertex.
+The sheets are smooth (kernels.muscles.TriangleMeshShape with vertex radii): the union of one
+curved shell per triangle, so the true volume is the paper's 2 A r plus the rim round the sheet's
+boundary (10-15 % here).
 """
 
 from __future__ import annotations
@@ -153,12 +155,12 @@ _BRACHIORADIALIS = _chain_muscle(
 
 #: Suggested skin-to-muscle binding threshold alpha (< T = 0.5): a skin vertex binds to the muscle
 #: of strongest field where that field exceeds ALPHA. A Wyvill field ends at twice a primitive's
-#: iso size, and the summed field of a sheet ends within ~0.4 r of its (bulged) iso-surface over
-#: shared vertices, so with a few mm of fat over the muscles the skin sees small values. Of the
-#: skin vertices within 1.5 cm of each muscle, these have f > ALPHA (ALPHA = 0.05 | 0.10):
-#: biceps 98 | 83 %, triceps 100 | 100 %, brachialis 63 | 49 %, brachioradialis 12 | 4 %,
-#: deltoid 10 | 4 %, pectoralis major 8 | 3 %, trapezius 1 | 1 %. No skin vertex lies inside a
-#: muscle (f < 0.33 everywhere). arm:blendBand must be <= ALPHA.
+#: iso size (a smooth sheet's at twice its interpolated radius), so with a few mm of fat over the
+#: muscles the skin sees small values. Of the skin vertices within 1.5 cm of each muscle's
+#: iso-surface, these have f > ALPHA (ALPHA = 0.05 | 0.10): biceps 99 | 84 %, triceps 100 | 100 %,
+#: brachialis 63 | 50 %, brachioradialis 12 | 4 %, deltoid 34 | 27 %, pectoralis major 38 | 23 %,
+#: trapezius 28 | 17 %. No skin vertex lies inside a muscle (f < 0.41 everywhere). arm:blendBand
+#: must be <= ALPHA.
 ALPHA = 0.05
 #: Suggested arm:blendBand for ALPHA (the band below alpha over which local deformation fades out).
 BLEND_BAND = 0.04
