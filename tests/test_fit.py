@@ -214,7 +214,11 @@ def test_template_onto_the_sample_is_nearly_identity():
             np.testing.assert_allclose(fm.spec.axes, m.spec.axes, rtol=0.02)
         else:
             # sheets are re-laid under the skin: the pectoralis' corner in the armpit's fold 8 %
-            np.testing.assert_allclose(fm.spec.radii, m.spec.radii, rtol=0.05 if fm.spec.kind == "segment" else 0.1)
+            if fm.spec.kind == "segment":
+                np.testing.assert_allclose(fm.spec.radii, m.spec.radii, rtol=0.05)
+            else:  # smooth sheets carry their vertex radii
+                assert fm.spec.radii is None
+                np.testing.assert_allclose(fm.spec.vertex_radii, m.spec.vertex_radii, rtol=0.1)
             assert np.abs(fm.spec.points - m.spec.points).max() < (0.3 if fm.spec.kind == "segment" else 2.5), fm.name
         assert fm.clearance > 0, fm.name
 

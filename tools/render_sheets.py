@@ -53,7 +53,7 @@ def main(argv=None):
                 plotter.add_mesh(pv.PolyData(points, np.c_[np.full(len(faces), 3), faces]), color="indianred",
                                  smooth_shading=True, specular=0.3)
                 plotter.add_text(f"{spec.name} {labels[s]} t={frame:g}", font_size=9)
-                plotter.view_vector(view @ turn, viewup=(0, 1, 0))
+                plotter.view_vector(view @ turn, viewup=np.array([0.0, 1.0, 0.0]) @ turn)
     plotter.screenshot(args.out)
     print(args.out)
 

@@ -156,14 +156,22 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             else:
                 fm.spec.radii = m.spec.radii * template_map.stretch(corners.mean(axis=1), normals)
                 thickest = m.spec.radii
-            fm.spec.points = _relay_sheet(target, pts, mapped, thickest, template_map)
+            fm.spec.points = _relay_sheet(target, pts, mapped, thickest, template_map, tris)
             fm.spec.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
         out.append(fm)
     return out
 
 
-def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap) -> np.ndarray:
-    """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth."""
+#: Umbrella passes over the move that re-lays a sheet under the target's skin (_relay_sheet): each
+#: vertex's move is found alone (its closest skin point), and where the target's skin curves
+#: (the neck, the armpit) neighbours' closest points part, folding the sheet.
+RELAY_SMOOTHING = 4
+
+
+def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap, triangles) -> np.ndarray:
+    """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth;
+    the moves from the mapped points are then averaged with their neighbours' (RELAY_SMOOTHING
+    passes of the umbrella over the sheet's edges, a half step each)."""
     depth_s = -sample_skin.skin_signed_distance(source_points)
     e = 1e-3
     grad = np.stack([
@@ -176,7 +184,17 @@ def _relay_sheet(target: Target, source_points, mapped, radii, template_map: Tem
         depth_t = depth_s[laid] * template_map.stretch(source_points[laid], normal_s[laid])
         _, closest, normal = target.surface.signed_distance(mapped[laid])
         out[laid] = closest - depth_t[:, None] * normal
-    return out
+    triangles = np.asarray(triangles, dtype=np.int64)
+    edges = np.unique(np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1), axis=0)
+    count = np.bincount(edges.ravel(), minlength=len(out)).astype(np.float64)
+    move = out - mapped
+    for _ in range(RELAY_SMOOTHING):
+        around = np.zeros_like(move)
+        np.add.at(around, edges[:, 0], move[edges[:, 1]])
+        np.add.at(around, edges[:, 1], move[edges[:, 0]])
+        mean = np.divide(around, count[:, None], out=move.copy(), where=count[:, None] > 0)
+        move = np.where(laid[:, None], 0.5 * (move + mean), move)
+    return mapped + move
 
 
 def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float | None = None,
