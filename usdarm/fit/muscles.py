@@ -1,8 +1,8 @@
 """The template's muscles on a target body: transferred by the template map, then fitted inside its skin.
 
 Sizes (transfer_muscles): an ellipsoid's a scales with its length, b and c with the map's stretch
-across it; chain radii with the stretch across each segment; sheet radii with the stretch along the
-skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
+across it; chain radii with the stretch across each segment; sheet radii (a smooth sheet's per vertex)
+with the stretch along the skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
 (whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb. A right
 arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the sample's skin are
 re-laid under the target's skin at the mapped depth.
@@ -147,16 +147,32 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             mapped = template_map.map(pts)
             corners = pts[tris]
             normals = _unit(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
-            k = template_map.stretch(corners.mean(axis=1), normals)
-            fm.spec.radii = m.spec.radii * k
-            fm.spec.points = _relay_sheet(target, pts, mapped, m.spec.radii, template_map)
+            if m.spec.vertex_radii is not None:
+                # a smooth sheet: each vertex radius with the stretch along its vertex normal
+                around = np.zeros_like(pts)
+                for c in range(3):
+                    np.add.at(around, tris[:, c], normals)
+                fm.spec.vertex_radii = m.spec.vertex_radii * template_map.stretch(pts, _unit(around))
+                thickest = m.spec.vertex_radii
+            else:
+                fm.spec.radii = m.spec.radii * template_map.stretch(corners.mean(axis=1), normals)
+                thickest = m.spec.radii
+            fm.spec.points = _relay_sheet(target, pts, mapped, thickest, template_map, tris)
             fm.spec.triangles = tris[:, ::-1].copy() if mirror else tris.copy()
         out.append(fm)
     return out
 
 
-def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap) -> np.ndarray:
-    """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth."""
+#: Umbrella passes over the move that re-lays a sheet under the target's skin (_relay_sheet): each
+#: vertex's move is found alone (its closest skin point), and where the target's skin curves
+#: (the neck, the armpit) neighbours' closest points part, folding the sheet.
+RELAY_SMOOTHING = 4
+
+
+def _relay_sheet(target: Target, source_points, mapped, radii, template_map: TemplateMap, triangles) -> np.ndarray:
+    """Sheet vertices laid under the sample's skin go under the target's skin at the mapped depth;
+    the moves from the mapped points are then averaged with their neighbours' (RELAY_SMOOTHING
+    passes of the umbrella over the sheet's edges, a half step each)."""
     depth_s = -sample_skin.skin_signed_distance(source_points)
     e = 1e-3
     grad = np.stack([
@@ -169,7 +185,17 @@ def _relay_sheet(target: Target, source_points, mapped, radii, template_map: Tem
         depth_t = depth_s[laid] * template_map.stretch(source_points[laid], normal_s[laid])
         _, closest, normal = target.surface.signed_distance(mapped[laid])
         out[laid] = closest - depth_t[:, None] * normal
-    return out
+    triangles = np.asarray(triangles, dtype=np.int64)
+    edges = np.unique(np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1), axis=0)
+    count = np.bincount(edges.ravel(), minlength=len(out)).astype(np.float64)
+    move = out - mapped
+    for _ in range(RELAY_SMOOTHING):
+        around = np.zeros_like(move)
+        np.add.at(around, edges[:, 0], move[edges[:, 1]])
+        np.add.at(around, edges[:, 1], move[edges[:, 0]])
+        mean = np.divide(around, count[:, None], out=move.copy(), where=count[:, None] > 0)
+        move = np.where(laid[:, None], 0.5 * (move + mean), move)
+    return mapped + move
 
 
 def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float | None = None,
@@ -239,7 +265,10 @@ def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float 
                 _, _, n_pts = target.surface.signed_distance(fm.spec.points)
                 fm.spec.points = fm.spec.points - push[:, None] * n_pts
                 if round_ >= max_rounds - FIT_SHEET_SHRINK_ROUNDS:
-                    fm.spec.radii = fm.spec.radii * FIT_SHEET_SHRINK
+                    if fm.spec.vertex_radii is not None:
+                        fm.spec.vertex_radii = fm.spec.vertex_radii * FIT_SHEET_SHRINK
+                    else:
+                        fm.spec.radii = fm.spec.radii * FIT_SHEET_SHRINK
                     fm.shrink *= FIT_SHEET_SHRINK
         if fm.clearance < 0:
             log.warning("%s: still reaches %.3g outside the skin after shrinking", fm.name, -fm.clearance)

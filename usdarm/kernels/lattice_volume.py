@@ -21,8 +21,10 @@ from .polygonize import PAD_CELLS
 from .tolerances import PLANE_SLOPE_EPS, SCALE_SLACK_REL
 from .primitives import (
     PACKED_SEGMENTS,
+    PACKED_SHELLS,
     PACKED_TRIANGLES,
     _packed_segment_to,
+    _packed_shell,
     _packed_triangle,
     pack_segments,
     pack_triangles,
@@ -132,7 +134,9 @@ def _cut_tables():
 
 _CUT_COUNT, _CUT_EDGES, _CUT_ENDS, _TET_CASE, _TET_EDGES = _cut_tables()
 #: (d^2, x - nearest) of a lattice point to primitive j of each packed kind (the fill's ``nearest``)
-_NEAREST = {PACKED_SEGMENTS: _packed_segment_to, PACKED_TRIANGLES: _packed_triangle}
+_NEAREST = {
+    PACKED_SEGMENTS: _packed_segment_to, PACKED_TRIANGLES: _packed_triangle, PACKED_SHELLS: _packed_shell,
+}
 #: Bracketed Newton steps of an edge crossing after the linear guess. Two measured best on the
 #: sample's muscles at the lattice spacing (volume ratios within 0.3 % of a 10-cells-per-radius
 #: reference where one step leaves 1.7 % on the deltoid; more steps change little).
@@ -222,11 +226,12 @@ def _slab(nx, ny, nz, c, r, lo, hi):
     return 1, 0
 
 
-def _lattice_fill_impl(geometry, support, reach, lo, hi, first, counts, h, idx, u, w, planes):
+def _lattice_fill_impl(geometry, support, reach, lo, hi, first, counts, h, idx, u, w, planes, lift):
     """Pairs (lattice point, primitive) closer than reach * support: flat grid index, u = d^2 /
     R^2 and w = 2 h (x - nearest) / R^2, the gradient of u per cell. With ``planes``
     (triangles) only the lattice points of a box within reach of the primitive's plane are
-    visited. Returns the number of pairs. Compiled per kind by primitives.specialized, where
+    visited, each within its reach plus lift[j] (a smooth sheet's shell rises off its plane by
+    its patch's height; 0 for flat triangles). Returns the number of pairs. Compiled per kind by primitives.specialized, where
     ``nearest`` is that kind's distance (d^2, x - nearest) = nearest(x, y, z, geometry, j, r2)."""
     n = 0
     ny, nz = counts[1], counts[2]
@@ -247,7 +252,7 @@ def _lattice_fill_impl(geometry, support, reach, lo, hi, first, counts, h, idx, 
                         (x - geometry[j, 0]) * geometry[j, 9] + (y - geometry[j, 1]) * geometry[j, 10]
                         + (first[2] * h - geometry[j, 2]) * geometry[j, 11]
                     )
-                    k_lo, k_hi = _slab(0.0, 0.0, geometry[j, 11] * h, c0, r, k_lo, k_hi)
+                    k_lo, k_hi = _slab(0.0, 0.0, geometry[j, 11] * h, c0, r + lift[j], k_lo, k_hi)
                 for i2 in range(k_lo, k_hi + 1):
                     z = (first[2] + i2) * h
                     d2, rx, ry, rz = nearest(x, y, z, geometry, j, r2)  # noqa: F821
@@ -325,6 +330,23 @@ def _lattice_compact(idx, u, w, n, counts, slot, mark):
     for q in range(n_cells):
         mark[cells[q]] = 0
     return start, u_out, w_out, corners
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_pairs(start, u, w):
+    """Per lattice point (pairs start[q]:start[q + 1], regrouped) its pair of smallest u only:
+    (start (count + 1,), u (count,), w (count, 3)), the field of a union (a smooth sheet)."""
+    count = start.shape[0] - 1
+    u_out = np.empty(count)
+    w_out = np.empty((count, 3))
+    for q in range(count):
+        best = start[q]
+        for p in range(start[q] + 1, start[q + 1]):
+            if u[p] < u[best]:
+                best = p
+        u_out[q] = u[best]
+        w_out[q, 0], w_out[q, 1], w_out[q, 2] = w[best, 0], w[best, 1], w[best, 2]
+    return np.arange(count + 1), u_out, w_out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -487,11 +509,16 @@ class LatticeVolume:
         if isinstance(shape, ChainShape):
             kind, geometry, support, _, _ = pack_segments(shape.points[:-1], shape.points[1:], shape.support)
             ends = [geometry[:, 0:3], geometry[:, 0:3] + geometry[:, 3:6]]
+        elif shape.smooth:
+            kind, geometry, support, _, _ = shape.shells()
+            ends = list(shape.corners)
         else:
             a, b, c = shape.corners
             kind, geometry, support, _, _ = pack_triangles(a, b, c, shape.support)
             ends = [a, b, c]
         radius = (self.reach * support)[:, None]
+        if kind == PACKED_SHELLS:
+            radius = radius + geometry[:, 28:29]  # each shell rises off its plane by its height
         low = np.minimum.reduce(ends) - radius
         high = np.maximum.reduce(ends) + radius
         lo = np.maximum(np.ceil(low / h).astype(np.int64) - first, 0)
@@ -503,10 +530,14 @@ class LatticeVolume:
         w = _work("w", (capacity, 3), np.float64)
         grid = int(np.prod(counts))
         fill = specialized(_lattice_fill_impl, kind, nearest=_NEAREST[kind])
-        n = fill(geometry, support, self.reach, lo, hi, first, counts, h, idx, u, w, kind == PACKED_TRIANGLES)
+        lift = geometry[:, 28].copy() if kind == PACKED_SHELLS else np.zeros(len(geometry))
+        n = fill(geometry, support, self.reach, lo, hi, first, counts, h, idx, u, w, kind != PACKED_SEGMENTS, lift)
         self._start, self._u, self._w, self._corners = _lattice_compact(
             idx, u, w, n, counts, _work("slot", (grid,), np.int32, -1), _work("mark", (grid,), np.uint8, 0)
         )
+        if kind == PACKED_SHELLS:
+            # the union of shells: a point's field is its nearest shell's (C decreases in u)
+            self._start, self._u, self._w = _nearest_pairs(self._start, self._u, self._w)
         count = len(self._start) - 1
         self.points = count
         self.cells = len(self._corners)
