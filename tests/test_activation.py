@@ -342,3 +342,81 @@ def test_check_refuses_a_tissue_stiffness_length_of_0():
     stage = make_tube_rig()
     stage.GetPrimAtPath(Rig(stage).skins[0].path).GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(0.0)
     assert any(f.attribute == tokens.TISSUE_STIFFNESS_LENGTH for f in check.check_stage(stage))
+
+
+# --------------------------------------------------------------------------- binding through the tissue
+
+
+def _deep_biceps_tube(depth_z: float, reach: float | None, *, measured_tissue: bool = False):
+    """(bound, skin points at activation 0, at 1): the tube held at 90 degrees with its biceps
+    laid at ``depth_z`` (its surface 4.5 - depth_z - 1.4 cm under the skin), arm:muscleReach
+    ``reach`` (None: unauthored), and, if asked, the tissue thickness measured as `usdarm rig`
+    measures it (kernels.tissue.rest_thickness over the bound vertices)."""
+    from usdarm.kernels import tissue as ktissue
+
+    stage = make_tube_rig(frames=2)
+    biceps = stage.GetPrimAtPath(MUSCLES[0])
+    biceps.GetAttribute(tokens.ORIGIN_POINT).Set(Gf.Vec3f(0, -2, depth_z))
+    biceps.GetAttribute(tokens.INSERTION_POINT).Set(Gf.Vec3f(0, -29, depth_z))
+    flex.hold_pose(stage, Rig(stage), 1.0)
+    activation.author_activation(biceps, {0.0: 0.0, 1.0: 1.0})
+    skin = stage.GetPrimAtPath(Rig(stage).skins[0].path)
+    if reach is not None:
+        skin.GetAttribute(tokens.MUSCLE_REACH).Set(reach)
+    bound = binding.bind(Rig(stage))
+    if measured_tissue:
+        b = bound.skins[0]
+        t = ktissue.rest_thickness(b.skin.bind_points, b.muscles.local_weight > 0,
+                                   [(bound.muscles[m].preview.rest_points, bound.muscles[m].preview.faces)
+                                    for m in b.skin.muscle_ids])
+        UsdGeom.PrimvarsAPI(skin).CreatePrimvar(tokens.PV_TISSUE_THICKNESS, Sdf.ValueTypeNames.FloatArray,
+                                                UsdGeom.Tokens.vertex).Set(Vt.FloatArray.FromNumpy(t.astype(np.float32)))
+        bound = binding.bind(Rig(stage))
+    evaluator = Evaluator(bound)
+    return bound, evaluator.evaluate(0.0).skin_points[0], evaluator.evaluate(1.0).skin_points[0]
+
+
+def _biceps_side(x):
+    return np.flatnonzero((x[:, 2] > 2.0) & (x[:, 1] < -8.0) & (x[:, 1] > -22.0))
+
+
+def test_skin_beyond_the_muscles_field_but_within_reach_binds_to_it_and_moves_with_it():
+    # a biceps laid 1.6 cm under the skin: its field reaches none of the skin over it
+    bound, relaxed, active = _deep_biceps_tube(1.5, None)
+    rows = _biceps_side(bound.skins[0].skin.bind_points)
+    assert np.all(bound.skins[0].muscles.local_weight[rows] == 0)
+    np.testing.assert_array_equal(active[rows], relaxed[rows])
+    # within arm:muscleReach, the skin over it binds to it and bulges out with its activation
+    bound, relaxed, active = _deep_biceps_tube(1.5, 3.0)
+    muscles = bound.skins[0].muscles
+    assert np.count_nonzero((muscles.muscle_index[rows] == 0) & (muscles.local_weight[rows] > 0.5)) > 0.8 * rows.size
+    distance = [np.linalg.norm(p[rows][:, [0, 2]], axis=1).mean() for p in (relaxed, active)]
+    assert distance[1] / distance[0] - 1.0 > 0.02, distance
+    # at rest the binding changes nothing, and skin no muscle lies under stays unbound
+    np.testing.assert_allclose(Evaluator(bound).evaluate(0.0).skin_points[0][rows], relaxed[rows])
+    x = bound.skins[0].skin.bind_points
+    assert np.all(muscles.local_weight[x[:, 1] < -60.0] == 0)
+
+
+def test_a_reach_of_0_is_the_field_rule_exactly():
+    plain, _, a = _deep_biceps_tube(2.7, None)
+    zero, _, b = _deep_biceps_tube(2.7, 0.0)
+    for name in ("muscle_index", "muscle_element", "muscle_coords", "rest_field", "local_weight"):
+        np.testing.assert_array_equal(getattr(plain.skins[0].muscles, name), getattr(zero.skins[0].muscles, name))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_the_same_muscle_deeper_under_measured_tissue_gives_a_smaller_bulge():
+    peaks = []
+    for depth_z in (1.5, 1.0):  # tissue 1.6 cm, then 2.1 cm, over the same biceps
+        bound, relaxed, active = _deep_biceps_tube(depth_z, 3.0, measured_tissue=True)
+        rows = _biceps_side(bound.skins[0].skin.bind_points)
+        assert np.median(bound.skins[0].skin.tissue_thickness[rows]) > (4.5 - depth_z - 1.4) * 0.8
+        peaks.append(np.linalg.norm(active - relaxed, axis=1).max())
+    assert peaks[0] > peaks[1] > 0.0, peaks
+
+
+def test_check_refuses_a_negative_muscle_reach():
+    stage = make_tube_rig()
+    stage.GetPrimAtPath(Rig(stage).skins[0].path).GetAttribute(tokens.MUSCLE_REACH).Set(-1.0)
+    assert any(f.attribute == tokens.MUSCLE_REACH for f in check.check_stage(stage))

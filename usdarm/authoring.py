@@ -63,6 +63,7 @@ class SkinSettings:
     slide_iterations: int = 0
     limb_hold: str = "upperArm"
     tissue_stiffness_length: float = 1.0
+    muscle_reach: float = 0.0
 
 
 # --------------------------------------------------------------------------- validation
@@ -359,6 +360,7 @@ def apply_skin_settings(
     slide_iterations: int = 0,
     limb_hold: str = "upperArm",
     tissue_stiffness_length: float = 1.0,
+    muscle_reach: float = 0.0,
 ) -> None:
     """Apply ArmSkinAPI to a skin mesh: the muscles that deform it and how it binds to them."""
     path = str(mesh.GetPath())
@@ -384,6 +386,8 @@ def apply_skin_settings(
         raise UsdArmError(path, tokens.WEIGHT_SMOOTHING, f"is {weight_smoothing}; it must be a whole number >= 0")
     if not (math.isfinite(tissue_stiffness_length) and tissue_stiffness_length > 0.0):
         raise UsdArmError(path, tokens.TISSUE_STIFFNESS_LENGTH, f"is {tissue_stiffness_length}; it must be > 0")
+    if not (math.isfinite(muscle_reach) and muscle_reach >= 0.0):
+        raise UsdArmError(path, tokens.MUSCLE_REACH, f"is {muscle_reach}; it must be >= 0")
     stage = mesh.GetStage()
     for muscle in muscles:
         target = stage.GetPrimAtPath(str(muscle))
@@ -401,6 +405,8 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
     if tissue_stiffness_length != 1.0:  # the fallback is left unauthored
         mesh.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(float(tissue_stiffness_length))
+    if muscle_reach != 0.0:  # the fallback (the field's own reach) is left unauthored
+        mesh.GetAttribute(tokens.MUSCLE_REACH).Set(float(muscle_reach))
 
 
 def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
@@ -417,6 +423,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
         tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),
+        muscle_reach=float(_get(mesh, tokens.MUSCLE_REACH, 0.0)),
     )
 
 

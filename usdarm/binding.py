@@ -20,6 +20,11 @@ int32), so that baking a stage bound in memory gives the same bytes as
   [alpha - blendBand, alpha]: with no competing muscle (f_second = 0) it is
   exactly the design's band below alpha, and where two muscles tie it fades
   to the global motion, so the skin is continuous across both kinds of seam.
+  With arm:muscleReach > 0 (bulge skins), a vertex also binds through the
+  fatty tissue layer to its nearest muscle iso-surface within that reach, at
+  the closest point there (through_tissue_binding), wherever that weight is
+  larger than the field rule's: skin over a muscle that its field does not
+  reach moves with the muscle beneath it.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import numpy as np
 from .kernels import muscles as kmuscles
 from .kernels import joint_weights as kjoint_weights
 from .kernels import preview as kpreview
+from .kernels import surface_distance as ksurface
 from .kernels.fields import smooth_step
 from .kernels.parameterize import parameterize
 from .muscle_spec import control_fractions, shape_of
@@ -237,7 +243,63 @@ def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) 
     raw_best = np.take_along_axis(raw, best[None], axis=0)[0]
     out.rest_field[bound] = raw_best[bound]
     out.local_weight[bound] = weight[bound]
+    if settings.muscle_reach > 0.0 and settings.local_deformation == "bulge":
+        slot_near, foot, weight_near = through_tissue_binding(
+            x, [muscles[m] for m in skin.muscle_ids], eligible, settings.muscle_reach)
+        take = weight_near > np.where(bound, weight, 0.0)
+        for slot, m in enumerate(skin.muscle_ids):
+            rows = np.flatnonzero(take & (slot_near == slot))
+            if rows.size == 0:
+                continue
+            element, coords = parameterize(muscles[m].shape, foot[rows])
+            out.muscle_index[rows] = slot
+            out.muscle_element[rows] = element
+            out.muscle_coords[rows] = coords
+            out.rest_field[rows] = muscles[m].shape.field(foot[rows])
+            out.local_weight[rows] = weight_near[rows]
     return out
+
+
+def through_tissue_binding(x: np.ndarray, muscles, eligible: np.ndarray | None,
+                           reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each vertex's nearest muscle iso-surface within ``reach``: (slot (n,) int64, -1 for none;
+    closest point there (n, 3); weight (n,) float64 in [0, 1]).
+
+    x: (n, 3) rest points; muscles: the skin's BoundMuscles (slot order); eligible: (M, n) or
+    None; reach > 0, stage units. The surface is the muscle's rest preview mesh; a muscle counts
+    for a vertex only where that vertex is eligible for it (> 0). The weight is the eligibility
+    times 1 up to reach / 2 outside the surface, easing (smooth_step) to 0 at the reach: the
+    push passes through the tissue whole (the tissue layer damps it) and fades where no muscle
+    lies beneath. A vertex inside a surface reads distance 0.
+    """
+    n = len(x)
+    best = np.full(n, np.inf)
+    slot_near = np.full(n, -1, dtype=np.int64)
+    foot = np.zeros((n, 3))
+    for slot, muscle in enumerate(muscles):
+        points, triangles = muscle.preview.rest_points, muscle.preview.faces
+        if len(triangles) == 0:
+            continue
+        near_box = np.all((x >= points.min(axis=0) - reach) & (x <= points.max(axis=0) + reach), axis=1)
+        if eligible is not None:
+            near_box &= eligible[slot] > 0
+        rows = np.flatnonzero(near_box)
+        if rows.size == 0:
+            continue
+        closest, signed = ksurface.closest_points(points, triangles, x[rows])
+        distance = np.maximum(signed, 0.0)
+        nearer = (distance < best[rows]) & (distance < reach)
+        rows, closest, distance = rows[nearer], closest[nearer], distance[nearer]
+        best[rows] = distance
+        slot_near[rows] = slot
+        foot[rows] = closest
+    weight = np.zeros(n)
+    has = slot_near >= 0
+    half = 0.5 * reach
+    weight[has] = 1.0 - smooth_step((best[has] - half) / half)
+    if eligible is not None:
+        weight[has] *= np.asarray(eligible, dtype=np.float64)[slot_near[has], np.flatnonzero(has)]
+    return slot_near, foot, weight
 
 
 def bind_skin(rig: Rig, skin: Skin, muscles, *, rebind: bool = False, bind_muscles: bool = True) -> BoundSkin:

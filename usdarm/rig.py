@@ -464,6 +464,8 @@ class Rig:
             if not (np.isfinite(settings.tissue_stiffness_length) and settings.tissue_stiffness_length > 0.0):
                 raise self._error(prim, tokens.TISSUE_STIFFNESS_LENGTH,
                                   f"is {number(settings.tissue_stiffness_length)}; it must be > 0")
+            if not (np.isfinite(settings.muscle_reach) and settings.muscle_reach >= 0.0):
+                raise self._error(prim, tokens.MUSCLE_REACH, f"is {number(settings.muscle_reach)}; it must be >= 0")
 
         normals_attr = mesh.GetNormalsAttr()
         has_normals = bool(normals_attr and normals_attr.HasAuthoredValue())

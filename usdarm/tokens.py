@@ -71,6 +71,7 @@ RELAX_ITERATIONS = "arm:relaxIterations"
 SLIDE_ITERATIONS = "arm:slideIterations"
 LIMB_HOLD = "arm:limbHold"
 TISSUE_STIFFNESS_LENGTH = "arm:tissueStiffnessLength"
+MUSCLE_REACH = "arm:muscleReach"
 # Skin binding primvars written by `usdarm bind` (names without the "primvars:" prefix).
 PV_MUSCLE_INDEX = "arm:muscleIndex"
 PV_MUSCLE_ELEMENT = "arm:muscleElement"

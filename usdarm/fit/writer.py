@@ -34,6 +34,10 @@ TISSUE_THICKNESS = tokens.PV_TISSUE_THICKNESS
 #: incompressible, so a layer passes a push much wider than itself nearly whole; one as thick as
 #: the biceps's half-width (about 3 cm) passes half of its bulge.
 TISSUE_STIFFNESS_M = 0.03
+#: arm:muscleReach of a rigged body, humerus lengths: skin binds through the fat to the muscle
+#: beneath it up to this far (an upper arm's radius is about 0.25-0.35 humerus lengths, so this
+#: reaches over every muscle of it, under any build's fat, and not across the arm).
+MUSCLE_REACH_HUMERUS = 0.25
 
 #: Skin sliding for a rigged body whose median edge is at most this fraction of its humerus.
 SLIDE_MAX_EDGE = 0.05
@@ -130,7 +134,8 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_muscles.ALPHA,
                                   blend_band=sample_muscles.BLEND_BAND, projection_target="restValue",
                                   weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target),
-                                  tissue_stiffness_length=TISSUE_STIFFNESS_M / UsdGeom.GetStageMetersPerUnit(stage))
+                                  tissue_stiffness_length=TISSUE_STIFFNESS_M / UsdGeom.GetStageMetersPerUnit(stage),
+                                  muscle_reach=MUSCLE_REACH_HUMERUS * target.frames.humerus)
 
     # bindings: read the composed result back as a rig, keep (or replace) the joint weights
     rig = Rig(over, file=file)

@@ -1,6 +1,7 @@
 """Signed distance from query points to a closed triangle mesh (positive outside).
 
     signed_distance(points (n, 3), triangles (t, 3), queries (q, 3), neighbours=8) -> (q,)
+    closest_points(points, triangles, queries, neighbours=8) -> (closest (q, 3), signed (q,))
 
 The closest point is searched among the triangles around the ``neighbours`` mesh vertices
 nearest to each query (a k-d tree), which finds the true closest point wherever the mesh's
@@ -61,6 +62,7 @@ def _closest_on_triangle(p, a, b, c):
 def _signed(points, normals, triangles, queries, near, ptr, around):
     q = queries.shape[0]
     out = np.empty(q)
+    closest = np.empty((q, 3))
     for i in numba.prange(q):
         p = queries[i]
         best = np.inf
@@ -75,24 +77,33 @@ def _signed(points, normals, triangles, queries, near, ptr, around):
                 d2 = d @ d
                 if d2 < best:
                     best = d2
+                    closest[i] = c
                     n = wa * normals[ia] + wb * normals[ib] + wc * normals[ic]
                     sign = 1.0 if d @ n >= 0.0 else -1.0
         out[i] = sign * np.sqrt(best)
-    return out
+    return out, closest
 
 
 def signed_distance(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray, *,
                     neighbours: int = 8, tree: cKDTree | None = None) -> np.ndarray:
     """(q,) signed distance of queries (q, 3) to the mesh (points (n, 3), triangles (t, 3)); + outside."""
+    return closest_points(points, triangles, queries, neighbours=neighbours, tree=tree)[1]
+
+
+def closest_points(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray, *,
+                   neighbours: int = 8, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(closest (q, 3), signed distance (q,)) of queries (q, 3) on the mesh (points (n, 3),
+    triangles (t, 3)): each query's closest mesh point and its signed distance to it (+ outside)."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     triangles = np.ascontiguousarray(triangles, dtype=np.int64)
     queries = np.ascontiguousarray(queries, dtype=np.float64)
     if len(queries) == 0:
-        return np.zeros(0)
+        return np.zeros((0, 3)), np.zeros(0)
     normals = kmeshes.vertex_normals(points, triangles)
     ptr, around = kmeshes.vertex_triangles(triangles, len(points))
     tree = tree if tree is not None else cKDTree(points)
     k = min(neighbours, len(points))
     near = tree.query(queries, k=k)[1].reshape(len(queries), k).astype(np.int64)
-    return _signed(points, np.ascontiguousarray(normals, dtype=np.float64), triangles, queries, near,
-                   np.asarray(ptr, dtype=np.int64), np.asarray(around, dtype=np.int64))
+    signed, closest = _signed(points, np.ascontiguousarray(normals, dtype=np.float64), triangles, queries, near,
+                              np.asarray(ptr, dtype=np.int64), np.asarray(around, dtype=np.int64))
+    return closest, signed
