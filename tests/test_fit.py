@@ -150,8 +150,11 @@ def test_rig_bind_pose_far_skin_and_finite(rigged):
     bound = rig.skins[0].muscles.local_weight > 0
     skin = rig.skins[0].skin
     assert bound.sum() > 20
-    # only the right arm's side binds to muscles
-    assert np.all(skin.bind_points[bound, 0] < 0.05)
+    # only the right arm's side binds to muscles: through the tissue (arm:muscleReach) a few
+    # vertices just across the sternum take a few percent of the sheets' motion, none beyond 0.1
+    weight = rig.skins[0].muscles.local_weight
+    assert np.all(skin.bind_points[weight > 0.05, 0] < 0.05)
+    assert np.all(skin.bind_points[bound, 0] < 0.1)
     full, lbs = Evaluator(rig), Evaluator(rig, muscles=False)
     rest = full.evaluate(0.0).skin_points[0]
     assert np.abs(rest - skin.points).max() < 1e-4  # metres
@@ -283,3 +286,34 @@ def test_rig_brachialis_stays_on_the_flexion_side(rigged):
         assert (rel - (rel @ axis) * axis) @ front > 0.02, t  # > 2 cm in front of the axis
     rest_radii = muscle.shape.radii
     assert np.all(shape.radii > rest_radii), (shape.radii, rest_radii)
+
+
+def test_the_same_skeleton_under_a_fatter_skin_gets_the_same_arm_muscles_and_a_leaner_skin_thinner_ones():
+    """The arm's muscles scale with the skin's radius only up to the bone's own scale (the rest is
+    fat): skins 1.3x and 1.6x as wide as the sample's about the same bones give the same arm
+    muscles, the template's own sizes; one 0.8x as wide shrinks them."""
+    import copy
+
+    from usdarm.fit.muscles import ARM_MUSCLES
+    from usdarm.sample_arm import muscles as sample_muscles
+    from usdarm.sample_arm import skeleton as sample_skeleton
+    from usdarm.sample_arm import stage as sample_stage
+
+    rig = Rig(sample_stage.build_sample(Usd.Stage.CreateInMemory()))
+    target = build_target(rig, {role: path for path, role in sample_skeleton.JOINTS}, "L")
+
+    def fitted(scale):
+        frames = copy.deepcopy(target.frames)
+        frames.radii1, frames.radii2 = frames.radii1 * scale, frames.radii2 * scale
+        return {fm.name: fm.spec for fm in transfer_muscles(target, TemplateMap(sample_frames(), frames))}
+
+    fat, fatter, lean = fitted(1.3), fitted(1.6), fitted(0.8)
+    template = {m.name: m.spec for m in sample_muscles.MUSCLES}
+    for name in ARM_MUSCLES:
+        size = "axes" if template[name].kind == "point" else "radii"
+        np.testing.assert_allclose(getattr(fat[name], size), getattr(template[name], size), rtol=1e-6, err_msg=name)
+        np.testing.assert_array_equal(getattr(fatter[name], size), getattr(fat[name], size), err_msg=name)
+        np.testing.assert_array_equal(fatter[name].origin_point, fat[name].origin_point, err_msg=name)
+        np.testing.assert_array_equal(fatter[name].insertion_point, fat[name].insertion_point, err_msg=name)
+        across = np.asarray(getattr(lean[name], size))[-2:] / np.asarray(getattr(template[name], size))[-2:]
+        assert np.all(across < 0.9), (name, across)

@@ -36,6 +36,7 @@ import numpy as np
 
 from .kernels import muscles as kmuscles
 from .kernels import joint_weights as kjoint_weights
+from .kernels import meshes as kmeshes
 from .kernels import preview as kpreview
 from .kernels import surface_distance as ksurface
 from .kernels.fields import smooth_step
@@ -51,6 +52,11 @@ PREVIEW_RESOLUTION = kpreview.PREVIEW_RESOLUTION
 MAX_INFLUENCES = 4
 #: Weight smoothing passes for a skin without ArmSkinAPI settings: arm:weightSmoothing's default.
 DEFAULT_WEIGHT_SMOOTHING = 12
+#: Binding through the tissue (arm:muscleReach): a muscle's closest point within this angle of a
+#: skin vertex's inward normal lies fully beneath it, beyond BENEATH_NONE not at all (degrees):
+#: skin past a muscle's edge finds that edge sideways, not under it.
+BENEATH_FULL = 20.0
+BENEATH_NONE = 45.0
 
 
 #: Finest preview grid (cells along the muscle's longest side), to bound bind and hold time.
@@ -244,8 +250,10 @@ def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) 
     out.rest_field[bound] = raw_best[bound]
     out.local_weight[bound] = weight[bound]
     if settings.muscle_reach > 0.0 and settings.local_deformation == "bulge":
+        triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
         slot_near, foot, weight_near = through_tissue_binding(
-            x, [muscles[m] for m in skin.muscle_ids], eligible, settings.muscle_reach)
+            x, kmeshes.vertex_normals(x, triangles), [muscles[m] for m in skin.muscle_ids], eligible,
+            settings.muscle_reach)
         take = weight_near > np.where(bound, weight, 0.0)
         for slot, m in enumerate(skin.muscle_ids):
             rows = np.flatnonzero(take & (slot_near == slot))
@@ -260,17 +268,20 @@ def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) 
     return out
 
 
-def through_tissue_binding(x: np.ndarray, muscles, eligible: np.ndarray | None,
+def through_tissue_binding(x: np.ndarray, normals: np.ndarray, muscles, eligible: np.ndarray | None,
                            reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each vertex's nearest muscle iso-surface within ``reach``: (slot (n,) int64, -1 for none;
-    closest point there (n, 3); weight (n,) float64 in [0, 1]).
+    """Each vertex's nearest muscle iso-surface beneath it within ``reach``: (slot (n,) int64, -1
+    for none; closest point there (n, 3); weight (n,) float64 in [0, 1]).
 
-    x: (n, 3) rest points; muscles: the skin's BoundMuscles (slot order); eligible: (M, n) or
-    None; reach > 0, stage units. The surface is the muscle's rest preview mesh; a muscle counts
-    for a vertex only where that vertex is eligible for it (> 0). The weight is the eligibility
-    times 1 up to reach / 2 outside the surface, easing (smooth_step) to 0 at the reach: the
-    push passes through the tissue whole (the tissue layer damps it) and fades where no muscle
-    lies beneath. A vertex inside a surface reads distance 0.
+    x: (n, 3) rest points; normals: (n, 3) unit skin normals (either winding); muscles: the skin's
+    BoundMuscles (slot order); eligible: (M, n) or None; reach > 0, stage units. The surface is
+    the muscle's rest preview mesh; a muscle counts for a vertex only where that vertex is
+    eligible for it (> 0). The weight is the eligibility times 1 up to reach / 2 outside the
+    surface, easing (smooth_step) to 0 at the reach, times how squarely the closest point lies
+    beneath the vertex (1 within BENEATH_FULL of the inward normal, easing to 0 at BENEATH_NONE):
+    the push passes through the tissue whole (the tissue layer damps it) and fades where no
+    muscle lies beneath (past a muscle's edge, across the body's midline). A vertex inside a
+    surface reads distance 0 and counts as beneath.
     """
     n = len(x)
     best = np.full(n, np.inf)
@@ -294,11 +305,23 @@ def through_tissue_binding(x: np.ndarray, muscles, eligible: np.ndarray | None,
         slot_near[rows] = slot
         foot[rows] = closest
     weight = np.zeros(n)
-    has = slot_near >= 0
+    has = np.flatnonzero(slot_near >= 0)
+    if has.size == 0:
+        return slot_near, foot, weight
     half = 0.5 * reach
     weight[has] = 1.0 - smooth_step((best[has] - half) / half)
+    # beneath: the angle between the skin's outward normal and foot -> vertex; the winding may face
+    # either way, so the normals are taken outward where most feet lie behind them
+    out = x[has] - foot[has]
+    length = np.linalg.norm(out, axis=1)
+    cosine = np.einsum("ij,ij->i", out, normals[has]) / np.where(length > 0, length, 1.0)
+    if np.count_nonzero(cosine < 0) > np.count_nonzero(cosine > 0):
+        cosine = -cosine
+    cosine = np.where(length > 0, cosine, 1.0)
+    full, none = np.cos(np.radians(BENEATH_FULL)), np.cos(np.radians(BENEATH_NONE))
+    weight[has] *= smooth_step((cosine - none) / (full - none))
     if eligible is not None:
-        weight[has] *= np.asarray(eligible, dtype=np.float64)[slot_near[has], np.flatnonzero(has)]
+        weight[has] *= np.asarray(eligible, dtype=np.float64)[slot_near[has], has]
     return slot_near, foot, weight
 
 

@@ -3,7 +3,11 @@
 Sizes (transfer_muscles): an ellipsoid's a scales with its length, b and c with the map's stretch
 across it; chain radii with the stretch across each segment; sheet radii with the stretch along the
 skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
-(whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb. A right
+(whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb, except
+that the arm's muscles (placement and sizes) scale with the skin's radius about the bone only up
+to the bone's own length ratio (TemplateMap.map's ``lean``): an arm wider than the sample's for
+its bones is taken to carry the difference as fat, so a heavier build of the same skeleton gets
+the same arm muscles under a thicker tissue layer. A right
 arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the sample's skin are
 re-laid under the target's skin at the mapped depth.
 
@@ -111,8 +115,8 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
     out = []
     for m in sample_muscles.MUSCLES:
         on_arm = m.name in ARM_MUSCLES
-        o = template_map.map(m.spec.origin_point, arm=on_arm)[0]
-        i = template_map.map(m.spec.insertion_point, arm=on_arm)[0]
+        o = template_map.map(m.spec.origin_point, arm=on_arm, lean=on_arm)[0]
+        i = template_map.map(m.spec.insertion_point, arm=on_arm, lean=on_arm)[0]
         fm = FittedMuscle(name=m.name, spec=MuscleSpec(
             kind=m.spec.kind, skeleton="",
             origin_joint=joints[_attach_joint(target, m.origin_role, o)], origin_point=o,
@@ -125,20 +129,21 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             c_dir = np.cross(a_dir, b_dir)
             center = so + m.spec.center_fraction * (si - so)
             a, b, c = m.spec.axes
-            kb = template_map.stretch(center, b_dir, arm=True)[0]
-            kc = template_map.stretch(center, c_dir, arm=True)[0]
+            kb = template_map.stretch(center, b_dir, arm=True, lean=True)[0]
+            kc = template_map.stretch(center, c_dir, arm=True, lean=True)[0]
             fm.spec.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
-            fm.spec.b_direction = template_map.direction(center, b_dir, arm=True)[0]
+            fm.spec.b_direction = template_map.direction(center, b_dir, arm=True, lean=True)[0]
             fm.spec.center_fraction = float(m.spec.center_fraction)
         elif m.spec.kind == KIND_SEGMENT:
             pts = m.spec.points
-            fm.spec.points = template_map.map(pts, arm=True)
+            fm.spec.points = template_map.map(pts, arm=True, lean=True)
             fm.spec.origin_point, fm.spec.insertion_point = fm.spec.points[0].copy(), fm.spec.points[-1].copy()
             mids = 0.5 * (pts[1:] + pts[:-1])
             axis = _unit(pts[1:] - pts[:-1])
             n1 = _unit(np.cross(axis, np.tile(sample_skeleton.ANTERIOR, (len(axis), 1))))
             n2 = np.cross(axis, n1)
-            k = np.sqrt(template_map.stretch(mids, n1, arm=True) * template_map.stretch(mids, n2, arm=True))
+            k = np.sqrt(template_map.stretch(mids, n1, arm=True, lean=True)
+                        * template_map.stretch(mids, n2, arm=True, lean=True))
             fm.spec.radii = m.spec.radii * k
             if m.name in TRANSLATE_CHAINS:
                 fm.spec.interpolation = "translate"

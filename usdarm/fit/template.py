@@ -10,7 +10,9 @@ near the shoulder, measured on the sample skin and on the target skin alike.
 The map (TemplateMap.map): a point of the sample (cm, Y-up, left arm) in its bone's cylindrical
 coordinates (fraction along the bone, direction around it, radius as a fraction of the skin's
 radius in that direction) goes to the same coordinates on the target; torso points go by the body
-frame scaled by the torso's size; the two blend smoothly near the shoulder.
+frame scaled by the torso's size; the two blend smoothly near the shoulder. With ``lean`` (the
+arm's muscles) the radius ratio is capped at the bone's length ratio (humerus or forearm): the
+sample's arm carries 1-3 mm of fat, so skin beyond its proportions is taken as fat, not muscle.
 """
 
 from __future__ import annotations
@@ -183,7 +185,7 @@ class TemplateMap:
         self.center_t = float(np.mean(target.torso_center))
 
     # arm: cylindrical coordinates along GH -> UH -> RA
-    def _arm(self, p):
+    def _arm(self, p, lean: bool = False):
         s, t = self.s, self.t
         rel = p - s.gh
         along = rel @ s.d1
@@ -196,6 +198,9 @@ class TemplateMap:
         k1 = _ring_ratio(t.radii1, s.radii1, HUMERUS_STATIONS, frac, theta)
         k2 = _ring_ratio(t.radii2, s.radii2, FOREARM_STATIONS, frac, theta)
         k = np.where(on_fore, k2, k1)
+        if lean:
+            # no more than the bone's own scale: what the skin adds beyond it is fat, not muscle
+            k = np.minimum(k, np.where(on_fore, t.forearm / s.forearm, t.humerus / s.humerus))
         r_s = np.where(on_fore, _ring_value(s.radii2, FOREARM_STATIONS, frac, theta),
                        _ring_value(s.radii1, HUMERUS_STATIONS, frac, theta))
         base = np.where(on_fore[:, None], t.uh + (frac * t.forearm)[:, None] * t.d2, t.gh + (frac * t.humerus)[:, None] * t.d1)
@@ -216,26 +221,29 @@ class TemplateMap:
         return (t.origin + (x * self.k_width)[:, None] * t.lateral + (y * self.k_width)[:, None] * t.up
                 + (z * self.k_depth + self.center_t)[:, None] * t.anterior)
 
-    def map(self, points, *, arm: bool = False) -> np.ndarray:
+    def map(self, points, *, arm: bool = False, lean: bool = False) -> np.ndarray:
         """(n, 3) target points of sample points (n, 3) cm; ``arm``: by the arm's frames alone (the
-        muscles of the arm, whose tendons ride on the humeral head, follow the arm everywhere)."""
+        muscles of the arm, whose tendons ride on the humeral head, follow the arm everywhere);
+        ``lean`` (with arm): the radius about the bone scaled by the skin's ratio but never more
+        than the bone's length ratio (the module doc)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        on_arm, w = self._arm(p)
+        on_arm, w = self._arm(p, lean=lean and arm)
         if arm:
             return on_arm
         body = self._body(p)
         return body + w[:, None] * (on_arm - body)
 
-    def stretch(self, points, directions, h: float = 0.3, *, arm: bool = False) -> np.ndarray:
+    def stretch(self, points, directions, h: float = 0.3, *, arm: bool = False, lean: bool = False) -> np.ndarray:
         """(n,) |J e| of the map at points along unit directions e (n, 3) (central differences, cm)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         e = _unit(np.asarray(directions, dtype=np.float64).reshape(-1, 3))
-        return np.linalg.norm(self.map(p + h * e, arm=arm) - self.map(p - h * e, arm=arm), axis=1) / (2 * h)
+        return np.linalg.norm(self.map(p + h * e, arm=arm, lean=lean) - self.map(p - h * e, arm=arm, lean=lean),
+                              axis=1) / (2 * h)
 
-    def direction(self, points, directions, h: float = 0.3, *, arm: bool = False) -> np.ndarray:
+    def direction(self, points, directions, h: float = 0.3, *, arm: bool = False, lean: bool = False) -> np.ndarray:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         e = _unit(np.asarray(directions, dtype=np.float64).reshape(-1, 3))
-        return _unit(self.map(p + h * e, arm=arm) - self.map(p - h * e, arm=arm))
+        return _unit(self.map(p + h * e, arm=arm, lean=lean) - self.map(p - h * e, arm=arm, lean=lean))
 
 
 def _ring_value(radii, stations, frac, theta):
