@@ -184,7 +184,8 @@ class _SkinEvaluator:
             # the fatty tissue layer (primvars:arm:tissueThickness): a kernel wider where it is
             # thicker, and its damping (kernels/tissue.py); without it, plain smoothing
             self.tissue = ktissue.TissueLayer(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES,
-                                              skin.tissue_thickness, skin.settings.tissue_stiffness_length)
+                                              skin.tissue_thickness, skin.settings.tissue_stiffness_length,
+                                              movable=None if skin.eligibility is None else skin.eligibility.max(axis=0) > 0)
             return self.tissue.smoothing
         return kskinning.displacement_smoothing(skin.bind_points, edges, bound, self.LOCAL_SMOOTHING_EDGES)
 

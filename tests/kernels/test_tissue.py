@@ -90,3 +90,17 @@ def test_the_layer_refuses_a_bad_thickness(bad):
         ktissue.TissueLayer(points, edges, np.arange(5), 2.5, t, 1.0)
     with pytest.raises(ValueError):
         ktissue.TissueLayer(points, edges, np.arange(5), 2.5, np.zeros(len(points)), 0.0)
+
+
+def test_the_layer_spreads_no_displacement_past_the_vertices_a_muscle_may_move():
+    points, edges = _grid()
+    bound = np.flatnonzero(points[:, 0] <= 8.0)
+    thickness = np.full(len(points), 3.0)
+    free = ktissue.TissueLayer(points, edges, bound, 2.5, thickness, 2.0)
+    movable = points[:, 0] <= 10.0
+    kept = ktissue.TissueLayer(points, edges, bound, 2.5, thickness, 2.0, movable=movable)
+    centre = np.array([8.0, 10.0, 0.0])
+    spread, limited = _push(points, free, centre), _push(points, kept, centre)
+    assert np.any(spread[~movable] > 1e-3)  # without the limit the bulge's rim runs on past x = 10
+    assert np.all(limited[~movable] == 0.0)
+    np.testing.assert_array_equal(limited[movable & (points[:, 0] <= 8.0)], spread[movable & (points[:, 0] <= 8.0)])

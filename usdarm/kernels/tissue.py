@@ -76,9 +76,13 @@ class TissueLayer:
     radius_edges : w_0 in median edge lengths.
     thickness    : (n,) rest tissue thickness t >= 0, stage units.
     stiffness_length : l > 0, stage units.
+    movable      : optional (n,) bool, the vertices a muscle may move at all (primvars:arm:muscleEligibility
+                   > 0 for some muscle): the layer spreads no displacement past them, so skin that no
+                   muscle is eligible for (a full body's other side) stays skinning's exactly.
     """
 
-    def __init__(self, points, edges, bound, radius_edges: float, thickness, stiffness_length: float):
+    def __init__(self, points, edges, bound, radius_edges: float, thickness, stiffness_length: float,
+                 movable=None):
         x = np.asarray(points, dtype=np.float64)
         bound = np.asarray(bound, dtype=np.int64)
         t = np.asarray(thickness, dtype=np.float64)
@@ -102,7 +106,11 @@ class TissueLayer:
         if bound.size == 0 or not w0 + SPREAD * float(t.max()) > 0.0:
             region, weights = bound, scipy.sparse.identity(len(bound), format="csr")
         else:
-            region = np.flatnonzero(np.isfinite(nearest) & (nearest <= width))
+            inside = np.isfinite(nearest) & (nearest <= width)
+            if movable is not None:
+                inside &= np.asarray(movable, dtype=bool)
+                inside[bound] = True
+            region = np.flatnonzero(inside)
             reach = float(width[region].max())
             pairs = cKDTree(x).sparse_distance_matrix(cKDTree(x[region]), reach, output_type="coo_matrix").T.tocoo()
             rows, cols, d = pairs.row, pairs.col, pairs.data  # (region row, vertex, distance)
