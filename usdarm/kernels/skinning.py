@@ -32,6 +32,7 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
 __all__ = [
     "PreparedLbs",
     "displacement_smoothing",
+    "kernel_weights",
     "prepare_lbs",
     "rigid_influence",
     "skin_normals_lbs",
@@ -362,14 +363,33 @@ def displacement_smoothing(points, edges, bound, radius_edges: float):
         return bound, bound, scipy.sparse.identity(len(bound), format="csr")
     from scipy.spatial import cKDTree  # imported here: skinning alone (global_skinning) needs no tree
 
-    tree = cKDTree(x)
     # every vertex within h of a bound one: its nearest bound vertex is (one query per vertex,
     # not a Python list of neighbours per bound vertex, which took most of this function's time)
     nearest, _ = cKDTree(x[bound]).query(x, k=1, distance_upper_bound=np.nextafter(h, np.inf))
     region = np.flatnonzero(np.isfinite(nearest))
-    pairs = tree.sparse_distance_matrix(cKDTree(x[region]), h, output_type="coo_matrix").T.tocoo()
-    kernel = (1.0 - (pairs.data / h) ** 2) ** 3
-    rows, cols = pairs.row, pairs.col  # (region row, vertex)
+    weights = kernel_weights(x, bound, region, np.full(len(region), h))
+    return region, bound, weights
+
+
+def kernel_weights(points, bound, region, width):
+    """(r, b) CSR: row i the normalized kernel (1 - (d / w_i)^2)^3 of region[i] over the vertices
+    within w_i of it, restricted to the bound columns (the others' displacement is 0, which the
+    normalization still counts; the vertex itself counts with weight 1).
+
+    points : (n, 3) rest points.  bound : (b,) sorted vertex ids.  region : (r,) vertex ids.
+    width  : (r,) kernel width per row, > 0, stage units.
+    """
+    from scipy.spatial import cKDTree  # see displacement_smoothing
+
+    x = np.asarray(points, dtype=np.float64)
+    width = np.asarray(width, dtype=np.float64)
+    reach = float(width.max(initial=0.0))
+    pairs = cKDTree(x).sparse_distance_matrix(cKDTree(x[region]), reach, output_type="coo_matrix").T.tocoo()
+    rows, cols, d = pairs.row, pairs.col, pairs.data  # (region row, vertex, distance)
+    w_row = width[rows]
+    near = d < w_row
+    rows, cols = rows[near], cols[near]
+    kernel = (1.0 - (d[near] / w_row[near]) ** 2) ** 3
     total = np.bincount(rows, weights=kernel, minlength=len(region)) + 1.0  # + the vertex itself
     column = np.full(len(x), -1, dtype=np.int64)
     column[bound] = np.arange(len(bound))
@@ -378,6 +398,4 @@ def displacement_smoothing(points, edges, bound, radius_edges: float):
     data = np.concatenate([kernel[keep], np.ones(len(self_rows))])
     r_idx = np.concatenate([rows[keep], self_rows])
     c_idx = np.concatenate([column[cols[keep]], column[region[self_rows]]])
-    weights = scipy.sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)), shape=(len(region), len(bound)))
-    return region, bound, weights
-
+    return scipy.sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)), shape=(len(region), len(bound)))

@@ -33,6 +33,7 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial import cKDTree
 
+from .skinning import kernel_weights
 from .surface_distance import signed_distance
 
 __all__ = ["MIN_CLEARANCE", "SPREAD", "TissueLayer", "rest_thickness"]
@@ -111,23 +112,7 @@ class TissueLayer:
                 inside &= np.asarray(movable, dtype=bool)
                 inside[bound] = True
             region = np.flatnonzero(inside)
-            reach = float(width[region].max())
-            pairs = cKDTree(x).sparse_distance_matrix(cKDTree(x[region]), reach, output_type="coo_matrix").T.tocoo()
-            rows, cols, d = pairs.row, pairs.col, pairs.data  # (region row, vertex, distance)
-            w_row = width[region][rows]
-            near = d < w_row
-            rows, cols = rows[near], cols[near]
-            kernel = (1.0 - (d[near] / w_row[near]) ** 2) ** 3
-            total = np.bincount(rows, weights=kernel, minlength=len(region)) + 1.0  # + the vertex itself
-            column = np.full(len(x), -1, dtype=np.int64)
-            column[bound] = np.arange(len(bound))
-            keep = column[cols] >= 0
-            self_rows = np.flatnonzero(column[region] >= 0)
-            data = np.concatenate([kernel[keep], np.ones(len(self_rows))])
-            r_idx = np.concatenate([rows[keep], self_rows])
-            c_idx = np.concatenate([column[cols[keep]], column[region[self_rows]]])
-            weights = scipy.sparse.csr_matrix((data / total[r_idx], (r_idx, c_idx)),
-                                              shape=(len(region), len(bound)))
+            weights = kernel_weights(x, bound, region, width[region])
         self.smoothing = (region, bound, weights)
         self.thickness = t[region]
         self.scale = 1.0 / (1.0 + self.thickness / float(stiffness_length))
