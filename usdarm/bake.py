@@ -110,15 +110,20 @@ def _points_and_extent(points: np.ndarray) -> tuple[Vt.Vec3fArray, Vt.Vec3fArray
 # --------------------------------------------------------------------------- bind
 
 
-def write_binding(layer: Sdf.Layer, bound: BoundRig, *, previews: bool = False) -> None:
+def write_binding(layer: Sdf.Layer, bound: BoundRig, *, previews: bool = False, pose_tables: bool = False) -> None:
     """Author the bindings that bind computed (BoundSkin.joints_computed, muscles_computed) into
     ``layer`` (Sdf only); what the stage authors already is not written again. previews: also
     the rest preview of every muscle whose preview bind built (BoundMuscle.preview_computed;
-    write_rest_preview), as `usdarm bind` does so that a bake reuses them."""
+    write_rest_preview), as `usdarm bind` does so that a bake reuses them. pose_tables: also
+    every muscle's pose table (BoundMuscle.table; write_pose_table)."""
     if previews:
         for muscle in bound.muscles:
             if muscle.preview_computed:
                 write_rest_preview(layer, muscle)
+    if pose_tables:
+        for muscle in bound.muscles:
+            if muscle.table is not None:
+                write_pose_table(layer, muscle)
     for binding in bound.skins:
         skin = binding.skin
         prim = _over(layer, skin.path)
@@ -190,9 +195,55 @@ def write_rest_preview(layer: Sdf.Layer, muscle) -> None:
         spec.default = value
 
 
+def write_pose_table(layer: Sdf.Layer, muscle) -> None:
+    """Author a BoundMuscle's pose table (muscle_tables.MuscleTable) on its muscle prim
+    (tokens.POSE_TABLE_*: custom, uniform): the grid, pivot and scales as doubles, so that a
+    restored table holds the very shapes; volumes as floats; the preview offsets as whole steps
+    of one scale (muscle_tables.quantize_offsets)."""
+    from .muscle_tables import quantize_offsets
+
+    table = muscle.table
+    grid = table.grid
+    steps, scale = quantize_offsets(table.offsets)
+    prim = _over(layer, muscle.spec.path)
+    values = [
+        (tokens.POSE_TABLE_KEY, Sdf.ValueTypeNames.String, table.key),
+        (tokens.POSE_TABLE_CENTER, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
+            np.ascontiguousarray(grid.center, dtype=np.float64))),
+        (tokens.POSE_TABLE_AXES, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
+            np.ascontiguousarray(grid.axes, dtype=np.float64).reshape(-1))),
+        (tokens.POSE_TABLE_LOW, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
+            np.ascontiguousarray(grid.low, dtype=np.float64))),
+        (tokens.POSE_TABLE_STEP, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
+            np.ascontiguousarray(grid.step, dtype=np.float64))),
+        (tokens.POSE_TABLE_COUNTS, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(
+            np.ascontiguousarray(grid.counts, dtype=np.int32))),
+        (tokens.POSE_TABLE_RESIDUAL, Sdf.ValueTypeNames.Double, float(grid.residual)),
+        (tokens.POSE_TABLE_PIVOT, Sdf.ValueTypeNames.Double3, Gf.Vec3d(*map(float, table.pivot))),
+        (tokens.POSE_TABLE_LENGTH, Sdf.ValueTypeNames.Double, float(table.length)),
+        (tokens.POSE_TABLE_VOLUME_MODE, Sdf.ValueTypeNames.Token, table.volume_mode),
+        (tokens.POSE_TABLE_SCALES, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
+            np.ascontiguousarray(table.scales, dtype=np.float64))),
+        (tokens.POSE_TABLE_VOLUMES, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(
+            np.ascontiguousarray(table.volumes, dtype=np.float32))),
+        (tokens.POSE_TABLE_PAPER_VOLUMES, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(
+            np.ascontiguousarray(table.paper_volumes, dtype=np.float32))),
+        (tokens.POSE_TABLE_OFFSETS, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(
+            np.ascontiguousarray(steps.reshape(-1), dtype=np.int32))),
+        (tokens.POSE_TABLE_OFFSET_SCALE, Sdf.ValueTypeNames.Double, float(scale)),
+    ]
+    for name, type_name, value in values:
+        spec = _attribute(prim, name, type_name, uniform=True)
+        spec.custom = True
+        spec.default = value
+
+
 @terminate_as_interrupt
-def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> None:
-    """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings."""
+def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False, pose_tables: bool = False) -> None:
+    """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings and the
+    muscles' rest previews. pose_tables: also every muscle's pose table over the stage's
+    animation (muscle_tables.tabulate over every time it authors; write_pose_table), which a
+    bake of the layer restores (muscle_tables.restore)."""
     from . import binding
 
     stage = open_stage(input_path)
@@ -200,10 +251,14 @@ def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False) -> N
     check_output(output_path, inputs)  # fail before the work, not after
     refuse_errors(stage, file=str(input_path))  # the verdict `usdarm check` gives
     bound = binding.bind(Rig(stage, file=str(input_path)), rebind=rebind)
+    if pose_tables:
+        from . import muscle_tables
+
+        bound = muscle_tables.tabulate(bound)
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bind: skin bindings")
         with Sdf.ChangeBlock():
-            write_binding(layer, bound, previews=True)
+            write_binding(layer, bound, previews=True, pose_tables=pose_tables)
         layer.Save()
 
 
@@ -498,7 +553,9 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     (muscle_tables.tabulate, built before the first frame) instead of holding each exactly.
     pose_table_times: the times whose poses the tables span (default: the baked times); a
     chunk of a farm bake gives the whole shot's, so that every chunk builds the same tables
-    and bakes what the serial bake does.
+    and bakes what the serial bake does. Without pose_tables, the tables `usdarm bind
+    --pose-tables` stored on the muscles are interpolated where their key still matches
+    (muscle_tables.restore; keyed over the whole animation, so every chunk restores the same).
     """
     from .progress import ProgressBar
 
@@ -518,6 +575,10 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
 
         table_times = times if pose_table_times is None else sorted(float(t) for t in pose_table_times)
         bound = muscle_tables.tabulate(bound, table_times, volume_mode=volume_mode)
+    elif any(m.muscle.stored_pose_table is not None for m in bound.muscles):
+        from . import muscle_tables
+
+        bound = muscle_tables.restore(bound, volume_mode=volume_mode)
     others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")

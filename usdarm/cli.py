@@ -69,13 +69,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _sub(
         sub, "bind", "bind the skin to joints and muscles, as a layer over the input",
-        "usdarm bind arm.usda -o arm_bound.usda\nusdarm bind arm.usda -o arm_bound.usda --rebind",
+        "usdarm bind arm.usda -o arm_bound.usda\nusdarm bind arm.usda -o arm_bound.usda --rebind\n"
+        "usdarm bind arm.usda -o arm_bound.usdc --pose-tables",
         "Author UsdSkel jointIndices/jointWeights (the paper's face-to-joint binding) and the skin's "
         "muscle binding primvars in a new layer that sublayers INPUT; INPUT is never modified.",
     )
     p.add_argument("input", type=Path, help="input stage")
     p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
     p.add_argument("--rebind", action="store_true", help="replace existing UsdSkel weights with the paper's binding")
+    p.add_argument("--pose-tables", action="store_true",
+                   help="also tabulate every muscle's state over the stage's animation and store the tables "
+                        "with the binding, so that a bake (and every farm chunk) of OUTPUT interpolates them "
+                        "instead of holding each frame exactly (tens of MB: write OUTPUT as .usdc)")
 
     p = _sub(
         sub, "bake", "bake time-sampled skin and muscle points into a layer over the input",
@@ -164,6 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--side", choices=["L", "R", "l", "r"], default=None,
                    help="which arm of the character (default: from the map's joint names, else L)")
     p.add_argument("--rebind", action="store_true", help="replace existing UsdSkel weights with the paper's binding")
+    p.add_argument("--pose-tables", action="store_true",
+                   help="also tabulate every muscle's state over the stage's animation and store the tables "
+                        "with the binding, so that a bake (and every farm chunk) of OUTPUT interpolates them "
+                        "instead of holding each frame exactly (tens of MB: write OUTPUT as .usdc)")
 
     p = _sub(
         sub, "import-scan", "make a skin from a 3-D scan (point cloud or mesh), optionally fitted and rigged",
@@ -256,7 +265,7 @@ def _cmd_sample(args) -> int:
 def _cmd_bind(args) -> int:
     from . import bake
 
-    bake.bind_file(args.input, args.output, rebind=args.rebind)
+    bake.bind_file(args.input, args.output, rebind=args.rebind, pose_tables=args.pose_tables)
     _done(args, f"wrote {args.output}: {args.input}'s skin bindings")
     return EXIT_OK
 

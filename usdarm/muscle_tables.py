@@ -23,13 +23,24 @@ states of a muscle shaped by its joints alone: at a non-zero arm:activation the 
 computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles carry their
 tables (BoundMuscle.table); the BoundRig it is given is unchanged.
 
-The tables live in memory only: built once per run, before the first frame (bind-time work),
-and written to no layer.
+``usdarm bind --pose-tables`` builds the tables over every time the stage animates and stores
+each on its muscle prim (bake.write_pose_table, rig.read_stored_pose_table), keyed by
+``table_key``, a digest of everything a table depends on: the muscle's rest shape and preview,
+its attachment points and interpolation, the volume mode, the relative transforms D of the
+poses it covers, the grid's spacing and node limit, and TABLE_FORMAT. A bake of that layer
+(and every chunk of a farm bake) restores them (``restore``) while the key matches, instead
+of tabulating again. The stored preview offsets are quantized (``quantize_offsets``): int
+steps of one scale per muscle, max |offset| / OFFSET_LEVELS, so that a restored table's preview
+points lie within half a step per coordinate of the unquantized table's (the interpolation
+weights are >= 0 and sum to 1); its scales are stored as doubles, so its shapes and the skin
+are the unquantized table's exactly.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +50,16 @@ from .kernels.delta_mush import rigid_transforms
 from .kernels.parameterize import reconstruct
 from .kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates
 
-__all__ = ["MAX_NODES", "NODE_SPACING", "MuscleTable", "tabulate", "tabulate_muscles"]
+__all__ = ["MAX_NODES", "NODE_SPACING", "OFFSET_LEVELS", "TABLE_FORMAT", "MuscleTable", "quantize_offsets",
+           "restore", "restore_table", "table_key", "tabulate", "tabulate_muscles"]
+
+log = logging.getLogger("usdarm")
+
+#: Version of what table_key digests and how a stored table reads: a change to the tabulation
+#: or the stored layout bumps it, so that tables stored before it go stale.
+TABLE_FORMAT = 1
+#: Quantization steps on either side of zero of the stored preview offsets (int16's range).
+OFFSET_LEVELS = 32767
 
 #: Grid step along each principal axis of the poses (pose coordinate units: radians, and the
 #: pivot's displacement over the muscle's length), and nodes per muscle at most (the step widens
@@ -64,6 +84,7 @@ class MuscleTable:
     volumes: np.ndarray
     paper_volumes: np.ndarray
     offsets: np.ndarray
+    key: str = ""
 
     def coordinates(self, relative: np.ndarray) -> np.ndarray:
         return pose_coordinates(relative, self.pivot, self.length)
@@ -123,6 +144,45 @@ def fitted_pivot(relatives: list[np.ndarray], near: np.ndarray) -> np.ndarray:
     return near + offset
 
 
+def _digest_array(digest, array) -> None:
+    array = np.asarray(array)
+    array = array.astype(np.int64 if array.dtype.kind in "biu" else np.float64)
+    digest.update(repr(array.shape).encode())
+    digest.update(np.ascontiguousarray(array).tobytes())
+
+
+def table_key(muscle, relatives: list[np.ndarray], volume_mode: str, spacing: float = NODE_SPACING,
+              max_nodes: int = MAX_NODES) -> str:
+    """A hex digest of everything tabulate_muscles' table of a BoundMuscle depends on: its rest
+    shape and preview (kernels.preview.preview_key and the preview's arrays and measures), its
+    attachment points and interpolation, the volume mode it is held with, the relative
+    transforms D (4, 4) of the poses it covers, the grid's spacing and node limit, TABLE_FORMAT.
+    Equal keys: tabulating again gives the same table."""
+    from .binding import preview_resolution_for
+    from .kernels.preview import preview_key
+
+    spec = muscle.spec
+    preview = muscle.preview
+    digest = hashlib.sha256(f"{TABLE_FORMAT} {volume_mode} {spec.interpolation} {float(spacing)!r} "
+                            f"{int(max_nodes)}".encode())
+    digest.update(preview_key(muscle.shape, preview_resolution_for(muscle.shape)).encode())
+    for array in (spec.origin_point, spec.insertion_point, preview.faces, preview.rest_points, preview.element,
+                  preview.coords, [preview.spacing, preview.rest_volume, preview.lattice_spacing,
+                                   preview.lattice_volume, preview.volume_exponent],
+                  np.zeros(0) if muscle.fractions is None else muscle.fractions):
+        _digest_array(digest, array)
+    digest.update(repr(len(relatives)).encode())
+    for relative in relatives:
+        _digest_array(digest, relative)
+    return digest.hexdigest()
+
+
+def _tabulated(muscle) -> bool:
+    """Whether tabulate_muscles considers a BoundMuscle (chains and sheets following their joints)."""
+    return not isinstance(muscle.shape, kmuscles.EllipsoidShape) and muscle.spec.interpolation in ("rigidBlend",
+                                                                                                   "translate")
+
+
 def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
                      spacing: float = NODE_SPACING, max_nodes: int = MAX_NODES) -> dict[int, MuscleTable]:
     """A MuscleTable per chain and sheet muscle of a BoundRig over the poses of ``times``,
@@ -133,7 +193,7 @@ def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
     poses = [bound.rig.skinning_transforms(t) for t in times]
     for index, muscle in enumerate(bound.muscles):
         spec = muscle.spec
-        if isinstance(muscle.shape, kmuscles.EllipsoidShape) or spec.interpolation not in ("rigidBlend", "translate"):
+        if not _tabulated(muscle):
             continue
         mode = volume_mode or spec.volume_mode
         relatives = [_relative(p, muscle) for p in poses]
@@ -157,7 +217,7 @@ def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
             offsets.append((points - rebuilt).astype(np.float32))
         tables[index] = MuscleTable(
             grid, pivot, length, mode, np.array(scales), np.array(volumes), np.array(paper_volumes),
-            np.stack(offsets),
+            np.stack(offsets), key=table_key(muscle, relatives, mode, spacing, max_nodes),
         )
     return tables
 
@@ -177,3 +237,60 @@ def tabulate(bound, times=None, *, volume_mode: str | None = None, spacing: floa
     )
     muscles = tuple(dataclasses.replace(m, table=tables.get(index)) for index, m in enumerate(bound.muscles))
     return dataclasses.replace(bound, muscles=muscles)
+
+
+def quantize_offsets(offsets: np.ndarray) -> tuple[np.ndarray, float]:
+    """(steps (same shape) int32 in [-OFFSET_LEVELS, OFFSET_LEVELS], scale): offsets (stage
+    units) as whole steps of scale = max |offset| / OFFSET_LEVELS (1.0 for all-zero offsets),
+    so that steps * scale lies within scale / 2 of every offset."""
+    offsets = np.asarray(offsets, dtype=np.float64)
+    largest = float(np.abs(offsets).max()) if offsets.size else 0.0
+    scale = largest / OFFSET_LEVELS if largest > 0.0 else 1.0
+    steps = np.clip(np.rint(offsets / scale), -OFFSET_LEVELS, OFFSET_LEVELS).astype(np.int32)
+    return steps, scale
+
+
+def restore_table(stored, vertices: int) -> MuscleTable | None:
+    """The MuscleTable of a rig.StoredPoseTable for a preview of ``vertices`` points, None where
+    its offsets are not (nodes, vertices, 3); offsets dequantized to float32."""
+    grid = PoseGrid(stored.center, stored.axes, stored.low, stored.step, stored.counts, stored.residual)
+    if stored.offsets.size != grid.nodes * vertices * 3:
+        return None
+    offsets = (stored.offsets.astype(np.float64) * stored.offset_scale).astype(np.float32)
+    return MuscleTable(grid, stored.pivot, stored.length, stored.volume_mode, stored.scales,
+                       stored.volumes.astype(np.float64), stored.paper_volumes.astype(np.float64),
+                       offsets.reshape(grid.nodes, vertices, 3), key=stored.key)
+
+
+def restore(bound, times=None, *, volume_mode: str | None = None):
+    """A new BoundRig whose muscles carry the pose tables their prims store (Muscle.stored_pose_table)
+    where the stored key is table_key over the poses of ``times`` (default: every time the rig's
+    animation authors, the times `usdarm bind --pose-tables` tabulates) with ``volume_mode``;
+    the others keep what they carry. One warning names the muscles whose stored table is stale
+    (built for another shape, animation or volume mode): they are held exactly. The given
+    BoundRig is not modified."""
+    stored = [m.muscle.stored_pose_table for m in bound.muscles]
+    if not any(s is not None for s in stored):
+        return bound
+    times = bound.rig.time_codes() if times is None else list(times)
+    poses = [bound.rig.skinning_transforms(t) for t in times]
+    muscles, stale = [], []
+    for muscle, table in zip(bound.muscles, stored):
+        if table is not None and _tabulated(muscle):
+            relatives = [r for r in (_relative(p, muscle) for p in poses) if r is not None]
+            mode = volume_mode or muscle.spec.volume_mode
+            restored = None
+            if table.key == table_key(muscle, relatives, mode):
+                restored = restore_table(table, len(muscle.preview.rest_points))
+            if restored is None:
+                stale.append(muscle.spec.path)
+            else:
+                muscle = dataclasses.replace(muscle, table=restored)
+        elif table is not None:
+            stale.append(muscle.spec.path)
+        muscles.append(muscle)
+    if stale:
+        log.warning("%s: stored pose table%s built for another shape, animation or volume mode; held exactly "
+                    "(run `usdarm bind --pose-tables` again to store new ones)", ", ".join(stale),
+                    "s" if len(stale) > 1 else "")
+    return dataclasses.replace(bound, muscles=tuple(muscles))

@@ -159,15 +159,80 @@ def read_stored_preview(prim: Usd.Prim) -> StoredPreview | None:
                          **measures)
 
 
+@dataclass(frozen=True, eq=False)
+class StoredPoseTable:
+    """A muscle's pose table as `usdarm bind --pose-tables` stores it on the muscle prim
+    (arm:poseTable:*; muscle_tables.restore_table makes a MuscleTable of it).
+
+    key: muscle_tables.table_key of what it was built from. center (6,), axes (k, 6), low (k,),
+    step (k,), counts (k,) int64, residual: the PoseGrid; pivot (3,), length, volume_mode;
+    scales (nodes,) float64, volumes and paper_volumes (nodes,) float32; offsets (nodes * v * 3,)
+    int32 in [-32767, 32767], times offset_scale the preview offsets in stage units.
+    """
+
+    key: str
+    center: np.ndarray
+    axes: np.ndarray
+    low: np.ndarray
+    step: np.ndarray
+    counts: np.ndarray
+    residual: float
+    pivot: np.ndarray
+    length: float
+    volume_mode: str
+    scales: np.ndarray
+    volumes: np.ndarray
+    paper_volumes: np.ndarray
+    offsets: np.ndarray
+    offset_scale: float
+
+
+def read_stored_pose_table(prim: Usd.Prim) -> StoredPoseTable | None:
+    """The arm:poseTable:* data authored on a muscle prim, None where any part is missing or the
+    arrays disagree in length (a table that is not whole is ignored, not read)."""
+    def get(name):
+        attr = prim.GetAttribute(name)
+        return attr.Get() if attr and attr.HasAuthoredValue() else None
+
+    names = (tokens.POSE_TABLE_KEY, tokens.POSE_TABLE_CENTER, tokens.POSE_TABLE_AXES, tokens.POSE_TABLE_LOW,
+             tokens.POSE_TABLE_STEP, tokens.POSE_TABLE_COUNTS, tokens.POSE_TABLE_RESIDUAL, tokens.POSE_TABLE_PIVOT,
+             tokens.POSE_TABLE_LENGTH, tokens.POSE_TABLE_VOLUME_MODE, tokens.POSE_TABLE_SCALES,
+             tokens.POSE_TABLE_VOLUMES, tokens.POSE_TABLE_PAPER_VOLUMES, tokens.POSE_TABLE_OFFSETS,
+             tokens.POSE_TABLE_OFFSET_SCALE)
+    values = [get(name) for name in names]
+    if any(v is None for v in values):
+        return None
+    (key, center, axes, low, step, counts, residual, pivot, length, mode, scales, volumes, paper_volumes,
+     offsets, offset_scale) = values
+    center = np.asarray(center, dtype=np.float64)
+    low = np.asarray(low, dtype=np.float64)
+    step = np.asarray(step, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    axes = np.asarray(axes, dtype=np.float64).reshape(len(counts), -1) if len(counts) else np.zeros((0, 6))
+    scales = np.asarray(scales, dtype=np.float64)
+    volumes = np.asarray(volumes, dtype=np.float32)
+    paper_volumes = np.asarray(paper_volumes, dtype=np.float32)
+    offsets = np.asarray(offsets, dtype=np.int32)
+    nodes = int(np.prod(counts))
+    if (center.shape != (6,) or axes.shape != (len(counts), 6) or low.shape != counts.shape
+            or step.shape != counts.shape or np.any(counts < 1) or len(scales) != nodes
+            or len(volumes) != nodes or len(paper_volumes) != nodes or offsets.size % (3 * max(nodes, 1))):
+        return None
+    return StoredPoseTable(str(key), center, axes, low, step, counts, float(residual),
+                           np.asarray(pivot, dtype=np.float64).reshape(3), float(length), str(mode), scales,
+                           volumes, paper_volumes, offsets, float(offset_scale))
+
+
 @dataclass
 class Muscle:
-    """A muscle as authored: its spec, the skeleton indices of its two joints and the rest preview
-    `usdarm bind` stored for it (None: none stored)."""
+    """A muscle as authored: its spec, the skeleton indices of its two joints, and the rest preview
+    and pose table `usdarm bind` stored for it (None: none stored)."""
 
     spec: MuscleSpec
     origin_joint: int  # index into the skeleton's joint order
     insertion_joint: int
     stored_preview: StoredPreview | None = None
+    stored_pose_table: StoredPoseTable | None = None
 
 
 class Rig:
@@ -383,7 +448,8 @@ class Rig:
                 raise UsdArmError.from_finding(errors[0], file=self.file)
             muscle = Muscle(spec=spec, origin_joint=self.joints.index(spec.origin_joint),
                             insertion_joint=self.joints.index(spec.insertion_joint),
-                            stored_preview=read_stored_preview(prim))
+                            stored_preview=read_stored_preview(prim),
+                            stored_pose_table=read_stored_pose_table(prim))
             self._validate_muscle_fits(prim, muscle)
             muscles.append(muscle)
         return muscles

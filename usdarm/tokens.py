@@ -98,6 +98,24 @@ REST_PREVIEW_LATTICE_SPACING = "arm:restPreview:latticeSpacing"  # double (chain
 REST_PREVIEW_LATTICE_VOLUME = "arm:restPreview:latticeVolume"  # double (chains and sheets only)
 REST_PREVIEW_VOLUME_EXPONENT = "arm:restPreview:volumeExponent"  # double (chains and sheets only)
 
+# A muscle's pose table (muscle_tables.MuscleTable) as `usdarm bind --pose-tables` stores it on
+# the muscle prim (custom, uniform), so that a bake interpolates it instead of tabulating again.
+POSE_TABLE_KEY = "arm:poseTable:key"  # string: muscle_tables.table_key of what the table depends on
+POSE_TABLE_CENTER = "arm:poseTable:center"  # double[6]: the grid's origin, pose coordinates
+POSE_TABLE_AXES = "arm:poseTable:axes"  # double[] (6k): the grid's k orthonormal axes
+POSE_TABLE_LOW = "arm:poseTable:low"  # double[k]: first node along each axis
+POSE_TABLE_STEP = "arm:poseTable:step"  # double[k]: node spacing along each axis
+POSE_TABLE_COUNTS = "arm:poseTable:counts"  # int[k]: nodes along each axis
+POSE_TABLE_RESIDUAL = "arm:poseTable:residual"  # double: largest distance off the axes' subspace covered
+POSE_TABLE_PIVOT = "arm:poseTable:pivot"  # double3: the pivot of the pose coordinates, origin frame
+POSE_TABLE_LENGTH = "arm:poseTable:length"  # double: the displacement coordinates' unit, stage units
+POSE_TABLE_VOLUME_MODE = "arm:poseTable:volumeMode"  # token: the arm:volumeMode the states were held with
+POSE_TABLE_SCALES = "arm:poseTable:scales"  # double[nodes]: radius scale of the held shape per node
+POSE_TABLE_VOLUMES = "arm:poseTable:volumes"  # float[nodes]: held volume per node, stage units cubed
+POSE_TABLE_PAPER_VOLUMES = "arm:poseTable:paperVolumes"  # float[nodes]: the paper rule's volume per node
+POSE_TABLE_OFFSETS = "arm:poseTable:offsets"  # int[] (nodes * v * 3): preview offsets / offsetScale, |.| <= 32767
+POSE_TABLE_OFFSET_SCALE = "arm:poseTable:offsetScale"  # double: stage units per offsets step
+
 # ArmMusclePreviewAPI
 PREVIEW_MUSCLE = "arm:muscle"
 
