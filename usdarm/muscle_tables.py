@@ -74,7 +74,8 @@ MAX_NODES = 160
 @dataclass(eq=False)
 class MuscleTable:
     """One muscle's states at the nodes of a PoseGrid (module doc); arrays (nodes,) and offsets
-    (nodes, v, 3) float32. volume_mode: the arm:volumeMode the states were held with."""
+    (nodes, v, 3) float32. volume_mode: the arm:volumeMode the states were held with. key:
+    table_key of what it was built from ("" where not known)."""
 
     grid: PoseGrid
     pivot: np.ndarray
