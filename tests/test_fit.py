@@ -321,3 +321,36 @@ def test_the_same_skeleton_under_a_fatter_skin_gets_the_same_arm_muscles_and_a_l
         np.testing.assert_array_equal(fatter[name].insertion_point, fat[name].insertion_point, err_msg=name)
         across = np.asarray(getattr(lean[name], size))[-2:] / np.asarray(getattr(template[name], size))[-2:]
         assert np.all(across < 0.9), (name, across)
+
+
+def test_a_belly_keeps_its_span_down_the_humerus_whatever_the_forearm():
+    """An ellipsoid's belly (biceps, triceps) lies over the same stretch of the humerus as in the
+    sample when the target's forearm is longer and bent forward at bind time: its ends are the
+    mapped ends of the sample's belly, not the origin-insertion line scaled (which moves the
+    biceps up the arm, away from the skin over the distal humerus the flex bulges)."""
+    import copy
+    import dataclasses
+
+    from usdarm.sample_arm import muscles as sample_muscles
+    from usdarm.sample_arm import skeleton as sample_skeleton
+    from usdarm.sample_arm import stage as sample_stage
+
+    rig = Rig(sample_stage.build_sample(Usd.Stage.CreateInMemory()))
+    target = build_target(rig, {role: path for path, role in sample_skeleton.JOINTS}, "L")
+    f = target.frames
+    bend = np.radians(45.0)  # the line scaled: the biceps' belly would end at 0.72 of the humerus, not 0.78
+    ra = f.uh + 1.2 * f.forearm * (np.cos(bend) * f.d2 + np.sin(bend) * f.ant1)
+    frames = dataclasses.replace(copy.deepcopy(f), ra=ra)
+    source = sample_frames()
+
+    def span(spec, fr):
+        o, i = spec.origin_point, spec.insertion_point
+        axis = (i - o) / np.linalg.norm(i - o)
+        c = o + spec.center_fraction * (i - o)
+        ends = c + np.outer([-spec.axes[0], spec.axes[0]], axis)
+        return (ends - fr.gh) @ fr.d1 / fr.humerus
+
+    fitted = {fm.name: fm.spec for fm in transfer_muscles(target, TemplateMap(source, frames))}
+    for m in sample_muscles.MUSCLES:
+        if m.spec.kind == "point":
+            np.testing.assert_allclose(span(fitted[m.name], frames), span(m.spec, source), atol=0.01, err_msg=m.name)

@@ -1,7 +1,8 @@
 """The template's muscles on a target body: transferred by the template map, then fitted inside its skin.
 
-Sizes (transfer_muscles): an ellipsoid's a scales with its length, b and c with the map's stretch
-across it; chain radii with the stretch across each segment; sheet radii (a smooth sheet's per vertex)
+Sizes (transfer_muscles): an ellipsoid's belly spans the mapped ends of the sample's belly (so it
+lies over the same stretch of the humerus, whatever the forearm's length and bind-pose bend),
+b and c scale with the map's stretch across it; chain radii with the stretch across each segment; sheet radii (a smooth sheet's per vertex)
 with the stretch along the skin normal. So every muscle keeps the fraction of its limb's cross-section it has in the sample
 (whose sizes are population volume data: Holzbaur et al. 2007), on the target's own limb, except
 that the arm's muscles (placement and sizes) scale with the skin's radius about the bone only up
@@ -131,9 +132,12 @@ def transfer_muscles(target: Target, template_map: TemplateMap) -> list[FittedMu
             a, b, c = m.spec.axes
             kb = template_map.stretch(center, b_dir, arm=True, lean=True)[0]
             kc = template_map.stretch(center, c_dir, arm=True, lean=True)[0]
-            fm.spec.axes = np.array([a * np.linalg.norm(i - o) / np.linalg.norm(si - so), b * kb, c * kc])
+            # the belly spans the mapped ends of the sample's belly (projected on origin -> insertion)
+            ends = template_map.map(center + np.outer([-a, a], a_dir), arm=True, lean=True)
+            along = (ends - o) @ (i - o) / ((i - o) @ (i - o))
+            fm.spec.axes = np.array([0.5 * (along[1] - along[0]) * np.linalg.norm(i - o), b * kb, c * kc])
             fm.spec.b_direction = template_map.direction(center, b_dir, arm=True, lean=True)[0]
-            fm.spec.center_fraction = float(m.spec.center_fraction)
+            fm.spec.center_fraction = float(0.5 * (along[0] + along[1]))
         elif m.spec.kind == KIND_SEGMENT:
             pts = m.spec.points
             fm.spec.points = template_map.map(pts, arm=True, lean=True)
