@@ -254,7 +254,7 @@ def quantize_offsets(offsets: np.ndarray) -> tuple[np.ndarray, float]:
 def restore_table(stored, vertices: int) -> MuscleTable | None:
     """The MuscleTable of a rig.StoredPoseTable for a preview of ``vertices`` points, None where
     its offsets are not (nodes, vertices, 3); offsets dequantized to float32."""
-    grid = PoseGrid(stored.center, stored.axes, stored.low, stored.step, stored.counts, stored.residual)
+    grid = stored.grid
     if stored.offsets.size != grid.nodes * vertices * 3:
         return None
     offsets = (stored.offsets.astype(np.float64) * stored.offset_scale).astype(np.float32)

@@ -24,6 +24,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel
 from . import activation, authoring, tokens
 from .authoring import MuscleSpec, SkinSettings
 from .errors import ERROR, UsdArmError, number
+from .kernels.pose_table import PoseGrid
 
 log = logging.getLogger("usdarm")
 
@@ -164,19 +165,14 @@ class StoredPoseTable:
     """A muscle's pose table as `usdarm bind --pose-tables` stores it on the muscle prim
     (arm:poseTable:*; muscle_tables.restore_table makes a MuscleTable of it).
 
-    key: muscle_tables.table_key of what it was built from. center (6,), axes (k, 6), low (k,),
-    step (k,), counts (k,) int64, residual: the PoseGrid; pivot (3,), length, volume_mode;
-    scales (nodes,) float64, volumes and paper_volumes (nodes,) float32; offsets (nodes * v * 3,)
-    int32 in [-32767, 32767], times offset_scale the preview offsets in stage units.
+    key: muscle_tables.table_key of what it was built from. grid: its PoseGrid; pivot (3,),
+    length, volume_mode; scales (nodes,) float64, volumes and paper_volumes (nodes,) float32;
+    offsets (nodes * v * 3,) int32 in [-32767, 32767], times offset_scale the preview offsets in
+    stage units.
     """
 
     key: str
-    center: np.ndarray
-    axes: np.ndarray
-    low: np.ndarray
-    step: np.ndarray
-    counts: np.ndarray
-    residual: float
+    grid: PoseGrid
     pivot: np.ndarray
     length: float
     volume_mode: str
@@ -218,7 +214,7 @@ def read_stored_pose_table(prim: Usd.Prim) -> StoredPoseTable | None:
             or step.shape != counts.shape or np.any(counts < 1) or len(scales) != nodes
             or len(volumes) != nodes or len(paper_volumes) != nodes or offsets.size % (3 * max(nodes, 1))):
         return None
-    return StoredPoseTable(str(key), center, axes, low, step, counts, float(residual),
+    return StoredPoseTable(str(key), PoseGrid(center, axes, low, step, counts, float(residual)),
                            np.asarray(pivot, dtype=np.float64).reshape(3), float(length), str(mode), scales,
                            volumes, paper_volumes, offsets, float(offset_scale))
 
