@@ -254,13 +254,7 @@ def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) 
         weight = (score > settings.alpha).astype(np.float64)
     bound = (f_best > max(low, 0.0)) & (weight > 0.0)
     for slot, m in enumerate(skin.muscle_ids):
-        rows = np.flatnonzero(bound & (best == slot))
-        if rows.size == 0:
-            continue
-        element, coords = parameterize(muscles[m].shape, x[rows])
-        out.muscle_index[rows] = slot
-        out.muscle_element[rows] = element
-        out.muscle_coords[rows] = coords
+        _parameterize_rows(out, np.flatnonzero(bound & (best == slot)), slot, muscles[m].shape, x)
     raw_best = np.take_along_axis(raw, best[None], axis=0)[0]
     out.rest_field[bound] = raw_best[bound]
     out.local_weight[bound] = weight[bound]
@@ -272,15 +266,22 @@ def muscle_binding_for(skin: Skin, muscles, eligible: np.ndarray | None = None) 
         take = weight_near > np.where(bound, weight, 0.0)
         for slot, m in enumerate(skin.muscle_ids):
             rows = np.flatnonzero(take & (slot_near == slot))
-            if rows.size == 0:
-                continue
-            element, coords = parameterize(muscles[m].shape, foot[rows])
-            out.muscle_index[rows] = slot
-            out.muscle_element[rows] = element
-            out.muscle_coords[rows] = coords
-            out.rest_field[rows] = muscles[m].shape.field(foot[rows])
-            out.local_weight[rows] = weight_near[rows]
+            if _parameterize_rows(out, rows, slot, muscles[m].shape, foot):
+                out.rest_field[rows] = muscles[m].shape.field(foot[rows])
+                out.local_weight[rows] = weight_near[rows]
     return out
+
+
+def _parameterize_rows(out: MuscleBinding, rows: np.ndarray, slot: int, shape, at: np.ndarray) -> bool:
+    """Binds skin vertices ``rows`` to muscle ``slot`` at the points ``at[rows]`` (their
+    parameters on its rest shape into out's index, element and coords); False where rows is empty."""
+    if rows.size == 0:
+        return False
+    element, coords = parameterize(shape, at[rows])
+    out.muscle_index[rows] = slot
+    out.muscle_element[rows] = element
+    out.muscle_coords[rows] = coords
+    return True
 
 
 def through_tissue_binding(x: np.ndarray, normals: np.ndarray, muscles, eligible: np.ndarray | None,
