@@ -173,14 +173,10 @@ def write_rest_preview(layer: Sdf.Layer, muscle) -> None:
     prim = _over(layer, muscle.spec.path)
     values = [
         (tokens.REST_PREVIEW_KEY, Sdf.ValueTypeNames.String, key),
-        (tokens.REST_PREVIEW_FACES, Sdf.ValueTypeNames.IntArray,
-         Vt.IntArray.FromNumpy(np.ascontiguousarray(preview.faces.reshape(-1), dtype=np.int32))),
-        (tokens.REST_PREVIEW_POINTS, Sdf.ValueTypeNames.Double3Array,
-         Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(preview.rest_points, dtype=np.float64))),
-        (tokens.REST_PREVIEW_ELEMENTS, Sdf.ValueTypeNames.IntArray,
-         Vt.IntArray.FromNumpy(np.ascontiguousarray(preview.element, dtype=np.int32))),
-        (tokens.REST_PREVIEW_COORDS, Sdf.ValueTypeNames.Double3Array,
-         Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(preview.coords, dtype=np.float64))),
+        (tokens.REST_PREVIEW_FACES, Sdf.ValueTypeNames.IntArray, preview.faces.reshape(-1)),
+        (tokens.REST_PREVIEW_POINTS, Sdf.ValueTypeNames.Double3Array, preview.rest_points),
+        (tokens.REST_PREVIEW_ELEMENTS, Sdf.ValueTypeNames.IntArray, preview.element),
+        (tokens.REST_PREVIEW_COORDS, Sdf.ValueTypeNames.Double3Array, preview.coords),
         (tokens.REST_PREVIEW_SPACING, Sdf.ValueTypeNames.Double, float(preview.spacing)),
         (tokens.REST_PREVIEW_VOLUME, Sdf.ValueTypeNames.Double, float(preview.rest_volume)),
     ]
@@ -189,7 +185,25 @@ def write_rest_preview(layer: Sdf.Layer, muscle) -> None:
                         (tokens.REST_PREVIEW_VOLUME_EXPONENT, preview.volume_exponent)):
         if np.isfinite(value):  # nan for an ellipsoid: not authored (check refuses non-finite values)
             values.append((name, Sdf.ValueTypeNames.Double, float(value)))
+    _author_custom_uniform(prim, values)
+
+
+#: Array value types of the bound layer's stored data: (Vt array, element dtype) per Sdf type.
+_STORED_ARRAYS = {
+    str(Sdf.ValueTypeNames.IntArray): (Vt.IntArray, np.int32),
+    str(Sdf.ValueTypeNames.FloatArray): (Vt.FloatArray, np.float32),
+    str(Sdf.ValueTypeNames.DoubleArray): (Vt.DoubleArray, np.float64),
+    str(Sdf.ValueTypeNames.Double3Array): (Vt.Vec3dArray, np.float64),
+}
+
+
+def _author_custom_uniform(prim: Sdf.PrimSpec, values) -> None:
+    """Author (name, Sdf type, value) triples on a prim spec as custom uniform attributes; numpy
+    arrays of the _STORED_ARRAYS types are converted to their Vt arrays at that type's precision."""
     for name, type_name, value in values:
+        if str(type_name) in _STORED_ARRAYS:
+            array, dtype = _STORED_ARRAYS[str(type_name)]
+            value = array.FromNumpy(np.ascontiguousarray(value, dtype=dtype))
         spec = _attribute(prim, name, type_name, uniform=True)
         spec.custom = True
         spec.default = value
@@ -208,34 +222,22 @@ def write_pose_table(layer: Sdf.Layer, muscle) -> None:
     prim = _over(layer, muscle.spec.path)
     values = [
         (tokens.POSE_TABLE_KEY, Sdf.ValueTypeNames.String, table.key),
-        (tokens.POSE_TABLE_CENTER, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
-            np.ascontiguousarray(grid.center, dtype=np.float64))),
-        (tokens.POSE_TABLE_AXES, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
-            np.ascontiguousarray(grid.axes, dtype=np.float64).reshape(-1))),
-        (tokens.POSE_TABLE_LOW, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
-            np.ascontiguousarray(grid.low, dtype=np.float64))),
-        (tokens.POSE_TABLE_STEP, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
-            np.ascontiguousarray(grid.step, dtype=np.float64))),
-        (tokens.POSE_TABLE_COUNTS, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(
-            np.ascontiguousarray(grid.counts, dtype=np.int32))),
+        (tokens.POSE_TABLE_CENTER, Sdf.ValueTypeNames.DoubleArray, grid.center),
+        (tokens.POSE_TABLE_AXES, Sdf.ValueTypeNames.DoubleArray, np.asarray(grid.axes).reshape(-1)),
+        (tokens.POSE_TABLE_LOW, Sdf.ValueTypeNames.DoubleArray, grid.low),
+        (tokens.POSE_TABLE_STEP, Sdf.ValueTypeNames.DoubleArray, grid.step),
+        (tokens.POSE_TABLE_COUNTS, Sdf.ValueTypeNames.IntArray, grid.counts),
         (tokens.POSE_TABLE_RESIDUAL, Sdf.ValueTypeNames.Double, float(grid.residual)),
         (tokens.POSE_TABLE_PIVOT, Sdf.ValueTypeNames.Double3, Gf.Vec3d(*map(float, table.pivot))),
         (tokens.POSE_TABLE_LENGTH, Sdf.ValueTypeNames.Double, float(table.length)),
         (tokens.POSE_TABLE_VOLUME_MODE, Sdf.ValueTypeNames.Token, table.volume_mode),
-        (tokens.POSE_TABLE_SCALES, Sdf.ValueTypeNames.DoubleArray, Vt.DoubleArray.FromNumpy(
-            np.ascontiguousarray(table.scales, dtype=np.float64))),
-        (tokens.POSE_TABLE_VOLUMES, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(
-            np.ascontiguousarray(table.volumes, dtype=np.float32))),
-        (tokens.POSE_TABLE_PAPER_VOLUMES, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(
-            np.ascontiguousarray(table.paper_volumes, dtype=np.float32))),
-        (tokens.POSE_TABLE_OFFSETS, Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(
-            np.ascontiguousarray(steps.reshape(-1), dtype=np.int32))),
+        (tokens.POSE_TABLE_SCALES, Sdf.ValueTypeNames.DoubleArray, table.scales),
+        (tokens.POSE_TABLE_VOLUMES, Sdf.ValueTypeNames.FloatArray, table.volumes),
+        (tokens.POSE_TABLE_PAPER_VOLUMES, Sdf.ValueTypeNames.FloatArray, table.paper_volumes),
+        (tokens.POSE_TABLE_OFFSETS, Sdf.ValueTypeNames.IntArray, steps.reshape(-1)),
         (tokens.POSE_TABLE_OFFSET_SCALE, Sdf.ValueTypeNames.Double, float(scale)),
     ]
-    for name, type_name, value in values:
-        spec = _attribute(prim, name, type_name, uniform=True)
-        spec.custom = True
-        spec.default = value
+    _author_custom_uniform(prim, values)
 
 
 @terminate_as_interrupt
