@@ -50,3 +50,27 @@ def test_converted_body_skins_to_the_same_points(tmp_path, centimetres, y_up):
         assert np.abs(p @ a - q).max() < 1e-4 * np.abs(a).max()
     # the frame moves the arm: the check is not only of rest points
     assert np.abs(skinned(metres, 2.0)[1][0] - skinned(metres, 0.0)[1][0]).max() > 0.01
+
+
+def write_target(path, rows):
+    import gzip
+    with gzip.open(path, "wt") as f:
+        f.write("# a test target\n")
+        for v, d in rows.items():
+            f.write(f"{v} {d[0]} {d[1]} {d[2]}\n")
+
+
+def test_a_corner_adds_the_mean_ethnic_gender_age_target_and_its_universal_target(tmp_path):
+    folder = tmp_path / "targets" / "macrodetails"
+    folder.mkdir(parents=True)
+    for k, ethnicity in enumerate(makehuman_builds.ETHNICITIES):
+        write_target(folder / f"{ethnicity}-female-old.target.gz", {1: (3.0 * (k + 1), 0, 0)})
+        write_target(folder / f"{ethnicity}-male-old.target.gz", {1: (100.0, 0, 0)})
+    write_target(folder / "universal-female-old-maxmuscle-minweight.target.gz", {2: (0, 0.5, 0), 1: (0, 0, 1.0)})
+    offsets = makehuman_builds.corner_offsets(tmp_path, "female-old-maxmuscle-minweight", 4)
+    # gender and age: the mean of the three ethnic targets (3, 6, 9 -> 6); muscle and weight on top
+    np.testing.assert_allclose(offsets, [[0, 0, 0], [6.0, 0, 1.0], [0, 0.5, 0], [0, 0, 0]])
+    with pytest.raises(FileNotFoundError, match="universal-female-old-maxmuscle-maxweight"):
+        makehuman_builds.corner_offsets(tmp_path, "female-old-maxmuscle-maxweight", 4)
+    with pytest.raises(ValueError, match="gender-age-muscle-weight"):
+        makehuman_builds.corner_offsets(tmp_path, "female-old", 4)

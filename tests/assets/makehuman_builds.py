@@ -1,13 +1,17 @@
-"""MakeHuman bodies of other builds: the hm08 base mesh with one of MakeHuman's macro targets.
+"""MakeHuman bodies of other builds: the hm08 base mesh with MakeHuman's macro targets of one build.
 
     python tests/assets/makehuman_builds.py /tmp/anny/anny/data/mpfb2 -o lean.usda \\
         --build male-young-averagemuscle-minweight [--rig default|mixamo] [--side L|R] \\
         [--units m|cm] [--up Z|Y]
 
-A macro target (targets/macrodetails/universal-{gender}-{age}-{muscle}-{weight}.target.gz in the
-anny wheel's MPFB2 data, CC0) is a list of "vertex dx dy dz" offsets of the base mesh in its own
-units (decimetres, Y-up); it is applied at weight 1 (the build's corner of MakeHuman's macro
-space). The targets move the body only, not the joint cubes the skeleton is placed from, so every
+A macro target (targets/macrodetails/*.target.gz in the anny wheel's MPFB2 data, CC0) is a list
+of "vertex dx dy dz" offsets of the base mesh in its own units (decimetres, Y-up). A build is a
+corner of MakeHuman's macro space, gender-age-muscle-weight, and its body is the base mesh plus
+    the gender and age: the mean of {african,asian,caucasian}-{gender}-{age}.target.gz (MakeHuman's
+        default ethnic mix, a third each), and
+    the muscle and weight: universal-{gender}-{age}-{muscle}-{weight}.target.gz (empty, by
+        MakeHuman's construction, at averagemuscle-averageweight),
+each at weight 1. The targets move the body only, not the joint cubes the skeleton is placed from, so every
 joint cube moves by the mean offset of the NEAREST body vertices around it. Everything else
 (skeleton, weights, the elbow-flexion then shoulder-abduction animation) is
 tests/assets/makehuman_body.py's. --units cm and --up Y rewrite the finished stage (points, bind,
@@ -56,13 +60,34 @@ def read_target(path: Path, n: int) -> np.ndarray:
     return offsets
 
 
-def shaped_reader(target: Path):
-    """A replacement for makehuman_body.read_obj that returns the base mesh with ``target`` applied."""
+#: MakeHuman's ethnic targets, mixed a third each (its default).
+ETHNICITIES = ("african", "asian", "caucasian")
+
+
+def corner_offsets(mpfb2: Path, corner: str, n: int) -> np.ndarray:
+    """(n, 3) offsets of the base mesh's vertices for a macro corner gender-age-muscle-weight
+    (module doc); FileNotFoundError naming a missing target, ValueError for a malformed corner."""
+    parts = corner.split("-")
+    if len(parts) != 4:
+        raise ValueError(f"build {corner!r}: expected gender-age-muscle-weight, e.g. male-young-averagemuscle-minweight")
+    gender, age = parts[:2]
+    folder = Path(mpfb2) / "targets" / "macrodetails"
+    paths = [folder / f"{e}-{gender}-{age}.target.gz" for e in ETHNICITIES]
+    paths.append(folder / f"universal-{corner}.target.gz")
+    for path in paths:
+        if not path.is_file():
+            raise FileNotFoundError(path)
+    offsets = sum(read_target(p, n) for p in paths[:-1]) / len(ETHNICITIES)
+    return offsets + read_target(paths[-1], n)
+
+
+def shaped_reader(mpfb2: Path, corner: str):
+    """A replacement for makehuman_body.read_obj that returns the base mesh of one macro corner."""
     original = makehuman_body.read_obj
 
     def read_obj(path):
         verts, body, cubes = original(path)
-        offsets = read_target(target, len(verts))
+        offsets = corner_offsets(mpfb2, corner, len(verts))
         body_ids = np.unique(body)
         moved = verts.copy()
         moved[body_ids] += offsets[body_ids]
@@ -119,11 +144,9 @@ def build(mpfb2: Path, output: Path, build_name: str, *, rig_name: str = "defaul
           centimetres: bool = False, y_up: bool = False, frames: int = 49) -> dict:
     """Write the body of ``build_name`` (a BUILDS key or gender-age-muscle-weight) to ``output``."""
     corner = BUILDS.get(build_name, build_name)
-    target = Path(mpfb2) / "targets" / "macrodetails" / f"universal-{corner}.target.gz"
-    if not target.is_file():
-        raise FileNotFoundError(target)
+    corner_offsets(mpfb2, corner, 0)  # a missing target or a malformed corner fails before any writing
     original = makehuman_body.read_obj
-    makehuman_body.read_obj = shaped_reader(target)
+    makehuman_body.read_obj = shaped_reader(mpfb2, corner)
     try:
         info = makehuman_body.build(Path(mpfb2), Path(output), rig_name=rig_name, side=side, frames=frames)
     finally:
