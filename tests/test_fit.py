@@ -354,3 +354,29 @@ def test_a_belly_keeps_its_span_down_the_humerus_whatever_the_forearm():
     for m in sample_muscles.MUSCLES:
         if m.spec.kind == "point":
             np.testing.assert_allclose(span(fitted[m.name], frames), span(m.spec, source), atol=0.01, err_msg=m.name)
+
+
+def test_rig_authors_the_tissue_stiffness_length_that_halves_its_biceps_bulge(rigged):
+    """arm:tissueStiffnessLength of a rigged body is the fat thickness passing half a push of its
+    fitted biceps's wavenumber (half a wave along and across the belly): it follows the muscle's
+    own size in stage units, not a fixed length."""
+    from usdarm.fit.writer import tissue_stiffness_length
+    from usdarm.kernels import tissue as ktissue
+
+    rig = Rig(Usd.Stage.Open(str(rigged)))
+    biceps = next(m.spec for m in rig.muscles if m.spec.name == "BicepsBrachii")
+    a, b = biceps.axes[0], biceps.axes[1]
+    length = rig.skins[0].settings.tissue_stiffness_length
+    wavenumber = 0.5 * np.pi * np.hypot(1.0 / a, 1.0 / b)
+    assert float(ktissue.transmission(wavenumber * length)) == pytest.approx(0.5, abs=1e-6)
+    assert 0.3 * b < length < 3.0 * b  # about the belly's half-width, whatever the stage's units
+
+    class Fitted:
+        name = "bicepsBrachii"
+
+        def __init__(self, axes):
+            self.spec = type("Spec", (), {"axes": np.asarray(axes, dtype=np.float64)})()
+
+    one = tissue_stiffness_length([Fitted([a, b, 1.0])])
+    assert one == pytest.approx(length, rel=1e-6)
+    assert tissue_stiffness_length([Fitted([100 * a, 100 * b, 1.0])]) == pytest.approx(100 * one)

@@ -71,7 +71,7 @@ def test_the_layer_is_never_squeezed_below_half_its_rest_thickness():
     points, edges = _grid()
     bound = np.arange(len(points))
     t = np.full(len(points), 0.2)
-    layer = ktissue.TissueLayer(points, edges, bound, 2.5, t, 0.01)  # stiffness alone passes ~5 %
+    layer = ktissue.TissueLayer(points, edges, bound, 2.5, t, 0.01)  # stiffness alone passes ~nothing
     move = np.zeros((len(layer.smoothing[0]), 3))
     move[:, 2] = np.linspace(0.0, 3.0, len(move))
     out = layer.damp(move)
@@ -104,3 +104,38 @@ def test_the_layer_spreads_no_displacement_past_the_vertices_a_muscle_may_move()
     assert np.any(spread[~movable] > 1e-3)  # without the limit the bulge's rim runs on past x = 10
     assert np.all(limited[~movable] == 0.0)
     np.testing.assert_array_equal(limited[movable & (points[:, 0] <= 8.0)], spread[movable & (points[:, 0] <= 8.0)])
+
+
+def _layer_top_by_solving(T: float) -> float:
+    """The top's displacement of an incompressible elastic layer T = k t thick (k = 1) over a bonded
+    bottom pushed by cos(x), its top traction-free, from the four boundary conditions on
+    W(z) = (A + B z) cosh z + (C + D z) sinh z (u_z = W cos x, u_x = -W' sin x), solved numerically."""
+    def rows(z):
+        c, s = np.cosh(z), np.sinh(z)
+        return (np.array([c, z * c, s, z * s]), np.array([s, c + z * s, c, s + z * c]),
+                np.array([c, 2 * s + z * c, s, 2 * c + z * s]), np.array([s, 3 * c + z * s, c, 3 * s + z * c]))
+    w0, w0_1, _, _ = rows(0.0)
+    w, w1, w2, w3 = rows(T)
+    # bottom: u_z = 1, u_x = 0 (W' = 0); top: no shear (W'' + W = 0), no normal traction (W''' = 3 W')
+    coefficients = np.linalg.solve(np.array([w0, w0_1, w2 + w, w3 - 3 * w1]), [1.0, 0.0, 0.0, 0.0])
+    return float(w @ coefficients)
+
+
+def test_the_transmission_is_the_incompressible_layers_and_passes_half_at_half_pass():
+    for T in (0.05, 0.3, 1.0, 2.0, ktissue.HALF_PASS, 4.0, 7.0):
+        assert ktissue.transmission(T) == pytest.approx(_layer_top_by_solving(T), rel=1e-9)
+    assert ktissue.transmission(0.0) == 1.0
+    assert ktissue.transmission(ktissue.HALF_PASS) == pytest.approx(0.5, abs=1e-12)
+    values = ktissue.transmission(np.linspace(0.0, 60.0, 6001))
+    assert np.all(np.diff(values) < 0.0) and values[-1] >= 0.0
+    assert ktissue.transmission(1e4) == 0.0  # overflow reads as none passed, not nan
+
+
+def test_a_layer_as_thick_as_the_stiffness_length_passes_half():
+    points, edges = _grid()
+    bound = np.arange(len(points))
+    t = np.linspace(0.0, 3.0, len(points))
+    layer = ktissue.TissueLayer(points, edges, bound, 2.5, t, 1.5)
+    region = layer.smoothing[0]
+    np.testing.assert_allclose(layer.scale, ktissue.transmission(ktissue.HALF_PASS * t[region] / 1.5))
+    assert layer.scale[np.argmin(np.abs(t[region] - 1.5))] == pytest.approx(0.5, abs=0.01)

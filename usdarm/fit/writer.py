@@ -30,10 +30,19 @@ from .template import TemplateMap, sample_frames
 MUSCLE_SCOPE = "Muscles"
 ELIGIBILITY = tokens.PV_MUSCLE_ELIGIBILITY
 TISSUE_THICKNESS = tokens.PV_TISSUE_THICKNESS
-#: arm:tissueStiffnessLength of a rigged body, metres (converted to its stage units): fat is nearly
-#: incompressible, so a layer passes a push much wider than itself nearly whole; one as thick as
-#: the biceps's half-width (about 3 cm) passes half of its bulge.
-TISSUE_STIFFNESS_M = 0.03
+
+
+def tissue_stiffness_length(muscles: list[FittedMuscle]) -> float:
+    """arm:tissueStiffnessLength of a rigged body, its stage units: the thickness of fat that
+    passes half of the fitted biceps's bulge (kernels/tissue.py). The belly pushes the layer up
+    over about half a wave along the arm and half a wave across it, between its iso-surface's
+    ends (2 a) and its sides (2 b, the b axis lying across the arm): wavenumber
+    k = (pi / 2) sqrt(1 / a^2 + 1 / b^2), and l = HALF_PASS / k (2.6 cm on a rigged MakeHuman body,
+    3.5 cm for the sample's biceps)."""
+    biceps = next(fm for fm in muscles if fm.name == "bicepsBrachii")
+    a, b = float(biceps.spec.axes[0]), float(biceps.spec.axes[1])
+    return ktissue.HALF_PASS / (0.5 * np.pi * np.hypot(1.0 / a, 1.0 / b))
+
 #: arm:muscleReach of a rigged body, humerus lengths: skin binds through the fat to the muscle
 #: beneath it up to this far (an upper arm's radius is about 0.25-0.35 humerus lengths, so this
 #: reaches over every muscle of it, under any build's fat, and not across the arm).
@@ -134,7 +143,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_muscles.ALPHA,
                                   blend_band=sample_muscles.BLEND_BAND, projection_target="restValue",
                                   weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target),
-                                  tissue_stiffness_length=TISSUE_STIFFNESS_M / UsdGeom.GetStageMetersPerUnit(stage),
+                                  tissue_stiffness_length=tissue_stiffness_length(muscles),
                                   muscle_reach=MUSCLE_REACH_HUMERUS * target.frames.humerus)
 
     # bindings: read the composed result back as a rig, keep (or replace) the joint weights

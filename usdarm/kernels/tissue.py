@@ -15,11 +15,24 @@ vertex i of the smoothing's rows,
     averaged over a rest-space kernel (1 - (d / w_i)^2)^3 of width w_i = w_0 + SPREAD * t_i
         (w_0: the skin's own smoothing width; a load pressed through an elastic layer spreads
         over about the layer's thickness), then
-    scaled by s_i = 1 / (1 + t_i / l), l the tissue's stiffness length (arm:tissueStiffnessLength:
-        a layer l thick passes half the push),
+    scaled by s_i = transmission(HALF_PASS * t_i / l), l the tissue's stiffness length
+        (arm:tissueStiffnessLength: a layer l thick passes half the push),
     with s_i raised where the layer would be squeezed thinner than MIN_CLEARANCE of its rest
         thickness: the skin lags the full push u by (1 - s) |u|, the layer's thickness then
         t - (1 - s) |u| >= MIN_CLEARANCE t, so s >= 1 - (1 - MIN_CLEARANCE) t / |u|.
+
+The transmission is that of a nearly incompressible elastic layer (fat and skin: Poisson's
+ratio ~0.5, Fung, Biomechanics: Mechanical Properties of Living Tissues, 1993) bonded to the
+muscle, its outer face free, pushed up from beneath by u(x) = U cos(k x): in plane strain its
+displacement is the curl of a biharmonic stream function, and with u = (0, U cos kx) at the
+bottom and no traction at the top the top moves by
+
+    R(k t) U cos(k x),   R(T) = (cosh T + T sinh T) / (cosh(T)^2 + T^2),
+
+whatever the layer's stiffness (a prescribed push through a free layer: the modulus cancels).
+R(0) = 1, R ~ 1 - T^2 / 2 for a thin layer (it rides on the muscle nearly whole), R(HALF_PASS) =
+1/2, and R ~ 2 T e^-T for a thick one. l is the thickness that halves a push of the bulge's
+wavenumber k, l = HALF_PASS / k; `usdarm rig` takes k from the fitted biceps's belly.
 
 Thick tissue: a smaller, broader bulge. t = 0 everywhere gives the kernel width w_0 and s = 1,
 the skin's plain displacement smoothing (the Evaluator then does not build a layer at all, and
@@ -36,7 +49,7 @@ from scipy.spatial import cKDTree
 from .skinning import kernel_weights
 from .surface_distance import signed_distance
 
-__all__ = ["MIN_CLEARANCE", "SPREAD", "TissueLayer", "rest_thickness"]
+__all__ = ["HALF_PASS", "MIN_CLEARANCE", "SPREAD", "TissueLayer", "rest_thickness", "transmission"]
 
 #: The layer may be squeezed to this fraction of its rest thickness and no thinner: fat is nearly
 #: incompressible, so what a bulge presses out of one place goes sideways, not away.
@@ -44,6 +57,19 @@ MIN_CLEARANCE = 0.5
 #: Kernel width added per unit of thickness: a push through an elastic layer spreads over about
 #: the layer's thickness.
 SPREAD = 1.0
+#: k t at which the layer passes half of a push of wavenumber k: transmission(HALF_PASS) = 1/2.
+HALF_PASS = 2.438911431286
+
+
+def transmission(kt) -> np.ndarray:
+    """R(k t) (same shape as ``kt`` >= 0), the fraction of a push of wavenumber k that an
+    incompressible elastic layer t thick passes to its free face (module doc): 1 at 0, falling
+    monotonically to 0."""
+    T = np.asarray(kt, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        # cosh T and T sinh T over cosh^2 T: for T beyond ~350 they overflow, where R is 0 anyway
+        out = (np.cosh(T) + T * np.sinh(T)) / (np.cosh(T) ** 2 + T * T)
+    return np.where(np.isfinite(out), out, 0.0)
 
 
 def rest_thickness(skin_points: np.ndarray, bound: np.ndarray, surfaces) -> np.ndarray:
@@ -115,7 +141,7 @@ class TissueLayer:
             weights = kernel_weights(x, bound, region, width[region])
         self.smoothing = (region, bound, weights)
         self.thickness = t[region]
-        self.scale = 1.0 / (1.0 + self.thickness / float(stiffness_length))
+        self.scale = transmission(HALF_PASS * self.thickness / float(stiffness_length))
 
     def damp(self, move: np.ndarray) -> np.ndarray:
         """(r, 3) the smoothed displacement of the smoothing's rows passed through the layer."""
