@@ -383,6 +383,9 @@ CASES: list[Case] = [
     Case("threshold_out_of_range", _edited(_set(SHEET, tokens.THRESHOLD, 1.5)), SHEET, tokens.THRESHOLD),
     Case("slide_iterations_negative", _edited(_set(SKIN, tokens.SLIDE_ITERATIONS, -3)), SKIN,
          tokens.SLIDE_ITERATIONS),
+    Case("slide_fold_limit_zero", _edited(_set(SKIN, tokens.SLIDE_FOLD_LIMIT, 0.0)), SKIN, tokens.SLIDE_FOLD_LIMIT),
+    Case("slide_fold_limit_past_180", _edited(_set(SKIN, tokens.SLIDE_FOLD_LIMIT, 200.0)), SKIN,
+         tokens.SLIDE_FOLD_LIMIT),
     Case("limb_hold_unknown", _edited(_set(SKIN, tokens.LIMB_HOLD, "wholeArm")), SKIN, tokens.LIMB_HOLD),
     # --- UsdSkel joint weights that would skin the wrong way (the bind keeps authored weights)
     Case("joint_weights_negative", _edited(_weights_of_point(40, (1.25, -0.25)), weights=True),

@@ -61,6 +61,7 @@ class SkinSettings:
     local_deformation: str = "bulge"
     relax_iterations: int = 0
     slide_iterations: int = 0
+    slide_fold_limit: float = 180.0
     limb_hold: str = "upperArm"
     tissue_stiffness_length: float = 1.0
     muscle_reach: float = 0.0
@@ -377,6 +378,7 @@ def apply_skin_settings(
     local_deformation: str = "bulge",
     relax_iterations: int = 0,
     slide_iterations: int = 0,
+    slide_fold_limit: float = 180.0,
     limb_hold: str = "upperArm",
     tissue_stiffness_length: float = 1.0,
     muscle_reach: float = 0.0,
@@ -399,6 +401,8 @@ def apply_skin_settings(
         raise UsdArmError(path, tokens.RELAX_ITERATIONS, f"is {relax_iterations}; it must be a whole number >= 0")
     if int(slide_iterations) != slide_iterations or slide_iterations < 0:
         raise UsdArmError(path, tokens.SLIDE_ITERATIONS, f"is {slide_iterations}; it must be a whole number >= 0")
+    if not (math.isfinite(slide_fold_limit) and 0.0 < slide_fold_limit <= 180.0):
+        raise UsdArmError(path, tokens.SLIDE_FOLD_LIMIT, f"is {slide_fold_limit}; it must lie in (0, 180] degrees")
     if limb_hold not in tokens.LIMB_HOLDS:
         raise UsdArmError(path, tokens.LIMB_HOLD, f"is {limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
@@ -421,6 +425,8 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.LOCAL_DEFORMATION).Set(local_deformation)
     mesh.GetAttribute(tokens.RELAX_ITERATIONS).Set(int(relax_iterations))
     mesh.GetAttribute(tokens.SLIDE_ITERATIONS).Set(int(slide_iterations))
+    if slide_fold_limit != 180.0:  # the fallback (no limit) is left unauthored
+        mesh.GetAttribute(tokens.SLIDE_FOLD_LIMIT).Set(float(slide_fold_limit))
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
     if tissue_stiffness_length != 1.0:  # the fallback is left unauthored
         mesh.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(float(tissue_stiffness_length))
@@ -440,6 +446,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         local_deformation=str(_get(mesh, tokens.LOCAL_DEFORMATION, "bulge")),
         relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
+        slide_fold_limit=float(_get(mesh, tokens.SLIDE_FOLD_LIMIT, 180.0)),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
         tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),
         muscle_reach=float(_get(mesh, tokens.MUSCLE_REACH, 0.0)),

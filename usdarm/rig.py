@@ -573,6 +573,9 @@ class Rig:
                 raise self._error(prim, tokens.RELAX_ITERATIONS, f"is {settings.relax_iterations}; it must be >= 0")
             if settings.slide_iterations < 0:
                 raise self._error(prim, tokens.SLIDE_ITERATIONS, f"is {settings.slide_iterations}; it must be >= 0")
+            if not (np.isfinite(settings.slide_fold_limit) and 0.0 < settings.slide_fold_limit <= 180.0):
+                raise self._error(prim, tokens.SLIDE_FOLD_LIMIT,
+                                  f"is {number(settings.slide_fold_limit)}; it must lie in (0, 180] degrees")
             if settings.local_deformation not in tokens.LOCAL_DEFORMATIONS:
                 raise self._error(prim, tokens.LOCAL_DEFORMATION, f"is {settings.local_deformation!r}")
             if settings.projection_target not in tokens.PROJECTION_TARGETS:

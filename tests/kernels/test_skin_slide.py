@@ -218,3 +218,59 @@ def test_compact_arrays_growing_mid_iteration_change_nothing():
     assert np.array_equal(grown, roomy)
     assert np.array_equal(slide.apply(deformed), roomy)
     assert np.abs(roomy - deformed).max() > 0.01  # it did slide
+
+
+def _flexed_arm_tube(degrees):
+    """The limb hold's arm tube skinned (LBS) at an elbow flexion of ``degrees``: (rest points,
+    triangles, edges, flexed points)."""
+    from usdarm.kernels.skinning import prepare_lbs, skin_prepared_lbs
+
+    from .test_limb_hold import arm_tube, elbow_transforms
+
+    rest, tris, indices, weights = arm_tube()
+    edges = unique_edges(np.full(len(tris), 3), tris.reshape(-1))
+    return rest, tris, edges, skin_prepared_lbs(prepare_lbs(rest, indices, weights, None), elbow_transforms(degrees))
+
+
+def test_a_fold_limit_keeps_the_crease_from_folding_through_itself():
+    """At 90 degrees the LBS tube crosses itself nowhere; sliding spreads the crease's squash by
+    folding faces through one another, and the fold limit keeps them from it while still
+    spreading most of the squash."""
+    from usdarm.kernels.self_intersect import crossing_faces
+
+    rest, tris, edges, flexed = _flexed_arm_tube(90.0)
+    assert crossing_faces(flexed, tris).sum() == 0
+    lbs_squash = 1.0 / ratios(rest, flexed, edges).min()
+    free = SkinSlide(rest, edges, tris, 60).apply(flexed)
+    limited = SkinSlide(rest, edges, tris, 60, fold_limit=45.0).apply(flexed)
+    assert crossing_faces(free, tris).sum() > 20
+    assert crossing_faces(limited, tris).sum() == 0
+    squash = 1.0 / ratios(rest, limited, edges).min()
+    assert squash < 0.5 * lbs_squash, (squash, lbs_squash)
+    assert ratios(rest, limited, edges).max() < BAND * 1.05
+
+
+def test_a_fold_limit_changes_nothing_at_rest_or_under_rigid_motion():
+    rest, tris, edges = grid()
+    slide = SkinSlide(rest, edges, tris, 30, fold_limit=45.0)
+    assert np.array_equal(slide.apply(rest), rest)
+    q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(3, 3)))
+    moved = rest @ q + [1.0, -2.0, 0.5]
+    assert np.array_equal(slide.apply(moved), moved)
+
+
+def test_a_fold_limit_keeps_a_flat_crease_from_flipping_faces():
+    """A flat crease slid freely flips faces within its plane (a 180-degree turn); with the limit
+    none flips, and the squash is spread as far."""
+    rest, tris, edges = grid()
+    deformed = squeezed(rest)
+
+    def flipped(points):
+        a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
+        return int((np.cross(b - a, c - a)[:, 2] < 0.0).sum())
+
+    free = SkinSlide(rest, edges, tris, 30).apply(deformed)
+    limited = SkinSlide(rest, edges, tris, 30, fold_limit=45.0).apply(deformed)
+    assert flipped(deformed) == 0 and flipped(free) > 0
+    assert flipped(limited) == 0
+    assert 1.0 / ratios(rest, limited, edges).min() < 1.0 / ratios(rest, free, edges).min() + 0.01

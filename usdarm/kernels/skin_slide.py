@@ -27,6 +27,15 @@ that fold over (face normal against its corners' mean normal), about 110 of 59k 
 flexion or abduction, inside the elbow's crease (5 without sliding): the crease has too little
 area for its edges, and they are either squashed or folded.
 
+A fold limit (SkinSlide(fold_limit=degrees), arm:slideFoldLimit) halves a step that would turn
+a face around the moving vertex past that angle from the face's orientation on the deformed
+skin, up to FOLD_HALVINGS times, then refuses it: the crease keeps more of its squash and its
+faces stop folding through one another (the sample at full flexion, 45 degrees: skin faces
+crossing another 492 -> 295, LBS 238; worst arm stretch 1.42x -> 1.64x, LBS 3.48x). The test
+reads the neighbours' current positions, which are the previous iterate's (Jacobi), so it
+holds for each step against its neighbours' last positions, not for their simultaneous
+steps: it keeps faces from folding, not every face to the limit.
+
 Plain numpy + numba; no USD.
 """
 
@@ -158,13 +167,57 @@ def _off_band_vertices(points, indptr, neighbours, rest_length, band_lo_sq, band
                 hi = max(hi, j)
     return slot_of, count, lo, hi, most_edges
 
+#: A step that would turn a face around the vertex by more than arm:slideFoldLimit from its
+#: deformed orientation is halved up to this many times, then refused.
+FOLD_HALVINGS = 3
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _keeps_faces(i, px, py, pz, x, slot_of, points, triangles, corner_indptr, corner_triangles, fold_cos):
+    """True when every face around vertex i, with i at (px, py, pz) and its other corners at
+    their current positions (x where they have a slot, else points), keeps its normal within
+    the angle whose cosine is fold_cos of the same face's normal on the deformed points."""
+    for s in range(corner_indptr[i], corner_indptr[i + 1]):
+        t = corner_triangles[s]
+        c0 = np.empty(3)
+        c1 = np.empty(3)
+        c2 = np.empty(3)
+        for k in range(3):
+            v = triangles[t, k]
+            if v == i:
+                qx, qy, qz = px, py, pz
+            else:
+                sv = slot_of[v]
+                if sv >= 0:
+                    qx, qy, qz = x[sv, 0], x[sv, 1], x[sv, 2]
+                else:
+                    qx, qy, qz = points[v, 0], points[v, 1], points[v, 2]
+            if k == 0:
+                c0[0], c0[1], c0[2] = qx, qy, qz
+            elif k == 1:
+                c1[0], c1[1], c1[2] = qx, qy, qz
+            else:
+                c2[0], c2[1], c2[2] = qx, qy, qz
+        a, b, c = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        ux, uy, uz = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1], points[b, 2] - points[a, 2]
+        vx, vy, vz = points[c, 0] - points[a, 0], points[c, 1] - points[a, 1], points[c, 2] - points[a, 2]
+        n0x, n0y, n0z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        ux, uy, uz = c1[0] - c0[0], c1[1] - c0[1], c1[2] - c0[2]
+        vx, vy, vz = c2[0] - c0[0], c2[1] - c0[1], c2[2] - c0[2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        dot = nx * n0x + ny * n0y + nz * n0z
+        size = np.sqrt((nx * nx + ny * ny + nz * nz) * (n0x * n0x + n0y * n0y + n0z * n0z))
+        if dot <= fold_cos * size:
+            return False
+    return True
+
 
 # error_model "numpy": its divisions are guarded (no ZeroDivisionError to raise), so the
 # check numba adds is dropped
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, normals, has_normal, anchor, mark, slot_of,
                  vertex_of, used, points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                 step, band, band_lo_sq, band_hi_sq, momentum):
+                 step, band, band_lo_sq, band_hi_sq, momentum, fold_cos):
     """One iteration's steps of active[first:size] into y, marking (mark == stamp) the next
     iteration's active vertices within [lo, hi]: returns (where it stopped, lo, hi), stopping
     early when fewer than room slots are left (the caller grows the arrays and goes on).
@@ -279,6 +332,19 @@ def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, norma
             ox = qx - along * nx
             oy = qy - along * ny
             oz = qz - along * nz
+            if fold_cos >= -1.0:
+                # a step that folds a face over is halved, then refused
+                keeps = False
+                for _ in range(FOLD_HALVINGS + 1):
+                    if _keeps_faces(i, ox, oy, oz, x, slot_of, points, triangles, corner_indptr, corner_triangles,
+                                    fold_cos):
+                        keeps = True
+                        break
+                    ox = xi0 + 0.5 * (ox - xi0)
+                    oy = xi1 + 0.5 * (oy - xi1)
+                    oz = xi2 + 0.5 * (oz - xi2)
+                if not keeps:
+                    ox, oy, oz = xi0, xi1, xi2
             y[si, 0] = ox
             y[si, 1] = oy
             y[si, 2] = oz
@@ -325,7 +391,8 @@ def _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band, momentum, tail, tail_momentum, first_slots=_FIRST_SLOTS):
+                      iterations, step, band, momentum, tail, tail_momentum, first_slots=_FIRST_SLOTS,
+                      fold_cos=-2.0):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
     that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
@@ -386,7 +453,7 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
             done, lo, hi = _step_active(done, size, room, stamp, lo, hi, active, x, y, previous, normals, has_normal,
                                         anchor, mark, slot_of, vertex_of, used, points, triangles, corner_indptr,
                                         corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq,
-                                        band_hi_sq, m)
+                                        band_hi_sq, m, fold_cos)
             if done == size:
                 break
             capacity = min(n, max(2 * capacity, used[0] + room))
@@ -449,10 +516,13 @@ class SkinSlide:
     """
 
     def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int, *,
-                 vertex_faces: tuple | None = None):
+                 vertex_faces: tuple | None = None, fold_limit: float | None = None):
         rest = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
         n = len(rest)
         self.iterations = int(iterations)
+        # a step may turn a face around the vertex by at most fold_limit degrees from its
+        # deformed orientation (None: no limit); below -1: no test
+        self.fold_cos = -2.0 if fold_limit is None else float(np.cos(np.radians(fold_limit)))
         self.triangles = checked_indices(triangles, n, "triangles").reshape(-1, 3)
         edges = checked_indices(edges, n, "edges").reshape(-1, 2)
         self.indptr, self.neighbours, self.rest_length = _edge_csr(edges, rest, n)
@@ -466,4 +536,4 @@ class SkinSlide:
             return points
         return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
                                  self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM,
-                                 min(TAIL, self.iterations), TAIL_MOMENTUM)
+                                 min(TAIL, self.iterations), TAIL_MOMENTUM, _FIRST_SLOTS, self.fold_cos)
