@@ -179,32 +179,28 @@ def _keeps_faces(i, px, py, pz, x, slot_of, points, triangles, corner_indptr, co
     the angle whose cosine is fold_cos of the same face's normal on the deformed points."""
     for s in range(corner_indptr[i], corner_indptr[i + 1]):
         t = corner_triangles[s]
-        c0 = np.empty(3)
-        c1 = np.empty(3)
-        c2 = np.empty(3)
-        for k in range(3):
-            v = triangles[t, k]
-            if v == i:
-                qx, qy, qz = px, py, pz
-            else:
-                sv = slot_of[v]
-                if sv >= 0:
-                    qx, qy, qz = x[sv, 0], x[sv, 1], x[sv, 2]
-                else:
-                    qx, qy, qz = points[v, 0], points[v, 1], points[v, 2]
-            if k == 0:
-                c0[0], c0[1], c0[2] = qx, qy, qz
-            elif k == 1:
-                c1[0], c1[1], c1[2] = qx, qy, qz
-            else:
-                c2[0], c2[1], c2[2] = qx, qy, qz
-        a, b, c = triangles[t, 0], triangles[t, 1], triangles[t, 2]
-        ux, uy, uz = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1], points[b, 2] - points[a, 2]
-        vx, vy, vz = points[c, 0] - points[a, 0], points[c, 1] - points[a, 1], points[c, 2] - points[a, 2]
-        n0x, n0y, n0z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-        ux, uy, uz = c1[0] - c0[0], c1[1] - c0[1], c1[2] - c0[2]
-        vx, vy, vz = c2[0] - c0[0], c2[1] - c0[1], c2[2] - c0[2]
+        # the corners in turn from i: (i, b, c) keeps the face's orientation
+        k = 0
+        while triangles[t, k] != i:
+            k += 1
+        b = triangles[t, (k + 1) % 3]
+        c = triangles[t, (k + 2) % 3]
+        sb = slot_of[b]
+        if sb >= 0:
+            bx, by, bz = x[sb, 0], x[sb, 1], x[sb, 2]
+        else:
+            bx, by, bz = points[b, 0], points[b, 1], points[b, 2]
+        sc = slot_of[c]
+        if sc >= 0:
+            cx, cy, cz = x[sc, 0], x[sc, 1], x[sc, 2]
+        else:
+            cx, cy, cz = points[c, 0], points[c, 1], points[c, 2]
+        ux, uy, uz = bx - px, by - py, bz - pz
+        vx, vy, vz = cx - px, cy - py, cz - pz
         nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        ux, uy, uz = points[b, 0] - points[i, 0], points[b, 1] - points[i, 1], points[b, 2] - points[i, 2]
+        vx, vy, vz = points[c, 0] - points[i, 0], points[c, 1] - points[i, 1], points[c, 2] - points[i, 2]
+        n0x, n0y, n0z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
         dot = nx * n0x + ny * n0y + nz * n0z
         size = np.sqrt((nx * nx + ny * ny + nz * nz) * (n0x * n0x + n0y * n0y + n0z * n0z))
         if dot <= fold_cos * size:
