@@ -173,10 +173,11 @@ FOLD_HALVINGS = 3
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _keeps_faces(i, px, py, pz, x, slot_of, points, triangles, corner_indptr, corner_triangles, fold_cos):
-    """True when every face around vertex i, with i at (px, py, pz) and its other corners at
-    their current positions (x where they have a slot, else points), keeps its normal within
-    the angle whose cosine is fold_cos of the same face's normal on the deformed points."""
+def _keeps_faces(i, px, py, pz, ix, iy, iz, x, slot_of, points, triangles, corner_indptr, corner_triangles, fold_cos):
+    """True when every face around vertex i, with i moved from (ix, iy, iz) to (px, py, pz) and
+    its other corners at their current positions (x where they have a slot, else points),
+    keeps its normal within the angle whose cosine is fold_cos of the same face's normal on
+    the deformed points, or turns back toward it (a face already past the limit may unfold)."""
     for s in range(corner_indptr[i], corner_indptr[i + 1]):
         t = corner_triangles[s]
         # the corners in turn from i: (i, b, c) keeps the face's orientation
@@ -204,7 +205,15 @@ def _keeps_faces(i, px, py, pz, x, slot_of, points, triangles, corner_indptr, co
         dot = nx * n0x + ny * n0y + nz * n0z
         size = np.sqrt((nx * nx + ny * ny + nz * nz) * (n0x * n0x + n0y * n0y + n0z * n0z))
         if dot <= fold_cos * size:
-            return False
+            # past the limit: refused unless the face turns back toward its deformed
+            # orientation (the same face with i where it is now turned further)
+            ux, uy, uz = bx - ix, by - iy, bz - iz
+            vx, vy, vz = cx - ix, cy - iy, cz - iz
+            mx, my, mz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            now_dot = mx * n0x + my * n0y + mz * n0z
+            now_size = np.sqrt((mx * mx + my * my + mz * mz) * (n0x * n0x + n0y * n0y + n0z * n0z))
+            if dot * now_size <= now_dot * size:
+                return False
     return True
 
 
@@ -332,7 +341,7 @@ def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, norma
                 # a step that folds a face over is halved, then refused
                 keeps = False
                 for _ in range(FOLD_HALVINGS + 1):
-                    if _keeps_faces(i, ox, oy, oz, x, slot_of, points, triangles, corner_indptr, corner_triangles,
+                    if _keeps_faces(i, ox, oy, oz, xi0, xi1, xi2, x, slot_of, points, triangles, corner_indptr, corner_triangles,
                                     fold_cos):
                         keeps = True
                         break
