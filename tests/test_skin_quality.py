@@ -8,6 +8,7 @@ import pytest
 from pxr import Usd
 
 from usdarm import binding, skin_quality
+from usdarm.evaluate import Evaluator
 from usdarm.sample_arm import stage as sample
 from usdarm.rig import Rig
 
@@ -18,7 +19,14 @@ def measured(tmp_path_factory):
     sample.write_sample(path)
     bound = binding.bind(Rig(Usd.Stage.Open(str(path))))
     rows = skin_quality.compare(bound, [0.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0)
-    return {t: pair for t, pair in zip((0, 24, 48), rows)}
+    measured = {t: pair for t, pair in zip((0, 24, 48), rows)}
+    # the same skin with sliding's fold limit (arm:slideFoldLimit) at 45 degrees
+    skin = next(s for s in bound.rig.skins if s.settings is not None)
+    skin.settings.slide_fold_limit = 45.0
+    limited = skin_quality.compare(bound, [0.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
+                                   evaluator=Evaluator(bound))
+    measured.update({("fold limit", t): pair for t, pair in zip((0, 24, 48), limited)})
+    return measured
 
 
 def test_rest_pose_has_no_crossing_and_every_preview_inside(measured):
@@ -49,3 +57,18 @@ def test_full_abduction_stays_within_todays_bounds(measured):
     assert lbs.crossing > 0 and usdarm.crossing <= 330
     assert usdarm.stretch_max < lbs.stretch_max
     assert abs(usdarm.volume - 1.0) < 0.03
+
+
+def test_the_fold_limit_keeps_sliding_from_folding_the_crease_through_itself(measured):
+    """Free sliding doubles LBS's crossing faces at full flexion (492 vs 238) and triples them at
+    full abduction (297 vs 98); with the fold limit they stay within 1.35x LBS's (297 and 113),
+    the stretch well below LBS's, the biceps side out, and the rest pose exact."""
+    rest, _ = measured[("fold limit", 0)]
+    assert rest.crossing == 0 and rest.stretch_max == pytest.approx(1.0, abs=1e-4)
+    for t in (24, 48):
+        free, lbs = measured[t]
+        limited, _ = measured[("fold limit", t)]
+        assert limited.crossing <= 1.35 * lbs.crossing and limited.crossing < 0.7 * free.crossing
+        assert limited.stretch_max < 0.6 * lbs.stretch_max and limited.stretch_p999 < 0.8 * lbs.stretch_p999
+        assert abs(limited.volume - 1.0) < 0.03
+    assert measured[("fold limit", 24)][0].front > 0.02
