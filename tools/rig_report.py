@@ -1,6 +1,6 @@
 """The done-when numbers of `usdarm rig` on a rigged body, usdarm beside plain LBS (same weights).
 
-    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality]
+    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality] [--slide-fold-limit DEG]
 
 RIGGED is the output of `usdarm rig` (it needs ArmSkeletonAPI roles and one skin with
 ArmSkinAPI). Prints, in the stage's units and in metres:
@@ -14,6 +14,7 @@ ArmSkinAPI). Prints, in the stage's units and in metres:
     (metrics.front_of_upper_arm: 50-95 % down the humerus, within 1.6 arm radii, facing anterior);
   * all finite;
   * --quality: usdarm.skin_quality's numbers per frame beside LBS's (tools/skin_report.py).
+--slide-fold-limit evaluates with that arm:slideFoldLimit instead of the one authored.
 """
 
 import argparse
@@ -39,10 +40,14 @@ def main(argv=None):
     parser.add_argument("--flex-frame", type=float, default=24)
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--quality", action="store_true", help="usdarm.skin_quality's numbers per frame")
+    parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
     args = parser.parse_args(argv)
     stage = Usd.Stage.Open(args.rig)
     mpu = UsdGeom.GetStageMetersPerUnit(stage)
-    bound = binding.bind(Rig(stage))
+    loaded = Rig(stage)
+    if args.slide_fold_limit is not None:
+        next(sk for sk in loaded.skins if sk.settings is not None).settings.slide_fold_limit = args.slide_fold_limit
+    bound = binding.bind(loaded)
     rig = bound.rig
     s = next(i for i, sk in enumerate(rig.skins) if sk.settings is not None)
     skin = rig.skins[s]
