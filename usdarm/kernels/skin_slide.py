@@ -31,7 +31,7 @@ A fold limit (SkinSlide(fold_limit=degrees), arm:slideFoldLimit) halves a step t
 a face around the moving vertex past that angle from the face's orientation on the deformed
 skin, up to FOLD_HALVINGS times, then refuses it: the crease keeps more of its squash and its
 faces stop folding through one another (the sample at full flexion, 45 degrees: skin faces
-crossing another 492 -> 295, LBS 238; worst arm stretch 1.42x -> 1.64x, LBS 3.48x). The test
+crossing another 492 -> 297, LBS 238; worst arm stretch 1.42x -> 1.66x, LBS 3.48x). The test
 reads the neighbours' current positions, which are the previous iterate's (Jacobi), so it
 holds for each step against its neighbours' last positions, not for their simultaneous
 steps: it keeps faces from folding, not every face to the limit.
