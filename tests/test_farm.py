@@ -90,6 +90,35 @@ def test_split_times():
         farm.split_times([0.0], 0)
 
 
+def test_dask_logs_nothing_during_a_farm_bake_and_its_levels_come_back():
+    """A signal closing the client's comm makes the scheduler log at CRITICAL (distributed.scheduler,
+    'Closed comm ... while trying to write cancelled-keys'); a user stopping a bake sees one line."""
+    import logging
+
+    import distributed  # noqa: F401  (its import sets its loggers' levels: the ones to come back)
+
+    records = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            records.append(record)
+
+    handler = Keep()
+    names = ("distributed", "distributed.scheduler", "distributed.client", "distributed.worker")
+    before = {name: logging.getLogger(name).level for name in names}
+    logging.getLogger().addHandler(handler)
+    try:
+        with farm._quiet_dask():
+            for name in names:
+                logging.getLogger(name).critical("shutdown chatter")
+        assert records == []
+        logging.getLogger("distributed.client").warning("after the bake")
+        assert len(records) == 1  # the user's own logging configuration is back
+    finally:
+        logging.getLogger().removeHandler(handler)
+    assert {name: logging.getLogger(name).level for name in names} == before
+
+
 def test_chunked_bake_on_a_local_cluster_plays_like_a_serial_bake(shot):
     folder, rig, serial = shot
     out = folder / "local" / "shot.usda"

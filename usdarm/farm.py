@@ -43,6 +43,8 @@ from .errors import UsdArmError
 from .files import Terminated, atomic_output, check_output, stamp_creator, terminate_as_exception
 
 log = logging.getLogger("usdarm")
+#: A logging level above every record Dask's loggers write (see _quiet_dask).
+SILENT = logging.CRITICAL + 1
 
 CHUNK_SUFFIX = ".usdc"
 DEFAULT_RETRIES = 2
@@ -180,7 +182,7 @@ def _connect(scheduler: str | None, workers: int, scratch: Path | None = None):
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
     try:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.CRITICAL,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=SILENT,
                                local_directory=None if scratch is None else str(scratch))
     finally:
         if previous is not None:
@@ -204,15 +206,23 @@ def _quiet_dask():
     """Dask logs its cluster's life at INFO; the CLI's root handler would print every line of it."""
     import distributed  # noqa: F401  (importing it configures its loggers: quiet them afterwards)
 
-    # CRITICAL: a chunk's failure reaches the client through its future; what the loggers would
-    # add is shutdown chatter ("Worker process still alive after 4.0 seconds, killing").
-    logger = logging.getLogger("distributed")
-    previous = logger.level
-    logger.setLevel(logging.CRITICAL)
+    # Above CRITICAL: a chunk's failure reaches the client through its future; what the loggers
+    # would add is shutdown chatter ("Worker process still alive after 4.0 seconds, killing"),
+    # some of it at CRITICAL when a signal closes the client's comm while the scheduler still
+    # reports cancelled chunks to it.
+    # "distributed" and every logger under it that Dask's config gives its own level
+    # (distributed.client: warning, ...): those do not inherit the parent's
+    loggers = [logging.getLogger("distributed")] + [
+        logger for name, logger in logging.root.manager.loggerDict.items()
+        if name.startswith("distributed.") and isinstance(logger, logging.Logger) and logger.level != logging.NOTSET]
+    previous = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(SILENT)
     try:
         yield
     finally:
-        logger.setLevel(previous)
+        for logger, level in zip(loggers, previous):
+            logger.setLevel(level)
 
 
 def _run_chunks(client, jobs: list[tuple[int, list[float], Path]], *, input_path: Path, volume_mode, retries: int,
