@@ -9,6 +9,7 @@ from usdarm.evaluate import Evaluator
 from usdarm.kernels.meshes import closed_mesh_volume
 from usdarm.kernels.polygonize import polygonize
 from usdarm.kernels.pose_table import relative_from_coordinates
+from usdarm.kernels.preview import match_volume
 from usdarm.rig import Rig
 
 from small_rigs import make_tube_rig
@@ -52,14 +53,18 @@ def test_tables_are_exact_at_their_nodes(tube):
             shape, points, volume, _, scale = table.state(muscle, relative)
             e_shape, e_points, e_volume, _, e_scale = exact_muscle_state(muscle, np.eye(4), relative)
             assert scale == pytest.approx(e_scale, rel=1e-12) and volume == pytest.approx(e_volume, rel=1e-12)
-            # float32 offsets
-            assert np.abs(points - e_points).max() <= 1e-5 * size
+            # the exact preview offset along its normals to the held volume (float32 offsets)
+            assert np.abs(points - match_volume(e_points, muscle.preview.faces, e_volume)).max() <= 1e-5 * size
+            assert closed_mesh_volume(points, muscle.preview.faces) == pytest.approx(volume, rel=1e-6)
 
 
 def test_interpolation_error_bound(tube):
     """The bound the tables keep between their nodes on a 90-degree hinge (measured: radius scale
-    within 4.0e-4 of the exact hold's, preview volume within 0.055 % of the exact preview's; true
-    volume on this test's grid: the sheet's drift 0.18 % where the exact hold's is 0.13 %)."""
+    within 4.0e-4 of the exact hold's; preview points within 0.0055 of the preview's grid cell of
+    the exact preview's but at one frame, where the chain's fold differs by 0.12 cells; the
+    preview's volume the held one, within 7.4e-5 of rest where the exact preview's drifts up to
+    3.8e-3; true volume on this test's grid: the sheet's drift 0.18 % where the exact hold's is
+    0.13 %)."""
     rig, frames, tables = tube
     evaluator = Evaluator(rig)
     for m in tables:
@@ -73,8 +78,12 @@ def test_interpolation_error_bound(tube):
         for t in BETWEEN:
             exact, ours = frames[t], evaluator.evaluate(t)
             assert abs(ours.muscle_scales[m] / exact.muscle_scales[m] - 1.0) <= 6e-4, t
+            distance = np.linalg.norm(ours.muscle_points[m] - exact.muscle_points[m], axis=1).max()
+            assert distance <= 0.25 * muscle.preview.spacing, (muscle.spec.name, t, distance)
             preview = closed_mesh_volume(ours.muscle_points[m], faces)
-            assert abs(preview / closed_mesh_volume(exact.muscle_points[m], faces) - 1.0) <= 1e-3, t
+            assert preview == pytest.approx(ours.muscle_volumes[m], rel=1e-6), t
+            # the nodes hold their lattice volume within the hold's rtol (1e-4): so does a blend
+            assert abs(preview / muscle.preview.rest_volume - 1.0) <= 2e-4, t
             if t in BETWEEN[1::4]:  # a frame between each pair of authored ones
                 worst_exact = max(worst_exact, abs(fine(exact.muscle_shapes[m]) / rest_volume - 1.0))
                 worst_table = max(worst_table, abs(fine(ours.muscle_shapes[m]) / rest_volume - 1.0))

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import muscles as kmuscles
+from .kernels import preview as kpreview
 from .kernels.delta_mush import rigid_transforms
 from .kernels.parameterize import reconstruct
 from .kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates
@@ -113,6 +114,10 @@ class MuscleTable:
         for node, weight in zip(nodes, weights):
             if weight != 0.0:
                 points += weight * self.offsets[node]
+        # the interpolated offsets of a preview that folds (the inside of a bend) blend two
+        # relaxed folds, which need not enclose what either does: the mesh is offset along its
+        # normals to the held volume (reported volumes are the rest preview's times the ratio held)
+        points = kpreview.match_volume(points, muscle.preview.faces, volume)
         return shape, points, volume, paper_volume, scale
 
     @property
@@ -185,12 +190,15 @@ def _tabulated(muscle) -> bool:
 
 
 def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
-                     spacing: float = NODE_SPACING, max_nodes: int = MAX_NODES) -> dict[int, MuscleTable]:
+                     spacing: float = NODE_SPACING, max_nodes: int = MAX_NODES,
+                     threads: int = 1) -> dict[int, MuscleTable]:
     """A MuscleTable per chain and sheet muscle of a BoundRig over the poses of ``times``,
     keyed by the muscle's index; state_at(muscle, m_origin, m_insertion) is the exact state
     (evaluate.exact_muscle_state's). Ellipsoids (analytic already), muscles not following their
-    joints rigidly, and muscles whose poses span more than pose_table.MAX_AXES axes get none."""
-    tables: dict[int, MuscleTable] = {}
+    joints rigidly, and muscles whose poses span more than pose_table.MAX_AXES axes get none.
+    ``threads`` nodes are computed at once (each node's state is a function of its pose alone,
+    so the tables are the same for any number)."""
+    plans = []  # (muscle index, grid, pivot, length, mode, key)
     poses = [bound.rig.skinning_transforms(t) for t in times]
     for index, muscle in enumerate(bound.muscles):
         spec = muscle.spec
@@ -207,34 +215,48 @@ def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
         grid = PoseGrid.covering(coordinates, spacing, max_nodes)
         if grid is None:
             continue
-        scales, volumes, paper_volumes, offsets = [], [], [], []
-        for q in grid.node_coordinates():
-            relative = relative_from_coordinates(q, pivot, length)
-            shape, points, volume, paper_volume, scale = state_at(muscle, np.eye(4), relative)
-            rebuilt = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
-            scales.append(scale)
-            volumes.append(volume)
-            paper_volumes.append(paper_volume)
-            offsets.append((points - rebuilt).astype(np.float32))
-        tables[index] = MuscleTable(
-            grid, pivot, length, mode, np.array(scales), np.array(volumes), np.array(paper_volumes),
-            np.stack(offsets), key=table_key(muscle, relatives, mode, spacing, max_nodes),
-        )
+        plans.append((index, grid, pivot, length, mode, table_key(muscle, relatives, mode, spacing, max_nodes)))
+
+    def node_state(job):
+        index, pivot, length, q = job
+        muscle = bound.muscles[index]
+        shape, points, volume, paper_volume, scale = state_at(
+            muscle, np.eye(4), relative_from_coordinates(q, pivot, length))
+        rebuilt = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
+        return scale, volume, paper_volume, (points - rebuilt).astype(np.float32)
+
+    jobs = [(index, pivot, length, q) for index, grid, pivot, length, _, _ in plans for q in grid.node_coordinates()]
+    if threads > 1 and len(jobs) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="usdarm-tabulate") as pool:
+            states = list(pool.map(node_state, jobs))
+    else:
+        states = [node_state(job) for job in jobs]
+    tables: dict[int, MuscleTable] = {}
+    start = 0
+    for index, grid, pivot, length, mode, key in plans:
+        scales, volumes, paper_volumes, offsets = zip(*states[start:start + grid.nodes])
+        start += grid.nodes
+        tables[index] = MuscleTable(grid, pivot, length, mode, np.array(scales), np.array(volumes),
+                                    np.array(paper_volumes), np.stack(offsets), key=key)
     return tables
 
 
 def tabulate(bound, times=None, *, volume_mode: str | None = None, spacing: float = NODE_SPACING,
-             max_nodes: int = MAX_NODES):
+             max_nodes: int = MAX_NODES, threads: int | None = None):
     """A new BoundRig whose muscles carry tabulate_muscles' tables over ``times`` (default: every
     time the rig's animation authors) with the exact states of evaluate.exact_muscle_state
-    (BoundMuscle.table, where the Evaluator finds it; None for a muscle that gets none). The
-    given BoundRig is not modified."""
+    (BoundMuscle.table, where the Evaluator finds it; None for a muscle that gets none), their
+    nodes computed by ``threads`` threads at once (default bake.bake_threads()). The given
+    BoundRig is not modified."""
+    from .bake import bake_threads
     from .evaluate import exact_muscle_state
 
     times = bound.rig.time_codes() if times is None else list(times)
     tables = tabulate_muscles(
         bound, times, lambda m, o, i: exact_muscle_state(m, o, i, volume_mode), volume_mode=volume_mode,
-        spacing=spacing, max_nodes=max_nodes,
+        spacing=spacing, max_nodes=max_nodes, threads=bake_threads() if threads is None else threads,
     )
     muscles = tuple(dataclasses.replace(m, table=tables.get(index)) for index, m in enumerate(bound.muscles))
     return dataclasses.replace(bound, muscles=muscles)

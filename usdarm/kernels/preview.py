@@ -6,6 +6,8 @@
                    coordinates, projected onto f = T, and relaxed where that folded the mesh
                    (fold_relax.FoldRelax). The topology never changes, so a viewer can play it.
 ``preview_volume`` the moved vertices and their closed mesh volume.
+``match_volume``   the vertices moved along their normals so that the mesh encloses a given
+                   volume (the tabulated states' preview, muscle_tables).
 ``preview_key``    a digest of what ``make_preview`` builds from (the rest shape, the resolution,
                    PREVIEW_FORMAT), so that a stored preview is reused only for the shape it was
                    built for; ``restore_preview`` rebuilds a PreviewMesh from stored arrays.
@@ -31,6 +33,7 @@ __all__ = [
     "PreviewMesh",
     "PREVIEW_FORMAT",
     "make_preview",
+    "match_volume",
     "move_preview",
     "preview_key",
     "preview_volume",
@@ -110,6 +113,35 @@ def preview_volume(
     """(moved preview vertices (v, 3), their mesh volume) on shape_now."""
     points = move_preview(preview, rest_shape, shape_now)
     return points, closed_mesh_volume(points, preview.faces)
+
+
+def match_volume(points: np.ndarray, faces: np.ndarray, volume: float, steps: int = 2) -> np.ndarray:
+    """Vertices (v, 3) moved by one common distance d along their unit normals so that the closed
+    mesh (faces (f, 3), outward winding) encloses ``volume`` (stage units cubed): Newton steps on d,
+    dV/dd = sum_i |dV/dp_i| (dV/dp_i = 1/6 of the sum of the cross products of the faces around
+    vertex i, the area-weighted normal). A uniform normal offset changes the mesh's volume and
+    leaves its shape: a 1 % volume change moves a preview of radius r by about r / 200. Vertices
+    whose faces cancel (a flat fold) stay. A new array; ``points`` is not modified."""
+    points = np.array(points, dtype=np.float64, copy=True).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    corners = faces.reshape(-1)
+    n = len(points)
+    for _ in range(steps):
+        p0, p1, p2 = (points[faces[:, i]] for i in range(3))
+        cross = np.cross(p1 - p0, p2 - p0)
+        gradient = np.empty((n, 3))
+        for axis in range(3):
+            gradient[:, axis] = np.bincount(corners, weights=np.repeat(cross[:, axis], 3), minlength=n) / 6.0
+        length = np.linalg.norm(gradient, axis=1)
+        rate = float(length.sum())  # dV/dd
+        if not rate > 0.0:
+            break
+        d = (float(volume) - closed_mesh_volume(points, faces)) / rate
+        if d == 0.0:
+            break
+        normal = np.divide(gradient, length[:, None], out=np.zeros_like(gradient), where=length[:, None] > 0.0)
+        points += d * normal
+    return points
 
 
 def preview_key(rest_shape: MuscleShape, resolution: int) -> str:
