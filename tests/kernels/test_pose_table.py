@@ -84,3 +84,23 @@ def test_still_poses_make_one_node_and_too_many_axes_none():
     assert list(nodes) == [0] and list(weights) == [1.0]
     assert grid.cell(np.arange(6.0) + 1e-3) is None
     assert PoseGrid.covering(np.random.default_rng(1).normal(size=(30, 6)), 0.5, 64) is None
+
+
+def test_an_end_pose_moved_by_rounding_is_still_on_a_thin_axis():
+    """A grid whose second axis spans 0.002 (two nodes): the poses at its ends, moved 1e-11 past
+    them (the Evaluator rounds D to 2^-40, which moves a pose's coordinates by ~1e-12 and put one
+    of the sample's deltoid poses 1.4e-9 of a cell outside its grid), still get their cell; a pose
+    beyond the range by more than the residual does not."""
+    rng = np.random.default_rng(5)
+    basis = np.linalg.qr(rng.normal(size=(6, 2)))[0].T  # (2, 6) orthonormal
+    z = np.stack([np.linspace(0.0, 1.0, 9), 0.002 * (np.arange(9) % 2)], axis=1)
+    poses = z @ basis
+    grid = PoseGrid.covering(poses, 0.25, 64)
+    assert grid.axes.shape == (2, 6) and grid.counts[1] == 2 and grid.step[1] < 0.0021
+    centre = grid.center + (grid.low + 0.5 * (grid.counts - 1) * grid.step) @ grid.axes
+    for q in poses:
+        outward = (q - centre) / np.linalg.norm(q - centre)
+        cell = grid.cell(q + 1e-11 * outward)
+        assert cell is not None and cell[1].sum() == pytest.approx(1.0)
+    beyond = grid.center + (grid.low - np.array([0.0, 3.0 * grid.residual])) @ grid.axes
+    assert grid.cell(beyond) is None

@@ -144,12 +144,13 @@ class PoseGrid:
         z = self.axes @ d
         if np.linalg.norm(d - z @ self.axes.reshape(-1, 6)) > self.residual:
             return None
-        u = (z - self.low) / self.step
         top = self.counts - 1
-        tolerance = 1e-9
-        if np.any(u < -tolerance) or np.any(u > top + tolerance):
+        # the range's ends in coordinate units, with the residual's slack: an end pose moved by
+        # rounding (the Evaluator's quantized D, ~1e-12) lies outside an axis whose step is
+        # 0.002 by 1e-9 of a cell, and is still that pose
+        if np.any(z < self.low - self.residual) or np.any(z > self.low + top * self.step + self.residual):
             return None
-        u = np.clip(u, 0.0, top)
+        u = np.clip((z - self.low) / self.step, 0.0, top)
         base = np.minimum(np.floor(u).astype(np.int64), top - 1)
         frac = u - base
         k = len(self.counts)
