@@ -37,7 +37,7 @@ from .kernels import preview as kpreview
 from .kernels import tissue as ktissue
 from .kernels import volume_hold as khold
 from .kernels.parameterize import project_to_level, reconstruct
-from .kernels.tolerances import COINCIDENT_JOINTS_REL
+from .kernels.tolerances import COINCIDENT_JOINTS_REL, VOLUME_RTOL
 from .binding import BoundMuscle, BoundRig, BoundSkin
 from .rig import Rig
 
@@ -250,12 +250,14 @@ class _SkinEvaluator:
 
 
 def exact_muscle_state(muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: np.ndarray,
-                       volume_mode: str | None = None, activation: float = 0.0, *, with_points: bool = True):
+                       volume_mode: str | None = None, activation: float = 0.0, *, with_points: bool = True,
+                       rtol: float = VOLUME_RTOL):
     """(shape_now, preview points (p, 3), volume, paper volume, scale) of a BoundMuscle for its
     origin and insertion skinning transforms (4, 4): the paper's rule, the contraction at
-    ``activation`` in [0, 1], then (trueVolume) the hold; volume_mode overrides arm:volumeMode.
-    with_points=False: the held state without its preview where the hold does not move it
-    (points None; the paper rule's volume is the preview's, so it keeps it)."""
+    ``activation`` in [0, 1], then (trueVolume) the hold, to ``rtol`` of the rest volume;
+    volume_mode overrides arm:volumeMode. with_points=False: the held state without its preview
+    where the hold does not move it (points None; the paper rule's volume is the preview's, so
+    it keeps it)."""
     spec = muscle.spec
     paper = kmuscles.deform_muscle(
         muscle.shape, spec.origin_point, spec.insertion_point, m_origin, m_insertion,
@@ -273,10 +275,10 @@ def exact_muscle_state(muscle: BoundMuscle, m_origin: np.ndarray, m_insertion: n
         # accurate for (0.93 to 1.07 of rest; volume_hold.py): the true volume at the
         # preview's spacing holds it (0.2 % at full activation where the lattice leaves 0.4 %)
         held = khold.hold_volume(muscle.preview, muscle.shape, paper, method="polygonize",
-                                 with_points=with_points)
+                                 with_points=with_points, rtol=rtol)
         return held.shape, held.points, held.volume, held.paper_volume, held.scale
     if mode == "trueVolume":
-        held = khold.hold_volume(muscle.preview, muscle.shape, paper, with_points=with_points)
+        held = khold.hold_volume(muscle.preview, muscle.shape, paper, with_points=with_points, rtol=rtol)
         return held.shape, held.points, held.volume, held.paper_volume, held.scale
     points, volume = kpreview.preview_volume(muscle.preview, muscle.shape, paper)
     return paper, points, volume, volume, 1.0

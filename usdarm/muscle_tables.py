@@ -5,7 +5,8 @@ is a function of its insertion joint's transform relative to its origin joint, D
 evaluate.Evaluator.muscle_state); computing it exactly costs a lattice volume build, a few
 volume measures, a projection of the preview onto f = T and a fold relaxation, per frame.
 ``tabulate_muscles`` computes it instead at the nodes of a regular grid over the poses a set of
-times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, and stores per node:
+times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, held to NODE_RTOL of
+the rest volume (a frame's exact hold stops at 1e-4), and stores per node:
 
     scale          the radius scale s of the held shape (deform_muscle(...).scaled(s))
     volume         the hold's measured volume, and paper_volume the paper rule's alone
@@ -14,20 +15,22 @@ times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, and st
 
 A frame whose D lies in the grid's range interpolates them multilinearly: the paper's rule at
 its own D, scaled by the interpolated s; the preview rebuilt on that shape plus the interpolated
-offsets (a Newton step back onto f = T after that measured no closer to the exact preview on a
-hinge: 0.14 % of its volume either way). Exact at the nodes; between
-them the error is what tests/test_muscle_tables.py pins. Outside the range, or off the grid's
-subspace, the Evaluator computes the state exactly. The table is a function of the rig and the
-times it was built from only, so frames stay independent and deterministic. A table holds the
-states of a muscle shaped by its joints alone: at a non-zero arm:activation the Evaluator
-computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles carry their
-tables (BoundMuscle.table); the BoundRig it is given is unchanged.
+offsets, then offset along its normals to the interpolated held volume (preview.match_volume:
+between two nodes where the preview folds, the blend of two relaxed folds need not enclose what
+either does; a Newton step back onto f = T instead measured no closer to the exact preview on a
+hinge). The shapes are exact at the nodes, the previews the exact ones offset to the held
+volume; between them the error is what tests/test_muscle_tables.py pins. Outside the range, or
+off the grid's subspace, the Evaluator computes the state exactly. The table is a function of
+the rig and the times it was built from only, so frames stay independent and deterministic. A
+table holds the states of a muscle shaped by its joints alone: at a non-zero arm:activation the
+Evaluator computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles
+carry their tables (BoundMuscle.table); the BoundRig it is given is unchanged.
 
-``usdarm bind --pose-tables`` builds the tables over every time the stage animates and stores
-each on its muscle prim (bake.write_pose_table, rig.read_stored_pose_table), keyed by
+``usdarm bind`` (unless --no-pose-tables) builds the tables over every time the stage animates
+and stores each on its muscle prim (bake.write_pose_table, rig.read_stored_pose_table), keyed by
 ``table_key``, a digest of everything a table depends on: the muscle's rest shape and preview,
 its attachment points and interpolation, the volume mode, the relative transforms D of the
-poses it covers, the grid's spacing and node limit, and TABLE_FORMAT. A bake of that layer
+poses it covers, the grid's spacing, node limit and hold tolerance, and TABLE_FORMAT. A bake of that layer
 (and every chunk of a farm bake) restores them (``restore``) while the key matches, instead
 of tabulating again. The stored preview offsets are quantized (``quantize_offsets``): int
 steps of one scale per muscle, max |offset| / OFFSET_LEVELS, so that a restored table's preview
@@ -51,14 +54,18 @@ from .kernels.delta_mush import rigid_transforms
 from .kernels.parameterize import reconstruct
 from .kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates
 
-__all__ = ["MAX_NODES", "NODE_SPACING", "OFFSET_LEVELS", "TABLE_FORMAT", "MuscleTable", "quantize_offsets",
+__all__ = ["MAX_NODES", "NODE_RTOL", "NODE_SPACING", "OFFSET_LEVELS", "TABLE_FORMAT", "MuscleTable", "quantize_offsets",
            "restore", "restore_table", "table_key", "tabulate", "tabulate_muscles"]
 
 log = logging.getLogger("usdarm")
 
 #: Version of what table_key digests and how a stored table reads: a change to the tabulation
 #: or the stored layout bumps it, so that tables stored before it go stale.
-TABLE_FORMAT = 1
+TABLE_FORMAT = 2
+#: The hold's tolerance at a node (hold_volume's rtol; a frame's exact hold stops at
+#: tolerances.VOLUME_RTOL, 1e-4): a node is computed once, and the few more lattice measures it
+#: costs keep the hold's stopping point out of the interpolated scales.
+NODE_RTOL = 1e-6
 #: Quantization steps on either side of zero of the stored preview offsets (int16's range).
 OFFSET_LEVELS = 32767
 
@@ -162,15 +169,15 @@ def table_key(muscle, relatives: list[np.ndarray], volume_mode: str, spacing: fl
     """A hex digest of everything tabulate_muscles' table of a BoundMuscle depends on: its rest
     shape and preview (kernels.preview.preview_key and the preview's arrays and measures), its
     attachment points and interpolation, the volume mode it is held with, the relative
-    transforms D (4, 4) of the poses it covers, the grid's spacing and node limit, TABLE_FORMAT.
-    Equal keys: tabulating again gives the same table."""
+    transforms D (4, 4) of the poses it covers, the grid's spacing and node limit, NODE_RTOL and
+    TABLE_FORMAT. Equal keys: tabulating again gives the same table."""
     from .binding import preview_resolution_for
     from .kernels.preview import preview_key
 
     spec = muscle.spec
     preview = muscle.preview
     digest = hashlib.sha256(f"{TABLE_FORMAT} {volume_mode} {spec.interpolation} {float(spacing)!r} "
-                            f"{int(max_nodes)}".encode())
+                            f"{int(max_nodes)} {NODE_RTOL!r}".encode())
     digest.update(preview_key(muscle.shape, preview_resolution_for(muscle.shape)).encode())
     for array in (spec.origin_point, spec.insertion_point, preview.faces, preview.rest_points, preview.element,
                   preview.coords, [preview.spacing, preview.rest_volume, preview.lattice_spacing,
@@ -255,7 +262,7 @@ def tabulate(bound, times=None, *, volume_mode: str | None = None, spacing: floa
 
     times = bound.rig.time_codes() if times is None else list(times)
     tables = tabulate_muscles(
-        bound, times, lambda m, o, i: exact_muscle_state(m, o, i, volume_mode), volume_mode=volume_mode,
+        bound, times, lambda m, o, i: exact_muscle_state(m, o, i, volume_mode, rtol=NODE_RTOL), volume_mode=volume_mode,
         spacing=spacing, max_nodes=max_nodes, threads=bake_threads() if threads is None else threads,
     )
     muscles = tuple(dataclasses.replace(m, table=tables.get(index)) for index, m in enumerate(bound.muscles))
@@ -288,7 +295,7 @@ def restore_table(stored, vertices: int) -> MuscleTable | None:
 def restore(bound, times=None, *, volume_mode: str | None = None):
     """A new BoundRig whose muscles carry the pose tables their prims store (Muscle.stored_pose_table)
     where the stored key is table_key over the poses of ``times`` (default: every time the rig's
-    animation authors, the times `usdarm bind --pose-tables` tabulates) with ``volume_mode``;
+    animation authors, the times `usdarm bind` tabulates) with ``volume_mode``;
     the others keep what they carry. One warning names the muscles whose stored table is stale
     (built for another shape, animation or volume mode): they are held exactly. The given
     BoundRig is not modified."""
@@ -314,6 +321,6 @@ def restore(bound, times=None, *, volume_mode: str | None = None):
         muscles.append(muscle)
     if stale:
         log.warning("%s: stored pose table%s built for another shape, animation or volume mode; held exactly "
-                    "(run `usdarm bind --pose-tables` again to store new ones)", ", ".join(stale),
+                    "(run `usdarm bind` again to store new ones)", ", ".join(stale),
                     "s" if len(stale) > 1 else "")
     return dataclasses.replace(bound, muscles=tuple(muscles))
