@@ -51,7 +51,8 @@ def test_tables_are_exact_at_their_nodes(tube):
         for q in table.grid.node_coordinates()[[0, table.grid.nodes // 2, -1]]:
             relative = relative_from_coordinates(q, table.pivot, table.length)
             shape, points, volume, _, scale = table.state(muscle, relative)
-            e_shape, e_points, e_volume, _, e_scale = exact_muscle_state(muscle, np.eye(4), relative)
+            e_shape, e_points, e_volume, _, e_scale = exact_muscle_state(muscle, np.eye(4), relative,
+                                                                         rtol=muscle_tables.NODE_RTOL)
             assert scale == pytest.approx(e_scale, rel=1e-12) and volume == pytest.approx(e_volume, rel=1e-12)
             # the exact preview offset along its normals to the held volume (float32 offsets)
             assert np.abs(points - match_volume(e_points, muscle.preview.faces, e_volume)).max() <= 1e-5 * size
@@ -60,11 +61,11 @@ def test_tables_are_exact_at_their_nodes(tube):
 
 def test_interpolation_error_bound(tube):
     """The bound the tables keep between their nodes on a 90-degree hinge (measured: radius scale
-    within 4.0e-4 of the exact hold's; preview points within 0.0055 of the preview's grid cell of
-    the exact preview's but at one frame, where the chain's fold differs by 0.12 cells; the
-    preview's volume the held one, within 7.4e-5 of rest where the exact preview's drifts up to
-    3.8e-3; true volume on this test's grid: the sheet's drift 0.18 % where the exact hold's is
-    0.13 %)."""
+    within 4.0e-4 of the exact hold's, which stops within 1e-4 of the rest volume; preview points
+    within 0.0056 of the preview's grid cell of the exact preview's but at one frame, where the
+    chain's fold differs by 0.12 cells; the preview's volume the held one, within 7.6e-7 of rest
+    where the exact preview's drifts up to 3.8e-3; true volume on this test's grid: the sheet's
+    drift 0.18 % where the exact hold's is 0.13 %)."""
     rig, frames, tables = tube
     evaluator = Evaluator(rig)
     for m in tables:
@@ -82,8 +83,8 @@ def test_interpolation_error_bound(tube):
             assert distance <= 0.25 * muscle.preview.spacing, (muscle.spec.name, t, distance)
             preview = closed_mesh_volume(ours.muscle_points[m], faces)
             assert preview == pytest.approx(ours.muscle_volumes[m], rel=1e-6), t
-            # the nodes hold their lattice volume within the hold's rtol (1e-4): so does a blend
-            assert abs(preview / muscle.preview.rest_volume - 1.0) <= 2e-4, t
+            # the nodes hold their lattice volume within NODE_RTOL: so does a blend of them
+            assert abs(preview / muscle.preview.rest_volume - 1.0) <= 2.0 * muscle_tables.NODE_RTOL, t
             if t in BETWEEN[1::4]:  # a frame between each pair of authored ones
                 worst_exact = max(worst_exact, abs(fine(exact.muscle_shapes[m]) / rest_volume - 1.0))
                 worst_table = max(worst_table, abs(fine(ours.muscle_shapes[m]) / rest_volume - 1.0))
