@@ -31,8 +31,12 @@ muscle_ms_per_frame and skin_ms_per_frame (one thread) (all at 1x), by_size (per
 times, ratios, peaks, bake_process, and the keys before), scaling (time at the largest size over 1x, per bake), peak_rss_mb (the
 process's), memory (input and output data, the target's limit), targets (each target and whether
 it is met), accuracy (--accuracy: every muscle's true-volume and preview-mesh volume drift over the
-animation at 1x), skin_accuracy (--accuracy), machine, command. --pose-tables: the full bake (and
---accuracy) with muscle_tables.tabulate's pose tables, built at bind time (in bind_s).
+animation at 1x), skin_accuracy (--accuracy), machine, command, pose_tables and tabulate_s.
+Pose tables (default; --no-pose-tables: none): the stage is bound as `usdarm bind` binds it, the
+muscles' pose tables stored with the binding (tabulated once, tabulate_s, not in bind_s), so the
+full bake, `usdarm bake` in its own process, the first frame and --accuracy interpolate them
+(the full bake's bind_s includes restoring them, muscle_tables.restore); the subdivided stages
+carry the same tables (they depend on the muscles and joints alone).
 """
 
 from __future__ import annotations
@@ -152,12 +156,21 @@ def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Sta
     return Usd.Stage.Open(layer)
 
 
-def bind_in_memory(stage: Usd.Stage) -> None:
+def bind_in_memory(stage: Usd.Stage, pose_tables: bool = False) -> float:
     """usdarm.binding.bind, its joint weights, muscle binding and rest previews authored on the
-    stage (what `usdarm bind` writes)."""
+    stage, and with pose_tables the muscles' pose tables over its animation (what `usdarm bind`
+    writes; without them, `usdarm bind --no-pose-tables`). Returns the tabulation's seconds."""
     bound = binding.bind(Rig(stage))
+    seconds = 0.0
+    if pose_tables:
+        from usdarm import muscle_tables
+
+        t0 = time.perf_counter()
+        bound = muscle_tables.tabulate(bound)
+        seconds = time.perf_counter() - t0
     with Sdf.ChangeBlock():
-        bake.write_binding(stage.GetRootLayer(), bound, previews=True)
+        bake.write_binding(stage.GetRootLayer(), bound, previews=True, pose_tables=pose_tables)
+    return seconds
 
 
 # --------------------------------------------------------------------------- Loop subdivision
@@ -338,10 +351,10 @@ class UsdArmBake:
         self.volume_mode = volume_mode
         t0 = time.perf_counter()
         self.bound = binding.bind(self.rig)
-        if pose_tables and muscles:  # bind-time work: the muscles' states over the stage's poses
+        if pose_tables and muscles:  # the stage's stored pose tables, as a bake of a bound layer restores them
             from usdarm import muscle_tables
 
-            self.bound = muscle_tables.tabulate(self.bound, volume_mode=volume_mode)
+            self.bound = muscle_tables.restore(self.bound, volume_mode=volume_mode)
         self.bind_s = time.perf_counter() - t0
         self.times, self.muscles, self.threads = times, muscles, threads
         self.layer = None
@@ -583,8 +596,11 @@ def main(argv=None) -> int:
                         help="also time the full bake with the paper's volume rule only (--volume-mode paperRule), "
                              "without skin sliding (arm:slideIterations 0), and with neither")
     parser.add_argument("--accuracy", action="store_true", help="also measure every muscle's volume drift at 1x")
-    parser.add_argument("--pose-tables", action="store_true",
-                        help="the full bake with muscle_tables.tabulate's pose tables (built at bind time, in bind_s)")
+    parser.add_argument("--pose-tables", action=argparse.BooleanOptionalAction, default=True,
+                        help="the stages bound with their muscles' pose tables stored, as `usdarm bind` writes them "
+                             "(default; tabulated once, tabulate_s), which the full bake, `usdarm bake` and the "
+                             "accuracy restore; --no-pose-tables: bound as `usdarm bind --no-pose-tables`, every "
+                             "frame held exactly")
     parser.add_argument("--json", type=Path, required=True, metavar="OUT", help="where to write the results")
     args = parser.parse_args(argv)
     if args.asset is None and (args.joint_map is not None or args.side is not None):
@@ -592,7 +608,7 @@ def main(argv=None) -> int:
 
     load_before = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     base = asset_stage(args.asset, args.joint_map, args.side) if args.asset else sample_stage()
-    bind_in_memory(base)
+    tabulate_s = bind_in_memory(base, pose_tables=args.pose_tables)
     times = Rig(base).time_codes()
     if args.frames is not None:
         times = times[: args.frames]
@@ -602,7 +618,9 @@ def main(argv=None) -> int:
     for level in range(args.subdivide + 1):
         stage = base if level == 0 else subdivided_stage(base, level)
         if level:
-            bind_in_memory(stage)  # the muscle binding of the new vertices (weights as carried over)
+            # the muscle binding of the new vertices (weights as carried over); the muscles' pose
+            # tables are carried with the rest of the stage (they depend on the muscles and joints alone)
+            bind_in_memory(stage)
         vertices = sum(len(s.points) for s in Rig(stage).skins)
         print(f"[{level}] {vertices} vertices, {len(times)} frames", flush=True)
         full_bake = UsdArmBake(stage, times, muscles=True, threads=args.threads, pose_tables=args.pose_tables)
@@ -660,6 +678,7 @@ def main(argv=None) -> int:
     within = all(s["bake_process"]["peak_rss_mb"] <= s["limit_mb"] for s in by_size)
     in_process_peak = max(max(s["peak_rss_mb"]["global"], s["peak_rss_mb"]["full"]) for s in by_size)
     result = {
+        "pose_tables": args.pose_tables, "tabulate_s": tabulate_s,
         "ratio_full_vs_usdskel": first["ratios"]["full_vs_usdskel"],
         "ratio_global_vs_usdskel": first["ratios"]["global_vs_usdskel"],
         "eval_fps": first["eval_fps"], "first_frame_s": first["first_frame_s"],
@@ -690,11 +709,12 @@ def main(argv=None) -> int:
         if args.pose_tables:
             from usdarm import muscle_tables
 
-            bound = muscle_tables.tabulate(bound)
+            bound = muscle_tables.restore(bound)
         result["accuracy"] = accuracy(bound, times, args.threads)
         result["skin_accuracy"] = skin_accuracy(base, bound, times, sample=args.asset is None)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("ratio_full_vs_usdskel", "ratio_global_vs_usdskel", "eval_fps",
+    print(json.dumps({k: result[k] for k in ("pose_tables", "tabulate_s", "ratio_full_vs_usdskel",
+                                             "ratio_global_vs_usdskel", "eval_fps",
                                              "first_frame_s", "usdskel_process_s", "muscle_ms_per_frame",
                                              "skin_ms_per_frame", "scaling",
                                              "peak_rss_mb", "targets")}, indent=2))

@@ -1,4 +1,4 @@
-"""Pose tables stored by `usdarm bind --pose-tables`: a bake of the bound layer interpolates them
+"""Pose tables stored by `usdarm bind` (its default): a bake of the bound layer interpolates them
 (no tabulation), within the stored offsets' quantization of `bake --pose-tables`; a chunk of the
 shot restores the same tables; an edited muscle's stored table goes stale (one warning, exact
 hold)."""
@@ -60,8 +60,11 @@ def test_the_bound_layer_carries_a_table_per_chain_and_sheet(layers):
 
 
 def test_a_bake_of_stored_tables_is_bake_pose_tables_within_the_quantization(layers, monkeypatch):
-    """Every preview coordinate within half a quantization step (+ the float32 output's rounding)
-    of `bake --pose-tables`'s, the skin the same (stored scales are doubles); and no tabulation."""
+    """Every preview coordinate within (1 + sqrt 3) / 2 quantization steps (+ the float32 output's
+    rounding) of `bake --pose-tables`'s: the interpolated offsets within half a step per
+    coordinate, and the common distance preview.match_volume then offsets the points by within
+    the volume that error changes over dV/dd, at most sqrt 3 / 2 steps; the skin the same (stored
+    scales are doubles); and no tabulation."""
     folder, _, plain, tabled = layers
     per_run = folder / "per_run.usdc"
     bake.bake_file(plain, per_run, progress=False, pose_tables=True)
@@ -80,7 +83,7 @@ def test_a_bake_of_stored_tables_is_bake_pose_tables_within_the_quantization(lay
         for t in ours:
             rounding = np.spacing(np.maximum(np.abs(ours[t]), np.abs(theirs[t])))
             error = np.abs(ours[t].astype(np.float64) - theirs[t])
-            assert np.all(error <= 0.5 * step * 1.01 + rounding), (name, t)
+            assert np.all(error <= 0.5 * (1.0 + np.sqrt(3.0)) * step * 1.01 + rounding), (name, t)
             worst = max(worst, float(error.max()))
         assert worst > 0.0  # the quantization is there to bound
     exact = folder / "exact.usdc"
@@ -126,3 +129,24 @@ def test_an_edited_muscle_s_table_goes_stale(layers, caplog):
     assert all(m.table is not None for m in muscle_tables.restore(unedited).muscles if m.spec.name in TABULATED)
     assert all(m.table is None for m in muscle_tables.restore(unedited, times[:-1]).muscles)
     assert all(m.table is None for m in muscle_tables.restore(unedited, volume_mode="paperRule").muscles)
+
+
+def test_usdarm_bind_stores_tables_unless_told_not_to(layers):
+    """`usdarm bind` stores the tables by default (the layer bind_file(pose_tables=True) writes);
+    --no-pose-tables writes the binding alone (bind_file's default)."""
+    from usdarm import cli
+
+    folder, tube, plain, tabled = layers
+    default, without = folder / "cli_default.usdc", folder / "cli_without.usdc"
+    assert cli.main(["bind", str(tube), "-o", str(default), "-q"]) == 0
+    assert cli.main(["bind", str(tube), "-o", str(without), "-q", "--no-pose-tables"]) == 0
+    for path, expected in ((default, tabled), (without, plain)):
+        ours = {m.spec.name: m.stored_pose_table for m in Rig(Usd.Stage.Open(str(path))).muscles}
+        theirs = {m.spec.name: m.stored_pose_table for m in Rig(Usd.Stage.Open(str(expected))).muscles}
+        assert ours.keys() == theirs.keys()
+        for name in ours:
+            assert (ours[name] is None) == (theirs[name] is None), (path.name, name)
+            if ours[name] is not None:
+                assert ours[name].key == theirs[name].key
+                assert np.array_equal(ours[name].offsets, theirs[name].offsets)
+                assert np.array_equal(ours[name].scales, theirs[name].scales)

@@ -243,9 +243,10 @@ def write_pose_table(layer: Sdf.Layer, muscle) -> None:
 @terminate_as_interrupt
 def bind_file(input_path: Path, output_path: Path, *, rebind: bool = False, pose_tables: bool = False) -> None:
     """``usdarm bind``: a layer over the input with the skin's joint and muscle bindings and the
-    muscles' rest previews. pose_tables: also every muscle's pose table over the stage's
-    animation (muscle_tables.tabulate over every time it authors; write_pose_table), which a
-    bake of the layer restores (muscle_tables.restore)."""
+    muscles' rest previews. pose_tables (`usdarm bind`'s default, off with --no-pose-tables):
+    also every chain's and sheet's pose table over the stage's animation (muscle_tables.tabulate
+    over every time it authors; write_pose_table), which a bake of the layer restores
+    (muscle_tables.restore)."""
     from . import binding
 
     stage = open_stage(input_path)

@@ -69,18 +69,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _sub(
         sub, "bind", "bind the skin to joints and muscles, as a layer over the input",
-        "usdarm bind arm.usda -o arm_bound.usda\nusdarm bind arm.usda -o arm_bound.usda --rebind\n"
-        "usdarm bind arm.usda -o arm_bound.usdc --pose-tables",
+        "usdarm bind arm.usda -o arm_bound.usdc\nusdarm bind arm.usda -o arm_bound.usdc --rebind\n"
+        "usdarm bind arm.usda -o arm_bound.usda --no-pose-tables",
         "Author UsdSkel jointIndices/jointWeights (the paper's face-to-joint binding) and the skin's "
         "muscle binding primvars in a new layer that sublayers INPUT; INPUT is never modified.",
     )
     p.add_argument("input", type=Path, help="input stage")
     p.add_argument("-o", "--output", required=True, type=Path, help="layer to write (.usda or .usdc)")
     p.add_argument("--rebind", action="store_true", help="replace existing UsdSkel weights with the paper's binding")
-    p.add_argument("--pose-tables", action="store_true",
-                   help="also tabulate every muscle's state over the stage's animation and store the tables "
+    p.add_argument("--pose-tables", action=argparse.BooleanOptionalAction, default=True,
+                   help="tabulate every chain's and sheet's state over the stage's animation and store the tables "
                         "with the binding, so that a bake (and every farm chunk) of OUTPUT interpolates them "
-                        "instead of holding each frame exactly (tens of MB: write OUTPUT as .usdc)")
+                        "instead of holding each frame exactly (default; several MB: write OUTPUT as .usdc); "
+                        "--no-pose-tables: the binding alone, and a bake holds every frame exactly")
 
     p = _sub(
         sub, "bake", "bake time-sampled skin and muscle points into a layer over the input",
