@@ -19,6 +19,7 @@ import dataclasses
 import hashlib
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .fold_relax import FoldRelax
@@ -122,26 +123,52 @@ def match_volume(points: np.ndarray, faces: np.ndarray, volume: float, steps: in
     vertex i, the area-weighted normal). A uniform normal offset changes the mesh's volume and
     leaves its shape: a 1 % volume change moves a preview of radius r by about r / 200. Vertices
     whose faces cancel (a flat fold) stay. A new array; ``points`` is not modified."""
-    points = np.array(points, dtype=np.float64, copy=True).reshape(-1, 3)
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    corners = faces.reshape(-1)
-    n = len(points)
+    out = np.array(points, dtype=np.float64, copy=True).reshape(-1, 3)
+    _match_volume(out, np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3), float(volume), int(steps))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _match_volume(points, faces, volume, steps):
+    """match_volume in place on points (v, 3) float64."""
+    n = points.shape[0]
+    gradient = np.empty((n, 3))
     for _ in range(steps):
-        p0, p1, p2 = (points[faces[:, i]] for i in range(3))
-        cross = np.cross(p1 - p0, p2 - p0)
-        gradient = np.empty((n, 3))
-        for axis in range(3):
-            gradient[:, axis] = np.bincount(corners, weights=np.repeat(cross[:, axis], 3), minlength=n) / 6.0
-        length = np.linalg.norm(gradient, axis=1)
-        rate = float(length.sum())  # dV/dd
+        gradient[:] = 0.0
+        centre = np.zeros(3)
+        for i in range(n):
+            for k in range(3):
+                centre[k] += points[i, k]
+        centre /= max(n, 1)
+        now = 0.0
+        for f in range(faces.shape[0]):
+            i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+            ax, ay, az = points[i0, 0] - centre[0], points[i0, 1] - centre[1], points[i0, 2] - centre[2]
+            bx, by, bz = points[i1, 0] - centre[0], points[i1, 1] - centre[1], points[i1, 2] - centre[2]
+            cx, cy, cz = points[i2, 0] - centre[0], points[i2, 1] - centre[1], points[i2, 2] - centre[2]
+            now += ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+            ux, uy, uz = bx - ax, by - ay, bz - az
+            vx, vy, vz = cx - ax, cy - ay, cz - az
+            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            for i in (i0, i1, i2):
+                gradient[i, 0] += nx
+                gradient[i, 1] += ny
+                gradient[i, 2] += nz
+        now /= 6.0
+        rate = 0.0
+        for i in range(n):
+            rate += np.sqrt(gradient[i, 0] ** 2 + gradient[i, 1] ** 2 + gradient[i, 2] ** 2)
+        rate /= 6.0  # dV/dd
         if not rate > 0.0:
             break
-        d = (float(volume) - closed_mesh_volume(points, faces)) / rate
+        d = (volume - now) / rate
         if d == 0.0:
             break
-        normal = np.divide(gradient, length[:, None], out=np.zeros_like(gradient), where=length[:, None] > 0.0)
-        points += d * normal
-    return points
+        for i in range(n):
+            length = np.sqrt(gradient[i, 0] ** 2 + gradient[i, 1] ** 2 + gradient[i, 2] ** 2)
+            if length > 0.0:
+                for k in range(3):
+                    points[i, k] += d * gradient[i, k] / length
 
 
 def preview_key(rest_shape: MuscleShape, resolution: int) -> str:
