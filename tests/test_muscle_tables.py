@@ -3,6 +3,7 @@ hold outside them; the Evaluator's preview modes."""
 
 import numpy as np
 import pytest
+from pxr import Usd
 
 from usdarm import binding, muscle_tables
 from usdarm.evaluate import Evaluator
@@ -146,3 +147,28 @@ def test_preview_modes_leave_the_skin_alone(with_tables):
         assert np.allclose(points, carried @ to_root[:3, :3] + to_root[3, :3], atol=1e-9)
     with pytest.raises(ValueError, match="previews"):
         Evaluator(rig, previews="some")
+
+
+def test_the_sample_s_tabulated_muscles_over_its_animation():
+    """The built-in sample, every frame: each tabulated preview encloses its held volume, within
+    the frame hold's tolerance (1e-4) of rest (measured 4.5e-6: a node whose hold stops short of
+    NODE_RTOL; the exact previews drift up to 0.89 %, the brachialis in its fold), and
+    each radius scale lies within 6e-4 of the exact hold's (measured: 3.3e-4, the deltoid; true
+    volume at 6 cells per radius with the tables: worst the deltoid's -0.167 %, exact -0.168 %)."""
+    from usdarm.sample_arm import stage as sample_stage
+
+    bound = binding.bind(Rig(sample_stage.build_sample(Usd.Stage.CreateInMemory())))
+    tabulated = muscle_tables.tabulate(bound)
+    assert sum(m.table is not None for m in tabulated.muscles) == 5  # the two chains and three sheets
+    exact, ours = Evaluator(bound), Evaluator(tabulated)
+    for t in bound.rig.time_codes():
+        skinning = bound.rig.skinning_transforms(t)
+        for plain, muscle in zip(bound.muscles, tabulated.muscles):
+            if muscle.table is None:
+                continue
+            _, points, volume, _, scale = ours.muscle_state(muscle, skinning)
+            assert muscle.table.grid.cell(muscle.table.coordinates(
+                muscle_tables._relative(skinning, muscle))) is not None, (muscle.spec.name, t)
+            assert closed_mesh_volume(points, muscle.preview_triangles) == pytest.approx(volume, rel=1e-6)
+            assert abs(volume / muscle.preview.rest_volume - 1.0) <= 1e-4, (muscle.spec.name, t, volume)
+            assert abs(scale / exact.muscle_state(plain, skinning)[4] - 1.0) <= 6e-4, (muscle.spec.name, t)

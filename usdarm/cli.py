@@ -102,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="muscle preview meshes: moved with the muscles, carried at rest by their origin joint, "
                         "or none written (no volumes either); the skin is the same in each")
     p.add_argument("--pose-tables", action="store_true",
-                   help="interpolate muscle states in tables over the baked poses (faster, slightly less exact)")
+                   help="tabulate the muscles' states over the baked poses before the first frame and interpolate "
+                        "them (what a bake of a layer `usdarm bind` wrote does with its stored tables)")
     p.add_argument("--chunk-frames", type=int, default=None, metavar="N",
                    help="bake in chunks of N frames on Dask and stitch them with value clips: OUTPUT is a "
                         "small stage whose value clips point at OUTPUT's folder OUTPUT_STEM.chunks/ "
