@@ -152,6 +152,8 @@ def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Sta
     roles, side, _, _ = fit.resolve_roles(rig0.joints, joint_map, side, file=str(path))
     layer = Sdf.Layer.CreateAnonymous("rigged.usda")
     layer.subLayerPaths.append(stage.GetRootLayer().identifier)
+    # the asset's defaultPrim, which `usdarm bake` of the flattened stage (bake_process, first_frame) needs
+    layer.defaultPrim = stage.GetRootLayer().defaultPrim
     fit.rig_stage(stage, layer, roles=roles, side=side, file=str(path))
     return Usd.Stage.Open(layer)
 
