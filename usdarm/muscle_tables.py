@@ -286,10 +286,13 @@ def restore_table(stored, vertices: int) -> MuscleTable | None:
     grid = stored.grid
     if stored.offsets.size != grid.nodes * vertices * 3:
         return None
-    offsets = (stored.offsets.astype(np.float64) * stored.offset_scale).astype(np.float32)
+    steps = stored.offsets.reshape(grid.nodes, vertices, 3)
+    offsets = np.empty(steps.shape, dtype=np.float32)
+    for node in range(grid.nodes):  # node by node: no float64 copy of the whole table at once
+        offsets[node] = steps[node] * float(stored.offset_scale)
     return MuscleTable(grid, stored.pivot, stored.length, stored.volume_mode, stored.scales,
                        stored.volumes.astype(np.float64), stored.paper_volumes.astype(np.float64),
-                       offsets.reshape(grid.nodes, vertices, 3), key=stored.key)
+                       offsets, key=stored.key)
 
 
 def restore(bound, times=None, *, volume_mode: str | None = None):
