@@ -152,8 +152,13 @@ def asset_stage(path: Path, joint_map: Path | None, side: str | None) -> Usd.Sta
     roles, side, _, _ = fit.resolve_roles(rig0.joints, joint_map, side, file=str(path))
     layer = Sdf.Layer.CreateAnonymous("rigged.usda")
     layer.subLayerPaths.append(stage.GetRootLayer().identifier)
-    # the asset's defaultPrim, which `usdarm bake` of the flattened stage (bake_process, first_frame) needs
-    layer.defaultPrim = stage.GetRootLayer().defaultPrim
+    # the asset's stage metadata, which `usdarm bake` of the flattened stage (bake_process,
+    # first_frame) checks (a default prim, metersPerUnit, upAxis) and its time range
+    source = stage.GetRootLayer().pseudoRoot
+    for key in ("defaultPrim", "metersPerUnit", "upAxis", "startTimeCode", "endTimeCode", "timeCodesPerSecond",
+                "framesPerSecond"):
+        if source.HasInfo(key):
+            layer.pseudoRoot.SetInfo(key, source.GetInfo(key))
     fit.rig_stage(stage, layer, roles=roles, side=side, file=str(path))
     return Usd.Stage.Open(layer)
 
