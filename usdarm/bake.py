@@ -556,8 +556,8 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     (muscle_tables.tabulate, built before the first frame) instead of holding each exactly.
     pose_table_times: the times whose poses the tables span (default: the baked times); a
     chunk of a farm bake gives the whole shot's, so that every chunk builds the same tables
-    and bakes what the serial bake does. Without pose_tables, the tables `usdarm bind
-    --pose-tables` stored on the muscles are interpolated where their key still matches
+    and bakes what the serial bake does. Without pose_tables, the tables `usdarm bind` stored
+    on the muscles (its default) are interpolated where their key still matches
     (muscle_tables.restore; keyed over the whole animation, so every chunk restores the same).
     """
     from .progress import ProgressBar
