@@ -172,3 +172,15 @@ def test_the_sample_s_tabulated_muscles_over_its_animation():
             assert closed_mesh_volume(points, muscle.preview_triangles) == pytest.approx(volume, rel=1e-6)
             assert abs(volume / muscle.preview.rest_volume - 1.0) <= 1e-4, (muscle.spec.name, t, volume)
             assert abs(scale / exact.muscle_state(plain, skinning)[4] - 1.0) <= 6e-4, (muscle.spec.name, t)
+
+
+def test_the_tables_are_the_same_for_any_number_of_threads(tube):
+    rig, _, tables = tube
+    bound = binding.bind(Rig(make_tube_rig(frames=FRAMES, flex_deg=90.0)))
+    for threads in (1, 3):
+        other = muscle_tables.tabulate(bound, threads=threads)
+        for m, table in tables.items():
+            theirs = other.muscles[m].table
+            assert theirs.key == table.key
+            for name in ("scales", "volumes", "paper_volumes", "offsets"):
+                assert np.array_equal(getattr(theirs, name), getattr(table, name)), (threads, name)
