@@ -5,7 +5,8 @@ is a function of its insertion joint's transform relative to its origin joint, D
 evaluate.Evaluator.muscle_state); computing it exactly costs a lattice volume build, a few
 volume measures, a projection of the preview onto f = T and a fold relaxation, per frame.
 ``tabulate_muscles`` computes it instead at the nodes of a regular grid over the poses a set of
-times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, and stores per node:
+times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, held to NODE_RTOL of
+the rest volume (a frame's exact hold stops at 1e-4), and stores per node:
 
     scale          the radius scale s of the held shape (deform_muscle(...).scaled(s))
     volume         the hold's measured volume, and paper_volume the paper rule's alone
@@ -14,20 +15,22 @@ times spans (kernels/pose_table.PoseGrid over D's six coordinates), once, and st
 
 A frame whose D lies in the grid's range interpolates them multilinearly: the paper's rule at
 its own D, scaled by the interpolated s; the preview rebuilt on that shape plus the interpolated
-offsets (a Newton step back onto f = T after that measured no closer to the exact preview on a
-hinge: 0.14 % of its volume either way). Exact at the nodes; between
-them the error is what tests/test_muscle_tables.py pins. Outside the range, or off the grid's
-subspace, the Evaluator computes the state exactly. The table is a function of the rig and the
-times it was built from only, so frames stay independent and deterministic. A table holds the
-states of a muscle shaped by its joints alone: at a non-zero arm:activation the Evaluator
-computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles carry their
-tables (BoundMuscle.table); the BoundRig it is given is unchanged.
+offsets, then offset along its normals to the interpolated held volume (preview.match_volume:
+between two nodes where the preview folds, the blend of two relaxed folds need not enclose what
+either does; a Newton step back onto f = T instead measured no closer to the exact preview on a
+hinge). The shapes are exact at the nodes, the previews the exact ones offset to the held
+volume; between them the error is what tests/test_muscle_tables.py pins. Outside the range, or
+off the grid's subspace, the Evaluator computes the state exactly. The table is a function of
+the rig and the times it was built from only, so frames stay independent and deterministic. A
+table holds the states of a muscle shaped by its joints alone: at a non-zero arm:activation the
+Evaluator computes the state exactly. ``tabulate`` returns a new BoundRig whose BoundMuscles
+carry their tables (BoundMuscle.table); the BoundRig it is given is unchanged.
 
-``usdarm bind --pose-tables`` builds the tables over every time the stage animates and stores
-each on its muscle prim (bake.write_pose_table, rig.read_stored_pose_table), keyed by
+``usdarm bind`` (unless --no-pose-tables) builds the tables over every time the stage animates
+and stores each on its muscle prim (bake.write_pose_table, rig.read_stored_pose_table), keyed by
 ``table_key``, a digest of everything a table depends on: the muscle's rest shape and preview,
 its attachment points and interpolation, the volume mode, the relative transforms D of the
-poses it covers, the grid's spacing and node limit, and TABLE_FORMAT. A bake of that layer
+poses it covers, the grid's spacing, node limit and hold tolerance, and TABLE_FORMAT. A bake of that layer
 (and every chunk of a farm bake) restores them (``restore``) while the key matches, instead
 of tabulating again. The stored preview offsets are quantized (``quantize_offsets``): int
 steps of one scale per muscle, max |offset| / OFFSET_LEVELS, so that a restored table's preview
@@ -46,18 +49,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import muscles as kmuscles
+from .kernels import preview as kpreview
 from .kernels.delta_mush import rigid_transforms
 from .kernels.parameterize import reconstruct
 from .kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates
 
-__all__ = ["MAX_NODES", "NODE_SPACING", "OFFSET_LEVELS", "TABLE_FORMAT", "MuscleTable", "quantize_offsets",
+__all__ = ["MAX_NODES", "NODE_RTOL", "NODE_SPACING", "OFFSET_LEVELS", "TABLE_FORMAT", "MuscleTable", "quantize_offsets",
            "restore", "restore_table", "table_key", "tabulate", "tabulate_muscles"]
 
 log = logging.getLogger("usdarm")
 
 #: Version of what table_key digests and how a stored table reads: a change to the tabulation
 #: or the stored layout bumps it, so that tables stored before it go stale.
-TABLE_FORMAT = 1
+TABLE_FORMAT = 2
+#: The hold's tolerance at a node (hold_volume's rtol; a frame's exact hold stops at
+#: tolerances.VOLUME_RTOL, 1e-4): a node is computed once, and the few more lattice measures it
+#: costs keep the hold's stopping point out of the interpolated scales.
+NODE_RTOL = 1e-6
 #: Quantization steps on either side of zero of the stored preview offsets (int16's range).
 OFFSET_LEVELS = 32767
 
@@ -113,6 +121,10 @@ class MuscleTable:
         for node, weight in zip(nodes, weights):
             if weight != 0.0:
                 points += weight * self.offsets[node]
+        # the interpolated offsets of a preview that folds (the inside of a bend) blend two
+        # relaxed folds, which need not enclose what either does: the mesh is offset along its
+        # normals to the held volume (reported volumes are the rest preview's times the ratio held)
+        points = kpreview.match_volume(points, muscle.preview.faces, volume)
         return shape, points, volume, paper_volume, scale
 
     @property
@@ -157,15 +169,15 @@ def table_key(muscle, relatives: list[np.ndarray], volume_mode: str, spacing: fl
     """A hex digest of everything tabulate_muscles' table of a BoundMuscle depends on: its rest
     shape and preview (kernels.preview.preview_key and the preview's arrays and measures), its
     attachment points and interpolation, the volume mode it is held with, the relative
-    transforms D (4, 4) of the poses it covers, the grid's spacing and node limit, TABLE_FORMAT.
-    Equal keys: tabulating again gives the same table."""
+    transforms D (4, 4) of the poses it covers, the grid's spacing and node limit, NODE_RTOL and
+    TABLE_FORMAT. Equal keys: tabulating again gives the same table."""
     from .binding import preview_resolution_for
     from .kernels.preview import preview_key
 
     spec = muscle.spec
     preview = muscle.preview
     digest = hashlib.sha256(f"{TABLE_FORMAT} {volume_mode} {spec.interpolation} {float(spacing)!r} "
-                            f"{int(max_nodes)}".encode())
+                            f"{int(max_nodes)} {NODE_RTOL!r}".encode())
     digest.update(preview_key(muscle.shape, preview_resolution_for(muscle.shape)).encode())
     for array in (spec.origin_point, spec.insertion_point, preview.faces, preview.rest_points, preview.element,
                   preview.coords, [preview.spacing, preview.rest_volume, preview.lattice_spacing,
@@ -185,12 +197,15 @@ def _tabulated(muscle) -> bool:
 
 
 def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
-                     spacing: float = NODE_SPACING, max_nodes: int = MAX_NODES) -> dict[int, MuscleTable]:
+                     spacing: float = NODE_SPACING, max_nodes: int = MAX_NODES,
+                     threads: int = 1) -> dict[int, MuscleTable]:
     """A MuscleTable per chain and sheet muscle of a BoundRig over the poses of ``times``,
     keyed by the muscle's index; state_at(muscle, m_origin, m_insertion) is the exact state
     (evaluate.exact_muscle_state's). Ellipsoids (analytic already), muscles not following their
-    joints rigidly, and muscles whose poses span more than pose_table.MAX_AXES axes get none."""
-    tables: dict[int, MuscleTable] = {}
+    joints rigidly, and muscles whose poses span more than pose_table.MAX_AXES axes get none.
+    ``threads`` nodes are computed at once (each node's state is a function of its pose alone,
+    so the tables are the same for any number)."""
+    plans = []  # (muscle index, grid, pivot, length, mode, key)
     poses = [bound.rig.skinning_transforms(t) for t in times]
     for index, muscle in enumerate(bound.muscles):
         spec = muscle.spec
@@ -207,34 +222,48 @@ def tabulate_muscles(bound, times, state_at, *, volume_mode: str | None = None,
         grid = PoseGrid.covering(coordinates, spacing, max_nodes)
         if grid is None:
             continue
-        scales, volumes, paper_volumes, offsets = [], [], [], []
-        for q in grid.node_coordinates():
-            relative = relative_from_coordinates(q, pivot, length)
-            shape, points, volume, paper_volume, scale = state_at(muscle, np.eye(4), relative)
-            rebuilt = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
-            scales.append(scale)
-            volumes.append(volume)
-            paper_volumes.append(paper_volume)
-            offsets.append((points - rebuilt).astype(np.float32))
-        tables[index] = MuscleTable(
-            grid, pivot, length, mode, np.array(scales), np.array(volumes), np.array(paper_volumes),
-            np.stack(offsets), key=table_key(muscle, relatives, mode, spacing, max_nodes),
-        )
+        plans.append((index, grid, pivot, length, mode, table_key(muscle, relatives, mode, spacing, max_nodes)))
+
+    def node_state(job):
+        index, pivot, length, q = job
+        muscle = bound.muscles[index]
+        shape, points, volume, paper_volume, scale = state_at(
+            muscle, np.eye(4), relative_from_coordinates(q, pivot, length))
+        rebuilt = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
+        return scale, volume, paper_volume, (points - rebuilt).astype(np.float32)
+
+    jobs = [(index, pivot, length, q) for index, grid, pivot, length, _, _ in plans for q in grid.node_coordinates()]
+    if threads > 1 and len(jobs) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="usdarm-tabulate") as pool:
+            states = list(pool.map(node_state, jobs))
+    else:
+        states = [node_state(job) for job in jobs]
+    tables: dict[int, MuscleTable] = {}
+    start = 0
+    for index, grid, pivot, length, mode, key in plans:
+        scales, volumes, paper_volumes, offsets = zip(*states[start:start + grid.nodes])
+        start += grid.nodes
+        tables[index] = MuscleTable(grid, pivot, length, mode, np.array(scales), np.array(volumes),
+                                    np.array(paper_volumes), np.stack(offsets), key=key)
     return tables
 
 
 def tabulate(bound, times=None, *, volume_mode: str | None = None, spacing: float = NODE_SPACING,
-             max_nodes: int = MAX_NODES):
+             max_nodes: int = MAX_NODES, threads: int | None = None):
     """A new BoundRig whose muscles carry tabulate_muscles' tables over ``times`` (default: every
     time the rig's animation authors) with the exact states of evaluate.exact_muscle_state
-    (BoundMuscle.table, where the Evaluator finds it; None for a muscle that gets none). The
-    given BoundRig is not modified."""
+    (BoundMuscle.table, where the Evaluator finds it; None for a muscle that gets none), their
+    nodes computed by ``threads`` threads at once (default bake.bake_threads()). The given
+    BoundRig is not modified."""
+    from .bake import bake_threads
     from .evaluate import exact_muscle_state
 
     times = bound.rig.time_codes() if times is None else list(times)
     tables = tabulate_muscles(
-        bound, times, lambda m, o, i: exact_muscle_state(m, o, i, volume_mode), volume_mode=volume_mode,
-        spacing=spacing, max_nodes=max_nodes,
+        bound, times, lambda m, o, i: exact_muscle_state(m, o, i, volume_mode, rtol=NODE_RTOL), volume_mode=volume_mode,
+        spacing=spacing, max_nodes=max_nodes, threads=bake_threads() if threads is None else threads,
     )
     muscles = tuple(dataclasses.replace(m, table=tables.get(index)) for index, m in enumerate(bound.muscles))
     return dataclasses.replace(bound, muscles=muscles)
@@ -257,16 +286,19 @@ def restore_table(stored, vertices: int) -> MuscleTable | None:
     grid = stored.grid
     if stored.offsets.size != grid.nodes * vertices * 3:
         return None
-    offsets = (stored.offsets.astype(np.float64) * stored.offset_scale).astype(np.float32)
+    steps = stored.offsets.reshape(grid.nodes, vertices, 3)
+    offsets = np.empty(steps.shape, dtype=np.float32)
+    for node in range(grid.nodes):  # node by node: no float64 copy of the whole table at once
+        offsets[node] = steps[node] * float(stored.offset_scale)
     return MuscleTable(grid, stored.pivot, stored.length, stored.volume_mode, stored.scales,
                        stored.volumes.astype(np.float64), stored.paper_volumes.astype(np.float64),
-                       offsets.reshape(grid.nodes, vertices, 3), key=stored.key)
+                       offsets, key=stored.key)
 
 
 def restore(bound, times=None, *, volume_mode: str | None = None):
     """A new BoundRig whose muscles carry the pose tables their prims store (Muscle.stored_pose_table)
     where the stored key is table_key over the poses of ``times`` (default: every time the rig's
-    animation authors, the times `usdarm bind --pose-tables` tabulates) with ``volume_mode``;
+    animation authors, the times `usdarm bind` tabulates) with ``volume_mode``;
     the others keep what they carry. One warning names the muscles whose stored table is stale
     (built for another shape, animation or volume mode): they are held exactly. The given
     BoundRig is not modified."""
@@ -292,6 +324,6 @@ def restore(bound, times=None, *, volume_mode: str | None = None):
         muscles.append(muscle)
     if stale:
         log.warning("%s: stored pose table%s built for another shape, animation or volume mode; held exactly "
-                    "(run `usdarm bind --pose-tables` again to store new ones)", ", ".join(stale),
+                    "(run `usdarm bind` again to store new ones)", ", ".join(stale),
                     "s" if len(stale) > 1 else "")
     return dataclasses.replace(bound, muscles=tuple(muscles))

@@ -6,6 +6,8 @@
                    coordinates, projected onto f = T, and relaxed where that folded the mesh
                    (fold_relax.FoldRelax). The topology never changes, so a viewer can play it.
 ``preview_volume`` the moved vertices and their closed mesh volume.
+``match_volume``   the vertices moved along their normals so that the mesh encloses a given
+                   volume (the tabulated states' preview, muscle_tables).
 ``preview_key``    a digest of what ``make_preview`` builds from (the rest shape, the resolution,
                    PREVIEW_FORMAT), so that a stored preview is reused only for the shape it was
                    built for; ``restore_preview`` rebuilds a PreviewMesh from stored arrays.
@@ -17,6 +19,7 @@ import dataclasses
 import hashlib
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .fold_relax import FoldRelax
@@ -31,6 +34,7 @@ __all__ = [
     "PreviewMesh",
     "PREVIEW_FORMAT",
     "make_preview",
+    "match_volume",
     "move_preview",
     "preview_key",
     "preview_volume",
@@ -110,6 +114,61 @@ def preview_volume(
     """(moved preview vertices (v, 3), their mesh volume) on shape_now."""
     points = move_preview(preview, rest_shape, shape_now)
     return points, closed_mesh_volume(points, preview.faces)
+
+
+def match_volume(points: np.ndarray, faces: np.ndarray, volume: float, steps: int = 2) -> np.ndarray:
+    """Vertices (v, 3) moved by one common distance d along their unit normals so that the closed
+    mesh (faces (f, 3), outward winding) encloses ``volume`` (stage units cubed): Newton steps on d,
+    dV/dd = sum_i |dV/dp_i| (dV/dp_i = 1/6 of the sum of the cross products of the faces around
+    vertex i, the area-weighted normal). A uniform normal offset changes the mesh's volume and
+    leaves its shape: a 1 % volume change moves a preview of radius r by about r / 200. Vertices
+    whose faces cancel (a flat fold) stay. A new array; ``points`` is not modified."""
+    out = np.array(points, dtype=np.float64, copy=True).reshape(-1, 3)
+    _match_volume(out, np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3), float(volume), int(steps))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _match_volume(points, faces, volume, steps):
+    """match_volume in place on points (v, 3) float64."""
+    n = points.shape[0]
+    gradient = np.empty((n, 3))
+    for _ in range(steps):
+        gradient[:] = 0.0
+        centre = np.zeros(3)
+        for i in range(n):
+            for k in range(3):
+                centre[k] += points[i, k]
+        centre /= max(n, 1)
+        now = 0.0
+        for f in range(faces.shape[0]):
+            i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+            ax, ay, az = points[i0, 0] - centre[0], points[i0, 1] - centre[1], points[i0, 2] - centre[2]
+            bx, by, bz = points[i1, 0] - centre[0], points[i1, 1] - centre[1], points[i1, 2] - centre[2]
+            cx, cy, cz = points[i2, 0] - centre[0], points[i2, 1] - centre[1], points[i2, 2] - centre[2]
+            now += ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+            ux, uy, uz = bx - ax, by - ay, bz - az
+            vx, vy, vz = cx - ax, cy - ay, cz - az
+            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            for i in (i0, i1, i2):
+                gradient[i, 0] += nx
+                gradient[i, 1] += ny
+                gradient[i, 2] += nz
+        now /= 6.0
+        rate = 0.0
+        for i in range(n):
+            rate += np.sqrt(gradient[i, 0] ** 2 + gradient[i, 1] ** 2 + gradient[i, 2] ** 2)
+        rate /= 6.0  # dV/dd
+        if not rate > 0.0:
+            break
+        d = (volume - now) / rate
+        if d == 0.0:
+            break
+        for i in range(n):
+            length = np.sqrt(gradient[i, 0] ** 2 + gradient[i, 1] ** 2 + gradient[i, 2] ** 2)
+            if length > 0.0:
+                for k in range(3):
+                    points[i, k] += d * gradient[i, k] / length
 
 
 def preview_key(rest_shape: MuscleShape, resolution: int) -> str:
