@@ -1,8 +1,8 @@
 """Bake speed against UsdSkel's BakeSkinning, at 1x, 4x and 16x the skin's vertices (run by hand; not a test).
 
-    /work/venv/bin/python benchmarks/bench_bake.py --json bench.json                 # the built-in sample
-    /work/venv/bin/python benchmarks/bench_bake.py --asset body.usdc --joint-map map.json --side L --json out.json
-    /work/venv/bin/python benchmarks/bench_bake.py --subdivide 1 --frames 12 --repeat 3 --json quick.json
+    python benchmarks/bench_bake.py --json bench.json                 # the built-in sample
+    python benchmarks/bench_bake.py --asset body.usdc --joint-map map.json --side L --json out.json
+    python benchmarks/bench_bake.py --subdivide 1 --frames 12 --repeat 3 --json quick.json
 
 In one process, for each size (the skin Loop-subdivided 0, 1, ... K times; joint weights carried
 over by the subdivision's own stencil, then cut back to the four largest and renormalized):

@@ -1,7 +1,7 @@
 """Scaling of the chunked bake: serial vs Dask LocalCluster on 1 and 2 workers (run by hand; not a test).
 
-    /work/venv/bin/python benchmarks/bench_farm.py                 # 96 frames, chunks of 12, workers 1 and 2
-    /work/venv/bin/python benchmarks/bench_farm.py --frames 48 --chunk-frames 8 --workers 1 2 4
+    python benchmarks/bench_farm.py                 # 96 frames, chunks of 12, workers 1 and 2
+    python benchmarks/bench_farm.py --frames 48 --chunk-frames 8 --workers 1 2 4
 
 Prints one row per run. ``startup`` is the LocalCluster start (processes spawned,
 workers registered), kept apart from ``bake`` (all chunk tasks, including each

@@ -1,8 +1,8 @@
 """Where a full bake's time goes, pass by pass (run by hand; not a test).
 
-    /work/venv/bin/python benchmarks/profile_bake.py                       # the built-in sample
-    /work/venv/bin/python benchmarks/profile_bake.py --asset body.usdc --side R
-    /work/venv/bin/python benchmarks/profile_bake.py --subdivide 2          # the sample at 16x
+    python benchmarks/profile_bake.py                       # the built-in sample
+    python benchmarks/profile_bake.py --asset body.usdc --side R
+    python benchmarks/profile_bake.py --subdivide 2          # the sample at 16x
 
 One thread (the frames in order, in this thread, so every pass's time is its own), after one
 warm-up bake (numba's cache, USD's caches). Each pass below is timed by a wrapper around the
