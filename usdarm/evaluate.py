@@ -121,10 +121,8 @@ class _SkinEvaluator:
         vertex_faces = (kmeshes.vertex_triangles(self.triangles, len(skin.points))
                         if skin.settings.slide_iterations > 0 or skin.settings.relax_iterations > 0 else None)
         if skin.settings.slide_iterations > 0:
-            fold_limit = skin.settings.slide_fold_limit
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations,
-                                          vertex_faces=vertex_faces,
-                                          fold_limit=None if fold_limit >= 180.0 else fold_limit)
+                                          vertex_faces=vertex_faces, fold_limit=skin.settings.slide_fold_limit)
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):

@@ -526,8 +526,9 @@ class SkinSlide:
         n = len(rest)
         self.iterations = int(iterations)
         # a step may turn a face around the vertex by at most fold_limit degrees from its
-        # deformed orientation (None: no limit); below -1: no test
-        self.fold_cos = -2.0 if fold_limit is None else float(np.cos(np.radians(fold_limit)))
+        # deformed orientation (None or 180 and more: no limit); below -1: no test
+        no_limit = fold_limit is None or fold_limit >= 180.0
+        self.fold_cos = -2.0 if no_limit else float(np.cos(np.radians(fold_limit)))
         self.triangles = checked_indices(triangles, n, "triangles").reshape(-1, 3)
         edges = checked_indices(edges, n, "edges").reshape(-1, 2)
         self.indptr, self.neighbours, self.rest_length = _edge_csr(edges, rest, n)
