@@ -72,9 +72,8 @@ OFFSET_LEVELS = 32767
 #: Grid step along each principal axis of the poses (pose coordinate units: radians, and the
 #: pivot's displacement over the muscle's length), and nodes per muscle at most (the step widens
 #: until the grid fits; each node costs one exact state). On the sample's animation, true volume
-#: drift with the tables against the exact hold's: deltoid -0.06 % (+0.04 %), pectoralis
-#: -0.21 % (-0.20 %), the elbow chains -0.05 to -0.06 % (-0.06 to -0.08 %); at 0.15 and 64
-#: nodes the sheets drift -0.25 %.
+#: drift with the tables against the exact hold's: deltoid -0.167 % (-0.168 %), pectoralis
+#: +0.107 % (+0.118 %), the elbow chains -0.053 to +0.054 % (-0.078 to -0.061 %).
 NODE_SPACING = 0.08
 MAX_NODES = 160
 
