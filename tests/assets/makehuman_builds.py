@@ -64,9 +64,10 @@ def read_target(path: Path, n: int) -> np.ndarray:
 ETHNICITIES = ("african", "asian", "caucasian")
 
 
-def corner_offsets(mpfb2: Path, corner: str, n: int) -> np.ndarray:
-    """(n, 3) offsets of the base mesh's vertices for a macro corner gender-age-muscle-weight
-    (module doc); FileNotFoundError naming a missing target, ValueError for a malformed corner."""
+def corner_targets(mpfb2: Path, corner: str) -> list[Path]:
+    """The target files of a macro corner gender-age-muscle-weight: the ethnic gender-age ones,
+    then the universal muscle-weight one (module doc); FileNotFoundError naming a missing
+    target, ValueError for a malformed corner."""
     parts = corner.split("-")
     if len(parts) != 4:
         raise ValueError(f"build {corner!r}: expected gender-age-muscle-weight, e.g. male-young-averagemuscle-minweight")
@@ -77,6 +78,12 @@ def corner_offsets(mpfb2: Path, corner: str, n: int) -> np.ndarray:
     for path in paths:
         if not path.is_file():
             raise FileNotFoundError(path)
+    return paths
+
+
+def corner_offsets(mpfb2: Path, corner: str, n: int) -> np.ndarray:
+    """(n, 3) offsets of the base mesh's vertices for a macro corner (corner_targets)."""
+    paths = corner_targets(mpfb2, corner)
     offsets = sum(read_target(p, n) for p in paths[:-1]) / len(ETHNICITIES)
     return offsets + read_target(paths[-1], n)
 
@@ -144,7 +151,7 @@ def build(mpfb2: Path, output: Path, build_name: str, *, rig_name: str = "defaul
           centimetres: bool = False, y_up: bool = False, frames: int = 49) -> dict:
     """Write the body of ``build_name`` (a BUILDS key or gender-age-muscle-weight) to ``output``."""
     corner = BUILDS.get(build_name, build_name)
-    corner_offsets(mpfb2, corner, 0)  # a missing target or a malformed corner fails before any writing
+    corner_targets(mpfb2, corner)  # a missing target or a malformed corner fails before any writing
     original = makehuman_body.read_obj
     makehuman_body.read_obj = shaped_reader(mpfb2, corner)
     try:
