@@ -142,6 +142,7 @@ def main(argv=None):
     thickness = skin.tissue_thickness
     print("  tissue layer: " + ("none" if thickness is None else
           f"median {np.median(thickness[thickness > 0]):.4g} over {np.count_nonzero(thickness)} vertices, "
+          f"{np.median(thickness[rows]):.4g} over the biceps side, "
           f"stiffness length {skin.settings.tissue_stiffness_length:.4g}"))
     triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
     peak, width = bulge_extent(skin.bind_points, triangles, results[0][2].skin_points[s], results[-1][2].skin_points[s])

@@ -12,6 +12,11 @@ the same arm muscles under a thicker tissue layer. A right
 arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the sample's skin are
 re-laid under the target's skin at the mapped depth.
 
+Under the skin (lay_under_skin): the biceps, the superficial muscle of the front of the upper
+arm, gets an anatomical belly (over the lower two thirds of the humerus, BELLY_SPANS, its volume
+kept) laid across the arm until its iso-surface lies the build's fat depth (fat_depth: the lean
+rule's fat on the arm's mean girth) under the target's skin, in the belly's upper and lower halves.
+
 Inside the skin (fit_inside): each muscle's iso-surface is polygonized and its vertices' signed
 distances to the target skin measured (closest point, sign by the interpolated vertex normal); a
 muscle reaching closer than a clearance to the skin is moved inward (an ellipsoid turned about its
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -205,6 +211,127 @@ def _relay_sheet(target: Target, source_points, mapped, radii, template_map: Tem
         mean = np.divide(around, count[:, None], out=move.copy(), where=count[:, None] > 0)
         move = np.where(laid[:, None], 0.5 * (move + mean), move)
     return mapped + move
+
+
+#: The superficial muscle of the front of the upper arm, laid under the skin at the build's fat
+#: depth (lay_under_skin); the brachialis lies beneath it, the other arm muscles keep the map's place.
+SUPERFICIAL_MUSCLES = ("bicepsBrachii",)
+#: The fractions of the humerus (GH -> UH) a superficial muscle's belly spans on a fitted body: the
+#: biceps's belly covers the lower two thirds of the humerus, in front of the brachialis, and
+#: ends in its distal tendon (6-7 cm to the radial tuberosity, itself ~3 cm below the elbow
+#: axis) about 4 cm above the elbow: 0.87 of a 30 cm humerus.
+BELLY_SPANS = {"bicepsBrachii": (1.0 / 3.0, 0.87)}
+#: lay_under_skin's rounds, and the depth error (fraction of the fat depth) it stops at.
+LAY_ROUNDS = 8
+LAY_TOLERANCE = 0.05
+
+
+@lru_cache(maxsize=None)
+def sample_fat_depth(name: str) -> float:
+    """cm: how deep the sample's muscle ``name`` lies under the sample's skin at its closest (its
+    polygonized iso-surface against the sample's implicit skin: 4.8 mm for the biceps)."""
+    from ..binding import preview_resolution_for
+    from ..kernels import polygonize as kpolygonize
+
+    spec = next(m.spec for m in sample_muscles.MUSCLES if m.name == name)
+    shape = shape_of(spec)
+    verts, _ = kpolygonize.polygonize(shape, min(preview_resolution_for(shape), FIT_MAX_RESOLUTION), snap=False)
+    return float(-sample_skin.skin_signed_distance(verts).max())
+
+
+def belly_stations(fm: FittedMuscle, frames) -> np.ndarray:
+    """(2,) fractions of the humerus that an ellipsoid's belly spans (its iso-surface's ends
+    projected on GH -> UH)."""
+    o, i = fm.spec.origin_point, fm.spec.insertion_point
+    axis = _unit(i - o)
+    centre = o + fm.spec.center_fraction * (i - o)
+    ends = centre + np.outer([-fm.spec.axes[0], fm.spec.axes[0]], axis)
+    return np.sort((ends - frames.gh) @ frames.d1 / frames.humerus)
+
+
+def fat_depth(fm: FittedMuscle, template_map: TemplateMap) -> float:
+    """Target units: the fat the build carries over the superficial muscle ``fm``, by the lean
+    rule on the arm's mean girth over the belly: the template map scales the arm's muscles with
+    the skin's radius up to the humerus's length ratio k_bone, so with k_girth the ratio of the
+    target's mean skin radius to the sample's over the belly's stations (mean radius r_s on the
+    sample), the sample's fat f_s over that muscle becomes
+
+        min(k_girth, k_bone) f_s + max(k_girth - k_bone, 0) r_s,
+
+    the sample's own fat scaled with the arm plus the girth beyond the bone's proportions. A
+    heavier build of the same skeleton: the same muscles under a thicker layer."""
+    from .template import HUMERUS_STATIONS
+
+    s, t = template_map.s, template_map.t
+    lo, hi = belly_stations(fm, t)
+    stations = (HUMERUS_STATIONS >= lo) & (HUMERUS_STATIONS <= hi)
+    if not stations.any():
+        stations = np.abs(HUMERUS_STATIONS - 0.5 * (lo + hi)) == np.abs(HUMERUS_STATIONS - 0.5 * (lo + hi)).min()
+    r_s = float(s.radii1[stations].mean())
+    k_girth = float(t.radii1[stations].mean()) / r_s
+    k_bone = t.humerus / s.humerus
+    k_muscle = min(k_girth, k_bone)
+    return k_muscle * sample_fat_depth(fm.name) + max(k_girth - k_bone, 0.0) * r_s
+
+
+def lay_under_skin(target: Target, muscles: list[FittedMuscle], template_map: TemplateMap, *,
+                   resolution: int | None = None) -> None:
+    """Each superficial muscle (SUPERFICIAL_MUSCLES, an ellipsoid) moved across the arm, keeping
+    its size and its direction within a few degrees, until its iso-surface lies fat_depth under
+    the target's skin at its closest, in the belly's proximal half and in its distal half alike:
+    the origin and insertion points move along the belly's outward direction from the humerus
+    axis (solving for the two halves' depth errors at once, LAY_ROUNDS rounds at most).
+
+    The map alone scales the muscle's place with the skin's radius ray by ray, so where the
+    target's arm is shaped unlike the sample's (fuller over the distal humerus, a shorter bone
+    for its girth) the belly ends up deeper or shallower than the build's fat; anatomically it is
+    the muscle under the skin of the front of the upper arm, the brachialis beneath it."""
+    from ..binding import preview_resolution_for
+    from ..kernels import polygonize as kpolygonize
+
+    frames = template_map.t
+    for fm in muscles:
+        if fm.name not in SUPERFICIAL_MUSCLES or fm.spec.kind != KIND_POINT:
+            continue
+        _span_belly(fm, frames, BELLY_SPANS[fm.name], keep_volume=True)
+        depth = fat_depth(fm, template_map)
+        grid = resolution or min(preview_resolution_for(fm.shape()), FIT_MAX_RESOLUTION)
+        for _ in range(LAY_ROUNDS):
+            _span_belly(fm, frames, BELLY_SPANS[fm.name])
+            o, i = fm.spec.origin_point, fm.spec.insertion_point
+            centre = o + fm.spec.center_fraction * (i - o)
+            outward = _perp(centre - frames.gh, frames.d1)
+            verts, _ = kpolygonize.polygonize(fm.shape(), grid, snap=False)
+            sd = target.surface.signed_distance(verts)[0]
+            along = (verts - o) @ (i - o) / ((i - o) @ (i - o))
+            rows, errors = [], []
+            for half in (along < fm.spec.center_fraction, along >= fm.spec.center_fraction):
+                k = np.flatnonzero(half)[np.argmax(sd[half])]
+                rows.append([1.0 - along[k], along[k]])
+                errors.append(-sd[k] - depth)
+            if max(abs(e) for e in errors) <= LAY_TOLERANCE * depth:
+                break
+            move_o, move_i = np.linalg.solve(np.array(rows), np.array(errors))
+            fm.spec.origin_point = o + move_o * outward
+            fm.spec.insertion_point = i + move_i * outward
+            fm.spec.b_direction = _perp(fm.spec.b_direction, _unit(fm.spec.insertion_point - fm.spec.origin_point))
+        _span_belly(fm, frames, BELLY_SPANS[fm.name])
+
+
+def _span_belly(fm: FittedMuscle, frames, span, *, keep_volume: bool = False) -> None:
+    """An ellipsoid's centre_fraction and a set so its belly's ends project to ``span`` (fractions
+    of the humerus) on GH -> UH; keep_volume: b and c scaled by sqrt(a_old / a_new), so a b c
+    (its volume) stays."""
+    o, i = fm.spec.origin_point, fm.spec.insertion_point
+    p_o, p_i = ((np.stack([o, i]) - frames.gh) @ frames.d1) / frames.humerus
+    lo, hi = ((np.asarray(span, dtype=np.float64) - p_o) / (p_i - p_o))
+    a = 0.5 * (hi - lo) * float(np.linalg.norm(i - o))
+    axes = np.array(fm.spec.axes, dtype=np.float64)
+    if keep_volume:
+        axes[1:] *= np.sqrt(axes[0] / a)
+    axes[0] = a
+    fm.spec.axes = axes
+    fm.spec.center_fraction = float(0.5 * (lo + hi))
 
 
 def fit_inside(target: Target, muscles: list[FittedMuscle], *, clearance: float | None = None,

@@ -22,7 +22,7 @@ from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
 from ..kernels import tissue as ktissue
 from .eligibility import eligibility, muscle_binding
-from .muscles import FittedMuscle, fit_inside, transfer_muscles
+from .muscles import FittedMuscle, fit_inside, lay_under_skin, transfer_muscles
 from .roles import ROLES, resolve_roles
 from .target import build_target
 from .template import TemplateMap, sample_frames
@@ -117,6 +117,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     target = build_target(rig0, roles, side)
     tmap = TemplateMap(sample_frames(), target.frames)
     muscles = transfer_muscles(target, tmap)
+    lay_under_skin(target, muscles, tmap)
     fit_inside(target, muscles)
 
     over = Usd.Stage.Open(layer)
