@@ -380,3 +380,88 @@ def test_rig_authors_the_tissue_stiffness_length_that_halves_its_biceps_bulge(ri
     one = tissue_stiffness_length([Fitted([a, b, 1.0])])
     assert one == pytest.approx(length, rel=1e-6)
     assert tissue_stiffness_length([Fitted([100 * a, 100 * b, 1.0])]) == pytest.approx(100 * one)
+
+
+def _sample_target():
+    from usdarm.sample_arm import skeleton as sample_skeleton
+    from usdarm.sample_arm import stage as sample_stage
+
+    rig = Rig(sample_stage.build_sample(Usd.Stage.CreateInMemory()))
+    return rig, build_target(rig, {role: path for path, role in sample_skeleton.JOINTS}, "L")
+
+
+def _front_ridge_depths(target, fm):
+    """The fitted ellipsoid's front ridge (as lay_under_skin finds it) and every vertex of it:
+    (ridge depths, all depths) under the target's skin."""
+    from usdarm.fit import muscles as fmuscles
+    from usdarm.fit.surface import _perp
+
+    verts, _ = kpolygonize.polygonize(fm.shape(), 64, snap=False)
+    depth = -target.surface.signed_distance(verts)[0]
+    o, i = fm.spec.origin_point, fm.spec.insertion_point
+    centre = o + fm.spec.center_fraction * (i - o)
+    outward = _perp(centre - target.frames.gh, target.frames.d1)
+    tau = ((verts - centre) @ (i - o) / np.linalg.norm(i - o)) / fm.spec.axes[0]
+    edges = np.linspace(-fmuscles.RIDGE_EXTENT, fmuscles.RIDGE_EXTENT, fmuscles.RIDGE_SLICES + 1)
+    reach = (verts - centre) @ outward
+    ridge = [sl[np.argmax(reach[sl])] for lo, hi in zip(edges[:-1], edges[1:])
+             if (sl := np.flatnonzero((tau >= lo) & (tau < hi))).size]
+    return depth[ridge], depth
+
+
+def test_the_fitted_biceps_lies_over_the_lower_humerus_at_the_fats_depth_under_the_skin():
+    """The biceps is the superficial muscle of the front of the upper arm: fitted (here to the
+    sample's own body) its belly spans the lower two thirds of the humerus (BELLY_SPANS), its
+    front ridge lies the build's fat depth under the skin (the sample's own fat, 4.8 mm, on the
+    sample) and no point of it nearer the skin than half that; its volume is the sample's."""
+    from usdarm.fit import muscles as fmuscles
+    from usdarm.sample_arm import muscles as sample_muscles
+
+    _, target = _sample_target()
+    tmap = TemplateMap(sample_frames(), target.frames)
+    fitted = transfer_muscles(target, tmap)
+    fmuscles.lay_under_skin(target, fitted, tmap)
+    biceps = next(fm for fm in fitted if fm.name == "bicepsBrachii")
+    np.testing.assert_allclose(fmuscles.belly_stations(biceps, target.frames), fmuscles.BELLY_SPANS["bicepsBrachii"], atol=1e-6)
+    template = next(m.spec for m in sample_muscles.MUSCLES if m.name == "bicepsBrachii")
+    np.testing.assert_allclose(np.prod(biceps.spec.axes), np.prod(template.axes), rtol=0.02)
+    fat = fmuscles.fat_depth(biceps, tmap)
+    assert abs(fat - fmuscles.sample_fat_depth("bicepsBrachii")) < 0.05 * fat  # the sample's own fat
+    ridge, every = _front_ridge_depths(target, biceps)
+    assert abs(ridge.mean() - fat) < 0.15 * fat, (ridge, fat)
+    assert every.min() > 0.4 * fat, every.min()
+    assert np.all(ridge < 2.0 * fat), ridge  # the whole front under the skin, not its closest point alone
+
+
+def test_a_heavier_build_of_the_same_skeleton_has_the_same_biceps_under_a_thicker_layer():
+    """The sample's skin moved out 1 cm along its normals (the same bones, 1 cm more fat): the
+    fitted biceps keeps its size, its fat depth grows by about the centimetre, and its front
+    ridge lies that much deeper under the skin."""
+    import copy
+    import dataclasses
+
+    from usdarm.fit import muscles as fmuscles
+
+    rig, target = _sample_target()
+    skin = rig.skins[target.skin_index]
+    triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
+    normals = kmeshes.vertex_normals(skin.bind_points, triangles)
+    if np.mean(np.einsum("ij,ij->i", normals, skin.bind_points - skin.bind_points.mean(axis=0))) < 0:
+        normals = -normals  # outward
+    surface = SkinSurface(skin.bind_points + 1.0 * normals, triangles)
+    frames = copy.deepcopy(target.frames)
+    frames.measure(surface.first_hit)
+    heavier = dataclasses.replace(target, surface=surface, frames=frames)
+
+    def fitted(t):
+        tmap = TemplateMap(sample_frames(), t.frames)
+        muscles = transfer_muscles(t, tmap)
+        fmuscles.lay_under_skin(t, muscles, tmap)
+        biceps = next(fm for fm in muscles if fm.name == "bicepsBrachii")
+        return biceps, fmuscles.fat_depth(biceps, tmap), _front_ridge_depths(t, biceps)[0].mean()
+
+    lean_biceps, lean_fat, lean_ridge = fitted(target)
+    heavy_biceps, heavy_fat, heavy_ridge = fitted(heavier)
+    np.testing.assert_allclose(heavy_biceps.spec.axes, lean_biceps.spec.axes, rtol=0.005)  # a with the line o -> i as laid
+    assert 0.75 < heavy_fat - lean_fat < 1.25, (lean_fat, heavy_fat)
+    assert 0.6 < heavy_ridge - lean_ridge < 1.4, (lean_ridge, heavy_ridge)

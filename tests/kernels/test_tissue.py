@@ -139,3 +139,40 @@ def test_a_layer_as_thick_as_the_stiffness_length_passes_half():
     region = layer.smoothing[0]
     np.testing.assert_allclose(layer.scale, ktissue.transmission(ktissue.HALF_PASS * t[region] / 1.5))
     assert layer.scale[np.argmin(np.abs(t[region] - 1.5))] == pytest.approx(0.5, abs=0.01)
+
+
+def test_rest_thickness_with_the_fat_reads_no_more_than_the_fat():
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    skin = np.array([[0.5, 0.5, 3.0], [0.5, 0.5, 1.25], [0.5, 0.5, 0.5], [4.0, 0.5, 0.5]])
+    bound = np.array([True, True, True, False])
+    np.testing.assert_allclose(ktissue.rest_thickness(skin, bound, [(corners, faces)], fat=0.5), [0.5, 0.25, 0.0, 0.0])
+    with pytest.raises(ValueError, match="fat"):
+        ktissue.rest_thickness(skin, bound, [(corners, faces)], fat=-1.0)
+
+
+def test_a_layer_thickening_toward_the_bulges_flanks_narrows_it_and_one_of_the_fat_broadens_it():
+    """Why `usdarm rig` caps the measured layer at the build's fat (rest_thickness's fat): read
+    as the distance to a curved muscle, the layer thickens away from the crown of the bulge, so
+    doubling it damps the flanks more than the crown and the bulge narrows; a layer of one
+    thickness over all of it, doubled, gives a smaller and broader bulge. Width: the bulge's
+    area over its peak (sum z / max z, grid cells), which the grid's sampling does not step."""
+    points, edges = _grid(41)
+    centre = np.array([20.0, 20.0, 0.0])
+    r = np.linalg.norm(points - centre, axis=1)
+    bound = np.flatnonzero(r < 10.0)
+
+    def bulges(thickness_of):
+        out = []
+        for scale in (1.0, 2.0):
+            t = np.zeros(len(points))
+            t[bound] = scale * thickness_of(r[bound])
+            z = _push(points, ktissue.TissueLayer(points, edges, bound, 2.5, t, 2.0), centre, sigma=3.0)
+            out.append((z.max(), z.sum() / z.max()))
+        return out
+
+    (crown_peak, crown_width), (thick_peak, thick_width) = bulges(lambda d: 0.2 + 0.05 * d ** 2)
+    assert thick_peak < crown_peak and thick_width < 0.9 * crown_width
+    (thin_peak, thin_width), (fat_peak, fat_width) = bulges(lambda d: np.full_like(d, 0.5))
+    assert fat_peak < 0.9 * thin_peak and fat_width > thin_width

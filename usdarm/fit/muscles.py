@@ -13,9 +13,9 @@ arm is the mirror image (sheets' triangles are re-wound). Sheets laid under the 
 re-laid under the target's skin at the mapped depth.
 
 Under the skin (lay_under_skin): the biceps, the superficial muscle of the front of the upper
-arm, gets an anatomical belly (over the lower two thirds of the humerus, BELLY_SPANS, its volume
-kept) laid across the arm until its iso-surface lies the build's fat depth (fat_depth: the lean
-rule's fat on the arm's mean girth) under the target's skin, in the belly's upper and lower halves.
+arm, gets an anatomical belly (over the lower two thirds of the humerus, BELLY_SPANS; its
+cross-section by the lean rule on the arm's mean girth) laid across the arm until its front ridge
+lies the build's fat depth (fat_depth: the lean rule's fat on that girth) under the target's skin.
 
 Inside the skin (fit_inside): each muscle's iso-surface is polygonized and its vertices' signed
 distances to the target skin measured (closest point, sign by the interpolated vertex normal); a
@@ -221,9 +221,14 @@ SUPERFICIAL_MUSCLES = ("bicepsBrachii",)
 #: ends in its distal tendon (6-7 cm to the radial tuberosity, itself ~3 cm below the elbow
 #: axis) about 4 cm above the elbow: 0.87 of a 30 cm humerus.
 BELLY_SPANS = {"bicepsBrachii": (1.0 / 3.0, 0.87)}
-#: lay_under_skin's rounds, and the depth error (fraction of the fat depth) it stops at.
+#: lay_under_skin's rounds, and the mean depth error of the front ridge (fraction of the fat
+#: depth) it stops at.
 LAY_ROUNDS = 8
 LAY_TOLERANCE = 0.05
+#: The front ridge lay_under_skin lays under the skin: RIDGE_SLICES slices of the belly within
+#: RIDGE_EXTENT of its semi-axis a of its centre (its tapering ends lie deeper, as a belly's do).
+RIDGE_EXTENT = 0.7
+RIDGE_SLICES = 7
 
 
 @lru_cache(maxsize=None)
@@ -249,43 +254,54 @@ def belly_stations(fm: FittedMuscle, frames) -> np.ndarray:
     return np.sort((ends - frames.gh) @ frames.d1 / frames.humerus)
 
 
-def fat_depth(fm: FittedMuscle, template_map: TemplateMap) -> float:
-    """Target units: the fat the build carries over the superficial muscle ``fm``, by the lean
-    rule on the arm's mean girth over the belly: the template map scales the arm's muscles with
-    the skin's radius up to the humerus's length ratio k_bone, so with k_girth the ratio of the
-    target's mean skin radius to the sample's over the belly's stations (mean radius r_s on the
-    sample), the sample's fat f_s over that muscle becomes
-
-        min(k_girth, k_bone) f_s + max(k_girth - k_bone, 0) r_s,
-
-    the sample's own fat scaled with the arm plus the girth beyond the bone's proportions. A
-    heavier build of the same skeleton: the same muscles under a thicker layer."""
+def girth_ratios(fm: FittedMuscle, template_map: TemplateMap) -> tuple[float, float, float]:
+    """(k_girth, k_bone, r_s) over the stations of the humerus that ``fm``'s belly spans: the ratio
+    of the target's mean skin radius about the humerus to the sample's, the humerus's length
+    ratio (both target units per cm), and the sample's mean skin radius there (cm)."""
     from .template import HUMERUS_STATIONS
 
     s, t = template_map.s, template_map.t
     lo, hi = belly_stations(fm, t)
+    middle = 0.5 * (lo + hi)
     stations = (HUMERUS_STATIONS >= lo) & (HUMERUS_STATIONS <= hi)
     if not stations.any():
-        stations = np.abs(HUMERUS_STATIONS - 0.5 * (lo + hi)) == np.abs(HUMERUS_STATIONS - 0.5 * (lo + hi)).min()
+        stations = np.abs(HUMERUS_STATIONS - middle) == np.abs(HUMERUS_STATIONS - middle).min()
     r_s = float(s.radii1[stations].mean())
-    k_girth = float(t.radii1[stations].mean()) / r_s
-    k_bone = t.humerus / s.humerus
-    k_muscle = min(k_girth, k_bone)
-    return k_muscle * sample_fat_depth(fm.name) + max(k_girth - k_bone, 0.0) * r_s
+    return float(t.radii1[stations].mean()) / r_s, t.humerus / s.humerus, r_s
+
+
+def fat_depth(fm: FittedMuscle, template_map: TemplateMap) -> float:
+    """Target units: the fat the build carries over the superficial muscle ``fm``, by the lean
+    rule on the arm's mean girth over the belly (girth_ratios): the arm's muscles scale with the
+    skin's radius up to the humerus's length ratio k_bone, so the sample's fat f_s over that
+    muscle becomes
+
+        min(k_girth, k_bone) f_s + max(k_girth - k_bone, 0) r_s,
+
+    the sample's own fat scaled with the arm plus the girth beyond the bone's proportions. A
+    heavier build of the same skeleton: the same muscle under a thicker layer."""
+    k_girth, k_bone, r_s = girth_ratios(fm, template_map)
+    return min(k_girth, k_bone) * sample_fat_depth(fm.name) + max(k_girth - k_bone, 0.0) * r_s
 
 
 def lay_under_skin(target: Target, muscles: list[FittedMuscle], template_map: TemplateMap, *,
                    resolution: int | None = None) -> None:
-    """Each superficial muscle (SUPERFICIAL_MUSCLES, an ellipsoid) moved across the arm, keeping
-    its size and its direction within a few degrees, until its iso-surface lies fat_depth under
-    the target's skin at its closest, in the belly's proximal half and in its distal half alike:
-    the origin and insertion points move along the belly's outward direction from the humerus
-    axis (solving for the two halves' depth errors at once, LAY_ROUNDS rounds at most).
+    """Each superficial muscle (SUPERFICIAL_MUSCLES, an ellipsoid) given its anatomical belly and
+    laid under the target's skin at the build's fat depth (fat_depth).
 
-    The map alone scales the muscle's place with the skin's radius ray by ray, so where the
+    Belly: its ends at BELLY_SPANS of the humerus; its length with the humerus, its cross-section
+    the sample's times min(k_girth, k_bone) (girth_ratios: the lean rule on the arm's mean girth,
+    so a heavier build of the same skeleton gets the same muscle), its volume a b c kept.
+
+    Across the arm: its front ridge (per slice of the middle RIDGE_EXTENT of the belly, the
+    iso-surface's vertex farthest out along the belly's outward direction from the humerus axis)
+    is brought to fat_depth under the skin in the least-squares sense, moving the origin and
+    insertion points along that outward direction (a line's points move by (1 - s) and s of its
+    ends' moves), but no point of it nearer the skin than half that depth; LAY_ROUNDS rounds at
+    most. The map alone scales the muscle's place with the skin's radius ray by ray, so where the
     target's arm is shaped unlike the sample's (fuller over the distal humerus, a shorter bone
-    for its girth) the belly ends up deeper or shallower than the build's fat; anatomically it is
-    the muscle under the skin of the front of the upper arm, the brachialis beneath it."""
+    for its girth) the belly would lie deeper or shallower than the build's fat; anatomically it
+    is the muscle under the skin of the front of the upper arm, the brachialis beneath it."""
     from ..binding import preview_resolution_for
     from ..kernels import polygonize as kpolygonize
 
@@ -293,42 +309,52 @@ def lay_under_skin(target: Target, muscles: list[FittedMuscle], template_map: Te
     for fm in muscles:
         if fm.name not in SUPERFICIAL_MUSCLES or fm.spec.kind != KIND_POINT:
             continue
-        _span_belly(fm, frames, BELLY_SPANS[fm.name], keep_volume=True)
+        _span_belly(fm, frames, BELLY_SPANS[fm.name])
+        k_girth, k_bone, _ = girth_ratios(fm, template_map)
+        sample_axes = next(m.spec.axes for m in sample_muscles.MUSCLES if m.name == fm.name)
+        k_across = min(k_girth, k_bone)
+        fm.spec.axes = np.array([fm.spec.axes[0], *(k_across * sample_axes[1:])])
+        _span_belly(fm, frames, BELLY_SPANS[fm.name], volume_of=sample_axes * np.array([k_bone, k_across, k_across]))
         depth = fat_depth(fm, template_map)
         grid = resolution or min(preview_resolution_for(fm.shape()), FIT_MAX_RESOLUTION)
+        edges = np.linspace(-RIDGE_EXTENT, RIDGE_EXTENT, RIDGE_SLICES + 1)
         for _ in range(LAY_ROUNDS):
-            _span_belly(fm, frames, BELLY_SPANS[fm.name])
             o, i = fm.spec.origin_point, fm.spec.insertion_point
             centre = o + fm.spec.center_fraction * (i - o)
             outward = _perp(centre - frames.gh, frames.d1)
             verts, _ = kpolygonize.polygonize(fm.shape(), grid, snap=False)
             sd = target.surface.signed_distance(verts)[0]
-            along = (verts - o) @ (i - o) / ((i - o) @ (i - o))
-            rows, errors = [], []
-            for half in (along < fm.spec.center_fraction, along >= fm.spec.center_fraction):
-                k = np.flatnonzero(half)[np.argmax(sd[half])]
-                rows.append([1.0 - along[k], along[k]])
-                errors.append(-sd[k] - depth)
-            if max(abs(e) for e in errors) <= LAY_TOLERANCE * depth:
+            along = (verts - o) @ (i - o) / ((i - o) @ (i - o))  # s on the line, 0 at o, 1 at i
+            tau = (along - fm.spec.center_fraction) * np.linalg.norm(i - o) / fm.spec.axes[0]  # -1 .. 1 on the belly
+            reach = (verts - centre) @ outward
+            ridge = [sl[np.argmax(reach[sl])] for lo, hi in zip(edges[:-1], edges[1:])
+                     if (sl := np.flatnonzero((tau >= lo) & (tau < hi))).size]
+            errors = -sd[ridge] - depth  # > 0: deeper than the fat
+            shallowest = int(np.argmax(sd))
+            if np.abs(errors).mean() <= LAY_TOLERANCE * depth and -sd[shallowest] >= 0.5 * depth:
                 break
-            move_o, move_i = np.linalg.solve(np.array(rows), np.array(errors))
+            lines = np.stack([1.0 - along[ridge], along[ridge]], axis=1)
+            move_o, move_i = np.linalg.lstsq(lines, errors, rcond=None)[0]
+            after = -sd[shallowest] - ((1.0 - along[shallowest]) * move_o + along[shallowest] * move_i)
+            if after < 0.5 * depth:
+                move_o, move_i = move_o - (0.5 * depth - after), move_i - (0.5 * depth - after)
             fm.spec.origin_point = o + move_o * outward
             fm.spec.insertion_point = i + move_i * outward
             fm.spec.b_direction = _perp(fm.spec.b_direction, _unit(fm.spec.insertion_point - fm.spec.origin_point))
-        _span_belly(fm, frames, BELLY_SPANS[fm.name])
+            _span_belly(fm, frames, BELLY_SPANS[fm.name])
 
 
-def _span_belly(fm: FittedMuscle, frames, span, *, keep_volume: bool = False) -> None:
+def _span_belly(fm: FittedMuscle, frames, span, *, volume_of=None) -> None:
     """An ellipsoid's centre_fraction and a set so its belly's ends project to ``span`` (fractions
-    of the humerus) on GH -> UH; keep_volume: b and c scaled by sqrt(a_old / a_new), so a b c
-    (its volume) stays."""
+    of the humerus) on GH -> UH; volume_of: axes (3,) whose volume (a b c) it takes, b and c
+    scaled alike."""
     o, i = fm.spec.origin_point, fm.spec.insertion_point
     p_o, p_i = ((np.stack([o, i]) - frames.gh) @ frames.d1) / frames.humerus
     lo, hi = ((np.asarray(span, dtype=np.float64) - p_o) / (p_i - p_o))
     a = 0.5 * (hi - lo) * float(np.linalg.norm(i - o))
     axes = np.array(fm.spec.axes, dtype=np.float64)
-    if keep_volume:
-        axes[1:] *= np.sqrt(axes[0] / a)
+    if volume_of is not None:
+        axes[1:] *= np.sqrt(np.prod(volume_of) / (a * axes[1] * axes[2]))
     axes[0] = a
     fm.spec.axes = axes
     fm.spec.center_fraction = float(0.5 * (lo + hi))

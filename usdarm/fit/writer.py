@@ -22,7 +22,7 @@ from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
 from ..kernels import tissue as ktissue
 from .eligibility import eligibility, muscle_binding
-from .muscles import FittedMuscle, fit_inside, lay_under_skin, transfer_muscles
+from .muscles import FittedMuscle, fat_depth, fit_inside, lay_under_skin, transfer_muscles
 from .roles import ROLES, resolve_roles
 from .target import build_target
 from .template import TemplateMap, sample_frames
@@ -42,6 +42,12 @@ def tissue_stiffness_length(muscles: list[FittedMuscle]) -> float:
     biceps = next(fm for fm in muscles if fm.name == "bicepsBrachii")
     a, b = float(biceps.spec.axes[0]), float(biceps.spec.axes[1])
     return ktissue.HALF_PASS / (0.5 * np.pi * np.hypot(1.0 / a, 1.0 / b))
+
+def build_fat_depth(muscles: list[FittedMuscle], template_map) -> float:
+    """Stage units: the subcutaneous fat of a rigged body, the build's fat over its fitted biceps
+    (muscles.fat_depth); the measured tissue layer is capped at it (kernels.tissue.rest_thickness)."""
+    return fat_depth(next(fm for fm in muscles if fm.name == "bicepsBrachii"), template_map)
+
 
 #: arm:muscleReach of a rigged body, humerus lengths: skin binds through the fat to the muscle
 #: beneath it up to this far (an upper arm's radius is about 0.25-0.35 humerus lengths, so this
@@ -161,7 +167,8 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     # the fatty tissue layer: each bound vertex's distance to the nearest rest muscle iso-surface
     thickness = ktissue.rest_thickness(
         skin.skin.bind_points, values.local_weight > 0,
-        [(bound_muscles[m].preview.rest_points, bound_muscles[m].preview.faces) for m in skin.skin.muscle_ids])
+        [(bound_muscles[m].preview.rest_points, bound_muscles[m].preview.faces) for m in skin.skin.muscle_ids],
+        fat=build_fat_depth(muscles, tmap))
     bound = kbinding.BoundRig(rig=rig, skins=tuple(skins), muscles=bound_muscles)
     with Sdf.ChangeBlock():
         write_binding(layer, bound)

@@ -72,15 +72,20 @@ def transmission(kt) -> np.ndarray:
     return np.where(np.isfinite(out), out, 0.0)
 
 
-def rest_thickness(skin_points: np.ndarray, bound: np.ndarray, surfaces) -> np.ndarray:
+def rest_thickness(skin_points: np.ndarray, bound: np.ndarray, surfaces, *, fat: float | None = None) -> np.ndarray:
     """(n,) float64 tissue thickness of every skin vertex at rest, stage units.
 
     skin_points : (n, 3) rest points (the muscles' space).
     bound       : (n,) bool, the vertices bound to a muscle (the others read 0).
     surfaces    : per muscle of the skin (points (p, 3), triangles (t, 3)), its closed rest
                   iso-surface (the preview mesh).
+    fat         : optional, the subcutaneous fat's thickness (stage units, >= 0): no vertex reads more.
     Each bound vertex's distance to the nearest muscle surface, outside it (a vertex inside a
-    muscle reads 0): the layer between the skin and the muscles, whichever muscle moves it.
+    muscle reads 0): the layer between the skin and the muscles, whichever muscle moves it. With
+    ``fat``, the layer is the fat alone: where the muscle surfaces curve away from the skin (a
+    belly's flanks and ends) the gap beyond the fat is the muscle and fascia the rig does not
+    model, which carries a push as the muscle does, and a layer read thicker there would damp a
+    bulge's flanks more than its crown (a thicker layer then gives a narrower bulge, not a broader one).
     """
     x = np.asarray(skin_points, dtype=np.float64)
     rows = np.flatnonzero(np.asarray(bound, dtype=bool))
@@ -92,6 +97,10 @@ def rest_thickness(skin_points: np.ndarray, bound: np.ndarray, surfaces) -> np.n
         if len(triangles):
             nearest = np.minimum(nearest, signed_distance(points, triangles, x[rows]))
     out[rows] = np.where(np.isfinite(nearest), np.maximum(nearest, 0.0), 0.0)
+    if fat is not None:
+        if not (np.isfinite(fat) and fat >= 0.0):
+            raise ValueError(f"fat must be finite and >= 0, got {fat}")
+        out = np.minimum(out, fat)
     return out
 
 
