@@ -47,7 +47,7 @@ log = logging.getLogger("usdarm")
 #: of the shoulder girdle (their skin: the whole body but the other limbs and the head).
 ARM_MUSCLES = ("bicepsBrachii", "tricepsBrachii", "brachialis", "brachioradialis")
 #: Muscles stay this far inside the skin (fraction of the humerus length: 0.9 mm on a 30 cm one; the
-#: sample has 1-3 mm of fat over its arm muscles).
+#: sample's arm muscles lie 3.4-4.8 mm under its skin at their closest).
 CLEARANCE = 0.003
 #: Finest grid fit_inside polygonizes a muscle on (cells along its longest side).
 FIT_MAX_RESOLUTION = 96

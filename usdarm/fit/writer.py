@@ -37,8 +37,8 @@ def tissue_stiffness_length(muscles: list[FittedMuscle]) -> float:
     passes half of the fitted biceps's bulge (kernels/tissue.py). The belly pushes the layer up
     over about half a wave along the arm and half a wave across it, between its iso-surface's
     ends (2 a) and its sides (2 b, the b axis lying across the arm): wavenumber
-    k = (pi / 2) sqrt(1 / a^2 + 1 / b^2), and l = HALF_PASS / k (2.6 cm on a rigged MakeHuman body,
-    3.5 cm for the sample's biceps)."""
+    k = (pi / 2) sqrt(1 / a^2 + 1 / b^2), and l = HALF_PASS / k (2.8 cm on the rigged MakeHuman base
+    body, 3.4 cm on its average-weight young male build, 3.5 cm for the sample's biceps)."""
     biceps = next(fm for fm in muscles if fm.name == "bicepsBrachii")
     a, b = float(biceps.spec.axes[0]), float(biceps.spec.axes[1])
     return ktissue.HALF_PASS / (0.5 * np.pi * np.hypot(1.0 / a, 1.0 / b))
