@@ -95,7 +95,8 @@ def bulge_moments(rest_points: np.ndarray, triangles: np.ndarray, relaxed: np.nd
     c = sum a_i m_i x_i / V and r^2 = sum a_i m_i |x_i - c|^2 / V, a round Gaussian bump
     m = H exp(-d^2 / (2 s^2)) has V = 2 pi s^2 H and r^2 = 2 s^2, so area = pi r^2 and height =
     V / area (its peak H); the moves below a tenth of the largest are left out (the far skin's
-    small moves would weigh in the second moment by their distance squared)."""
+    small moves would weigh in the second moment by their distance squared), so a Gaussian bump
+    reads 1.21 H and 0.74 of 2 pi s^2: figures to compare between bulges, not a bump's own."""
     move = np.linalg.norm(active - relaxed, axis=1)
     corners = rest_points[triangles]
     area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
