@@ -218,8 +218,9 @@ def _relay_sheet(target: Target, source_points, mapped, radii, template_map: Tem
 SUPERFICIAL_MUSCLES = ("bicepsBrachii",)
 #: The fractions of the humerus (GH -> UH) a superficial muscle's belly spans on a fitted body: the
 #: biceps's belly covers the lower two thirds of the humerus, in front of the brachialis, and
-#: ends in its distal tendon (6-7 cm to the radial tuberosity, itself ~3 cm below the elbow
-#: axis) about 4 cm above the elbow: 0.87 of a 30 cm humerus.
+#: ends in its distal tendon a few centimetres above the elbow (chosen: 0.87, 4 cm above the
+#: elbow axis on a 30 cm humerus, the tendon running on to the radial tuberosity, 2.8 cm below
+#: the axis in the sample).
 BELLY_SPANS = {"bicepsBrachii": (1.0 / 3.0, 0.87)}
 #: lay_under_skin's rounds, and the mean depth error of the front ridge (fraction of the fat
 #: depth) it stops at.
