@@ -22,7 +22,7 @@ from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
 from ..kernels import tissue as ktissue
 from .eligibility import eligibility, muscle_binding
-from .muscles import FittedMuscle, fit_inside, transfer_muscles
+from .muscles import FittedMuscle, fat_depth, fit_inside, lay_under_skin, transfer_muscles
 from .roles import ROLES, resolve_roles
 from .target import build_target
 from .template import TemplateMap, sample_frames
@@ -37,11 +37,17 @@ def tissue_stiffness_length(muscles: list[FittedMuscle]) -> float:
     passes half of the fitted biceps's bulge (kernels/tissue.py). The belly pushes the layer up
     over about half a wave along the arm and half a wave across it, between its iso-surface's
     ends (2 a) and its sides (2 b, the b axis lying across the arm): wavenumber
-    k = (pi / 2) sqrt(1 / a^2 + 1 / b^2), and l = HALF_PASS / k (2.6 cm on a rigged MakeHuman body,
-    3.5 cm for the sample's biceps)."""
+    k = (pi / 2) sqrt(1 / a^2 + 1 / b^2), and l = HALF_PASS / k (2.8 cm on the rigged MakeHuman base
+    body, 3.4 cm on its average-weight young male build, 3.5 cm for the sample's biceps)."""
     biceps = next(fm for fm in muscles if fm.name == "bicepsBrachii")
     a, b = float(biceps.spec.axes[0]), float(biceps.spec.axes[1])
     return ktissue.HALF_PASS / (0.5 * np.pi * np.hypot(1.0 / a, 1.0 / b))
+
+def build_fat_depth(muscles: list[FittedMuscle], template_map) -> float:
+    """Stage units: the subcutaneous fat of a rigged body, the build's fat over its fitted biceps
+    (muscles.fat_depth); the measured tissue layer is capped at it (kernels.tissue.rest_thickness)."""
+    return fat_depth(next(fm for fm in muscles if fm.name == "bicepsBrachii"), template_map)
+
 
 #: arm:muscleReach of a rigged body, humerus lengths: skin binds through the fat to the muscle
 #: beneath it up to this far (an upper arm's radius is about 0.25-0.35 humerus lengths, so this
@@ -117,6 +123,7 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     target = build_target(rig0, roles, side)
     tmap = TemplateMap(sample_frames(), target.frames)
     muscles = transfer_muscles(target, tmap)
+    lay_under_skin(target, muscles, tmap)
     fit_inside(target, muscles)
 
     over = Usd.Stage.Open(layer)
@@ -160,7 +167,8 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     # the fatty tissue layer: each bound vertex's distance to the nearest rest muscle iso-surface
     thickness = ktissue.rest_thickness(
         skin.skin.bind_points, values.local_weight > 0,
-        [(bound_muscles[m].preview.rest_points, bound_muscles[m].preview.faces) for m in skin.skin.muscle_ids])
+        [(bound_muscles[m].preview.rest_points, bound_muscles[m].preview.faces) for m in skin.skin.muscle_ids],
+        fat=build_fat_depth(muscles, tmap))
     bound = kbinding.BoundRig(rig=rig, skins=tuple(skins), muscles=bound_muscles)
     with Sdf.ChangeBlock():
         write_binding(layer, bound)
