@@ -62,6 +62,7 @@ class SkinSettings:
     relax_iterations: int = 0
     slide_iterations: int = 0
     slide_fold_limit: float = 180.0
+    elbow_contact: str = "none"
     limb_hold: str = "upperArm"
     tissue_stiffness_length: float = 1.0
     muscle_reach: float = 0.0
@@ -447,6 +448,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
         slide_fold_limit=float(_get(mesh, tokens.SLIDE_FOLD_LIMIT, 180.0)),
+        elbow_contact=str(_get(mesh, tokens.ELBOW_CONTACT, "none")),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
         tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),
         muscle_reach=float(_get(mesh, tokens.MUSCLE_REACH, 0.0)),

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .global_skinning import GlobalSkinning
+from .kernels import elbow_contact as kcontact
 from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
 from .kernels import contraction as kcontraction
@@ -105,6 +106,7 @@ class _SkinEvaluator:
         self.slide = None
         self.smoothing = self.tissue = None
         self.hold = self.hold_smoothing = None
+        self.contact = None
         if not muscles or skin.settings is None or binding is None:
             return
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
@@ -117,6 +119,8 @@ class _SkinEvaluator:
                     skin.bind_points, edges, self.hold.rows, self.HOLD_SMOOTHING_EDGES)
                 inside = np.isin(region, rows)
                 self.hold_smoothing = (region[inside], rows, weights[inside])
+        if skin.settings.elbow_contact != "none":
+            self.contact, self.contact_joint = self._elbow_contact(rig, skin, edges)
         # the triangles around each vertex, for sliding's and Delta-Mush's normals: built once
         vertex_faces = (kmeshes.vertex_triangles(self.triangles, len(skin.points))
                         if skin.settings.slide_iterations > 0 or skin.settings.relax_iterations > 0 else None)
@@ -169,6 +173,26 @@ class _SkinEvaluator:
         limb_weight = (self.prepared.joint_weights * below[joints]).sum(axis=1)
         hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
         return (hold, g) if hold.rows.size else (None, -1)
+
+    def _elbow_contact(self, rig: Rig, skin, edges: np.ndarray):
+        """(ElbowContact of this skin, the humerus's joint index), or (None, -1) without GH, UH and RA roles."""
+        roles = rig.skeleton_settings.roles
+        gh, uh, ra = roles.get("GH", ""), roles.get("UH", ""), roles.get("RA", "")
+        if gh not in rig.joints or uh not in rig.joints or ra not in rig.joints:
+            return None, -1
+        g, u, r = rig.joints.index(gh), rig.joints.index(uh), rig.joints.index(ra)
+        bind = rig.bind_transforms[:, 3, :3]
+        size = COINCIDENT_JOINTS_REL * max(1.0, float(np.abs(bind).max()))
+        if not (np.linalg.norm(bind[u] - bind[g]) > size and np.linalg.norm(bind[r] - bind[u]) > size):
+            return None, -1
+        self.contact_wrist, self.contact_wrist_bind, self.contact_elbow = r, bind[r], u
+        joints = self.mapper[self.prepared.joint_indices]
+        weights = self.prepared.joint_weights
+        limb = np.array([j == gh or j.startswith(gh + "/") for j in rig.joints])
+        forearm = np.array([j == uh or j.startswith(uh + "/") for j in rig.joints])
+        contact = kcontact.ElbowContact(skin.bind_points, edges, bind[g], bind[u], bind[r],
+                                        (weights * forearm[joints]).sum(axis=1), (weights * limb[joints]).sum(axis=1))
+        return (contact, g) if contact.rows.size else (None, -1)
 
     #: The upper arm's hold (arm:limbHold) is averaged over this many median skin edge lengths.
     HOLD_SMOOTHING_EDGES = 2.5
@@ -244,6 +268,13 @@ class _SkinEvaluator:
             points[region] = global_region + (move if self.tissue is None else self.tissue.damp(move))
         if self.mush is not None:
             points = self.mush.apply(points, xforms)
+        if self.contact is not None:
+            # After Delta-Mush (which would smooth the forearm's skin back into the upper arm)
+            # and before sliding (which spreads the layer's squash): the sample at full
+            # flexion crosses 46 faces this way, 154 before Delta-Mush, 93 after sliding.
+            wrist = skinning[self.contact_wrist]
+            points = self.contact.apply(points, skinning[self.contact_joint], skinning[self.contact_elbow],
+                                        self.contact_wrist_bind @ wrist[:3, :3] + wrist[3, :3])
         if self.slide is not None:
             points = self.slide.apply(points)
         return points

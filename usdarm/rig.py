@@ -580,6 +580,9 @@ class Rig:
                 raise self._error(prim, tokens.LOCAL_DEFORMATION, f"is {settings.local_deformation!r}")
             if settings.projection_target not in tokens.PROJECTION_TARGETS:
                 raise self._error(prim, tokens.PROJECTION_TARGET, f"is {settings.projection_target!r}")
+            if settings.elbow_contact not in tokens.ELBOW_CONTACTS:
+                raise self._error(prim, tokens.ELBOW_CONTACT,
+                                  f"is {settings.elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")
             if settings.limb_hold not in tokens.LIMB_HOLDS:
                 raise self._error(prim, tokens.LIMB_HOLD,
                                   f"is {settings.limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")

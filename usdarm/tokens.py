@@ -46,6 +46,7 @@ VOLUME_MODES = ("trueVolume", "paperRule")
 PROJECTION_TARGETS = ("restValue", "alpha")
 LOCAL_DEFORMATIONS = ("bulge", "follow")
 LIMB_HOLDS = ("upperArm", "none")
+ELBOW_CONTACTS = ("none", "forearmYields")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
 ROLES = ("thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA")
@@ -71,6 +72,7 @@ LOCAL_DEFORMATION = "arm:localDeformation"
 RELAX_ITERATIONS = "arm:relaxIterations"
 SLIDE_ITERATIONS = "arm:slideIterations"
 SLIDE_FOLD_LIMIT = "arm:slideFoldLimit"
+ELBOW_CONTACT = "arm:elbowContact"
 LIMB_HOLD = "arm:limbHold"
 TISSUE_STIFFNESS_LENGTH = "arm:tissueStiffnessLength"
 MUSCLE_REACH = "arm:muscleReach"

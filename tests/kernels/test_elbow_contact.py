@@ -1,0 +1,144 @@
+"""The elbow's contact (kernels/elbow_contact.py) on a folded tube: exact at rest and under rigid
+motion, the forearm's skin out of the upper arm's (few crossing faces left, none up to 110
+degrees), the upper arm's skin untouched, and the order along the push kept."""
+
+import numpy as np
+import pytest
+
+from usdarm.kernels import elbow_contact as kcontact
+from usdarm.kernels import self_intersect as kself
+from usdarm.kernels.meshes import unique_edges
+from usdarm.kernels.skinning import prepare_lbs, skin_prepared_lbs
+
+UPPER, FORE, RADIUS = 30.0, 25.0, 4.5
+SHOULDER, ELBOW, WRIST = np.zeros(3), np.array([0.0, -UPPER, 0.0]), np.array([0.0, -UPPER - FORE, 0.0])
+
+
+def folded_tube(rings_per_cm=1.5, sections=36):
+    """A closed-ended tube along -y: GH at the origin, UH 30 below, a 25-long forearm, radius
+    4.5 (4 at the wrist); points, triangles, (n, 2) joint indices and weights (GH, UH): the
+    upper arm's down to 85 % of the humerus, then fading to the forearm by 15 % past the elbow."""
+    y = -np.linspace(-3.0, UPPER + FORE, int((UPPER + FORE + 3.0) * rings_per_cm) + 1)
+    angle = np.linspace(0.0, 2.0 * np.pi, sections, endpoint=False)
+    radius = np.interp(-y, [0.0, UPPER, UPPER + FORE], [RADIUS, RADIUS, 4.0])
+    points = np.stack([np.outer(radius, np.cos(angle)).ravel(), np.repeat(y, sections),
+                       np.outer(radius, np.sin(angle)).ravel()], axis=1)
+    idx = np.arange(points.shape[0]).reshape(len(y), sections)
+    tris = []
+    for i in range(len(y) - 1):
+        for j in range(sections):
+            a, b, c, d = idx[i, j], idx[i, (j + 1) % sections], idx[i + 1, j], idx[i + 1, (j + 1) % sections]
+            tris += [[a, c, b], [b, c, d]]
+    s = -points[:, 1] / UPPER
+    forearm = np.clip((s - 0.85) / 0.3, 0.0, 1.0)
+    indices = np.tile([0, 1], (points.shape[0], 1))
+    weights = np.stack([1.0 - forearm, forearm], axis=1)
+    return points, np.array(tris), indices, weights
+
+
+def flexion(degrees):
+    """(2, 4, 4) skinning transforms: GH still, the forearm flexed about the elbow's x axis
+    (towards +z, the front)."""
+    a = -np.radians(degrees)
+    rot = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), np.sin(a)], [0.0, -np.sin(a), np.cos(a)]])
+    m = np.eye(4)
+    m[:3, :3] = rot
+    m[3, :3] = ELBOW - ELBOW @ rot
+    return np.stack([np.eye(4), m])
+
+
+def moved(p, m):
+    return p @ m[:3, :3] + m[3, :3]
+
+
+@pytest.fixture(scope="module")
+def tube():
+    points, tris, indices, weights = folded_tube()
+    contact = kcontact.ElbowContact(points, unique_edges(np.full(len(tris), 3), tris.ravel()), SHOULDER, ELBOW,
+                                    WRIST, weights[:, 1], np.ones(len(points)))
+    return points, tris, prepare_lbs(points, indices, weights), weights, contact
+
+
+def contact_at(tube, degrees, rigid=np.eye(4)):
+    """(skinned points, contact's points, transforms) at a flexion, the whole carried by ``rigid``."""
+    points, tris, prepared, weights, contact = tube
+    xforms = flexion(degrees) @ rigid
+    skinned = skin_prepared_lbs(prepared, xforms)
+    return skinned, contact.apply(skinned, xforms[0], xforms[1], moved(WRIST, xforms[1])), xforms
+
+
+def crossing_beyond_rest(points, tris, rest):
+    return int((kself.crossing_faces(points, tris) & ~kself.crossing_faces(rest, tris)).sum())
+
+
+def test_takes_the_forearm_and_leaves_the_wall(tube):
+    points, tris, prepared, weights, contact = tube
+    assert contact.rows.size > 0 and contact.wall.size > 0
+    assert np.all(weights[contact.rows, 1] >= 0.5) and np.all(weights[contact.wall, 1] < 0.5)
+
+
+@pytest.mark.parametrize("degrees", [0.0, 20.0])
+def test_rest_pose_and_rigid_motion_return_the_input(tube, degrees):
+    # a tube bent at rest (as MakeHuman's elbow is) is its own rest: nothing moves
+    points, tris, prepared, weights, _ = tube
+    bent = skin_prepared_lbs(prepared, flexion(degrees))
+    wrist = moved(WRIST, flexion(degrees)[1])
+    contact = kcontact.ElbowContact(bent, unique_edges(np.full(len(tris), 3), tris.ravel()), SHOULDER, ELBOW,
+                                    wrist, weights[:, 1], np.ones(len(points)))
+    assert contact.apply(bent, np.eye(4), np.eye(4), wrist) is bent
+    a, b = np.radians(50.0), np.radians(-20.0)
+    rigid = np.eye(4)
+    rigid[:3, :3] = (np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+                     @ np.array([[1.0, 0.0, 0.0], [0.0, np.cos(b), -np.sin(b)], [0.0, np.sin(b), np.cos(b)]]))
+    rigid[3, :3] = [12.0, -3.0, 40.0]
+    carried = moved(bent, rigid)
+    assert contact.apply(carried, rigid, rigid, moved(wrist, rigid)) is carried
+
+
+@pytest.mark.parametrize("degrees, most", [(90.0, 0.0), (110.0, 0.0), (130.0, 0.15), (140.0, 0.1)])
+def test_flexion_leaves_few_crossing_faces(tube, degrees, most):
+    # skinning folds the forearm through the upper arm from about 100 degrees (tube: 95, 137
+    # and 169 crossing faces at 110, 130 and 140); the contact leaves none at 110 and, at
+    # full flexion, a few in the crease's blend band (weights 0.3-0.6: 20 and 14)
+    points, tris, _, weights, contact = tube
+    skinned, out, _ = contact_at(tube, degrees)
+    lbs = crossing_beyond_rest(skinned, tris, points)
+    assert crossing_beyond_rest(out, tris, points) <= most * lbs
+    if degrees >= 110.0:
+        assert lbs > 50
+    # the upper arm's skin (the wall) is not moved: its bulge is the passes' before
+    np.testing.assert_array_equal(out[contact.wall], skinned[contact.wall])
+    # and the forearm's moves stay within the layer's reach: no vertex is thrown far
+    assert np.linalg.norm(out - skinned, axis=1).max() < 2.0 * RADIUS
+
+
+def test_the_same_under_rigid_motion_of_the_flexed_arm(tube):
+    a = np.radians(35.0)
+    rigid = np.eye(4)
+    rigid[:3, :3] = [[np.cos(a), 0.0, -np.sin(a)], [0.0, 1.0, 0.0], [np.sin(a), 0.0, np.cos(a)]]
+    rigid[3, :3] = [-5.0, 8.0, 2.0]
+    _, out, _ = contact_at(tube, 130.0)
+    _, carried, _ = contact_at(tube, 130.0, rigid)
+    np.testing.assert_allclose(carried, moved(out, rigid), atol=1e-9)
+
+
+def test_order_along_the_push_is_kept(tube):
+    # a column of probe vertices along the push (+z, the front, at full flexion) through the
+    # upper arm, weighted to the forearm alone and far from the blend band at rest: after the
+    # contact they lie outside the front, in the same order, on the same column
+    points, tris, prepared, weights, contact = tube
+    xforms = flexion(130.0)
+    column = np.stack([np.full(15, 0.3), np.full(15, -0.6 * UPPER), np.linspace(-2.0, 12.0, 15)], axis=1)
+    rest_column = (column - xforms[1][3, :3]) @ np.linalg.inv(xforms[1][:3, :3])
+    rest = np.vstack([points, rest_column])
+    child = np.concatenate([weights[:, 1], np.ones(len(column))])
+    probe = kcontact.ElbowContact(rest, unique_edges(np.full(len(tris), 3), tris.ravel()), SHOULDER, ELBOW,
+                                  WRIST, child, np.ones(len(rest)))
+    skinned = np.vstack([skin_prepared_lbs(prepared, xforms), column])
+    out = probe.apply(skinned, xforms[0], xforms[1], moved(WRIST, xforms[1]))[len(points):]
+    np.testing.assert_allclose(out[:, :2], column[:, :2], atol=1e-12)
+    assert np.all(np.diff(out[:, 2]) > 0.0)
+    front = skinned[probe.wall]
+    front = front[(np.abs(front[:, 0] - 0.3) < 1.0) & (np.abs(front[:, 1] + 0.6 * UPPER) < 1.0), 2].max()
+    assert out[0, 2] > front  # the deepest probe now lies outside the upper arm's front
+    np.testing.assert_array_equal(out[-1], column[-1])  # one far enough out is left alone
