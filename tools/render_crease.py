@@ -1,13 +1,16 @@
 """Close-up of a rig's elbow (or any joint) at one time, usdarm beside plain LBS, coloured by stretch.
 
     python tools/render_crease.py RIG.usda OUT.png [--time 24] [--joint UH] [--flip] [--muscles]
+        [--slide-fold-limit DEG] [--elbow-contact none|forearmYields]
 
 RIG needs ArmSkeletonAPI roles (the sample and `usdarm rig` outputs have them). The camera looks
 along the normal of the plane of GH, UH and RA at that time (the flexion plane), from the side
 away from the thorax (--flip: from the other side), centred on the role given by --joint. Each
 skin vertex is coloured by the largest length ratio of its edges (1 = rest, clipped at 3), so a
 collapse or a tear shows as a bright patch; only the skin within 0.4 humerus lengths of the arm's
-bones is drawn. --muscles adds the preview meshes of the muscles that cross the elbow. Off-screen
+bones is drawn. --muscles adds the preview meshes of the muscles that cross the elbow.
+--slide-fold-limit and --elbow-contact evaluate usdarm with that arm:slideFoldLimit and
+arm:elbowContact instead of the ones authored. Off-screen
 (pyvista), run by hand; not used by CI.
 """
 
@@ -21,7 +24,7 @@ import pyvista as pv
 from pxr import Usd
 
 import usdarm  # noqa: F401 (registers the schema)
-from usdarm import binding
+from usdarm import binding, tokens
 from usdarm.metrics import segment_distance
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
@@ -38,9 +41,17 @@ def main(argv=None) -> int:
     parser.add_argument("--joint", default="UH", help="role to centre the view on (default UH)")
     parser.add_argument("--flip", action="store_true", help="look from the other side")
     parser.add_argument("--muscles", action="store_true", help="draw the elbow's muscles too")
+    parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
+    parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
     args = parser.parse_args(argv)
     pv.OFF_SCREEN = True
-    bound = binding.bind(Rig(Usd.Stage.Open(args.rig)))
+    loaded = Rig(Usd.Stage.Open(args.rig))
+    settings = next(sk for sk in loaded.skins if sk.settings is not None).settings
+    if args.slide_fold_limit is not None:
+        settings.slide_fold_limit = args.slide_fold_limit
+    if args.elbow_contact is not None:
+        settings.elbow_contact = args.elbow_contact
+    bound = binding.bind(loaded)
     rig = bound.rig
     s = next(i for i, skin in enumerate(rig.skins) if skin.settings is not None)
     skin = rig.skins[s]
