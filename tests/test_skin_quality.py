@@ -1,7 +1,7 @@
 """usdarm.skin_quality on the built-in sample: what the measures see at rest, at full flexion and
-at full abduction, usdarm beside plain LBS. The bounds are the skin's today (crossings: usdarm
-492 and LBS 238 faces at frame 24, 297 and 98 at frame 48); they catch a skin or a measure that
-gets worse."""
+at full abduction, usdarm beside plain LBS, also with sliding's fold limit and with the elbow's
+contact. The bounds are the skin's today (crossings: usdarm 492 and LBS 238 faces at frame 24,
+297 and 98 at frame 48); they catch a skin or a measure that gets worse."""
 
 import numpy as np
 import pytest
@@ -26,6 +26,11 @@ def measured(tmp_path_factory):
     limited = skin_quality.compare(bound, [0.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
                                    evaluator=Evaluator(bound))
     measured.update({("fold limit", t): pair for t, pair in zip((0, 24, 48), limited)})
+    # and with the elbow's contact (arm:elbowContact forearmYields) as well
+    skin.settings.elbow_contact = "forearmYields"
+    contact = skin_quality.compare(bound, [0.0, 12.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
+                                   evaluator=Evaluator(bound))
+    measured.update({("contact", t): pair for t, pair in zip((0, 12, 24, 48), contact)})
     return measured
 
 
@@ -72,3 +77,24 @@ def test_the_fold_limit_keeps_sliding_from_folding_the_crease_through_itself(mea
         assert limited.stretch_max < 0.6 * lbs.stretch_max and limited.stretch_p999 < 0.8 * lbs.stretch_p999
         assert abs(limited.volume - 1.0) < 0.03
     assert measured[("fold limit", 24)][0].front > 0.02
+
+
+def test_the_elbow_contact_takes_the_forearm_out_of_the_upper_arm(measured):
+    """With the fold limit, the elbow's contact leaves 19 and 46 crossing faces at frames 12 and
+    24 (LBS 64 and 238; the fold limit alone 297 at 24), the stretch still below LBS's, the biceps
+    side out as much as without it (the upper arm's skin is not moved), the volume within 1.1 %;
+    the rest pose is exact, and the abducted frame (the elbow back at rest) is the fold limit's."""
+    rest, _ = measured[("contact", 0)]
+    assert rest.crossing == 0 and rest.stretch_max == pytest.approx(1.0, abs=1e-4)
+    assert rest.volume == pytest.approx(1.0, abs=1e-6)
+    for t, most in ((12, 0.5), (24, 0.25)):
+        usdarm, lbs = measured[("contact", t)]
+        assert usdarm.crossing <= most * lbs.crossing
+        assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
+        assert abs(usdarm.volume - 1.0) < 0.015
+    limited, _ = measured[("fold limit", 24)]
+    usdarm, _ = measured[("contact", 24)]
+    assert usdarm.crossing < 0.25 * limited.crossing
+    assert usdarm.front == pytest.approx(limited.front, abs=0.002) and usdarm.front > 0.02
+    assert usdarm.preview_out < limited.preview_out
+    assert measured[("contact", 48)][0].row() == measured[("fold limit", 48)][0].row()
