@@ -19,6 +19,7 @@ Modules, one line each (data flows roughly top to bottom):
     pose_table      a regular grid over a muscle's relative joint poses, multilinear weights
     limb_hold       keeps the upper arm's skin outside the arm's rest volume at deep flexion
     delta_mush      Delta-Mush smoothing of the deformed skin (rest detail in smoothed frames)
+    elbow_contact   moves a flexed elbow's forearm skin out of the upper arm's, in order, into a thin layer
     skin_slide      slides the skin over its deformed surface to spread stretch and squash
     dual_quaternion UsdSkel's dual-quaternion skinning (skel:skinningMethod "dualQuaternion")
     blend_shapes    UsdSkel blend shapes: inbetween sub-shape weights, sparse offsets
