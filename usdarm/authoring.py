@@ -380,6 +380,7 @@ def apply_skin_settings(
     relax_iterations: int = 0,
     slide_iterations: int = 0,
     slide_fold_limit: float = 180.0,
+    elbow_contact: str = "none",
     limb_hold: str = "upperArm",
     tissue_stiffness_length: float = 1.0,
     muscle_reach: float = 0.0,
@@ -404,6 +405,8 @@ def apply_skin_settings(
         raise UsdArmError(path, tokens.SLIDE_ITERATIONS, f"is {slide_iterations}; it must be a whole number >= 0")
     if not (math.isfinite(slide_fold_limit) and 0.0 < slide_fold_limit <= 180.0):
         raise UsdArmError(path, tokens.SLIDE_FOLD_LIMIT, f"is {slide_fold_limit}; it must lie in (0, 180] degrees")
+    if elbow_contact not in tokens.ELBOW_CONTACTS:
+        raise UsdArmError(path, tokens.ELBOW_CONTACT, f"is {elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")
     if limb_hold not in tokens.LIMB_HOLDS:
         raise UsdArmError(path, tokens.LIMB_HOLD, f"is {limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
@@ -428,6 +431,8 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.SLIDE_ITERATIONS).Set(int(slide_iterations))
     if slide_fold_limit != 180.0:  # the fallback (no limit) is left unauthored
         mesh.GetAttribute(tokens.SLIDE_FOLD_LIMIT).Set(float(slide_fold_limit))
+    if elbow_contact != "none":  # the fallback (no contact) is left unauthored
+        mesh.GetAttribute(tokens.ELBOW_CONTACT).Set(elbow_contact)
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
     if tissue_stiffness_length != 1.0:  # the fallback is left unauthored
         mesh.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(float(tissue_stiffness_length))
