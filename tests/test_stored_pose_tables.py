@@ -150,3 +150,29 @@ def test_usdarm_bind_stores_tables_unless_told_not_to(layers):
                 assert ours[name].key == theirs[name].key
                 assert np.array_equal(ours[name].offsets, theirs[name].offsets)
                 assert np.array_equal(ours[name].scales, theirs[name].scales)
+
+
+def test_a_restored_table_keeps_the_stored_steps_once(layers):
+    """A restored table holds its preview offsets once, as the stored int16 steps (no float copy
+    beside them, half the authored int32), and blends a node's offsets as steps * offsetScale
+    rounded to float32."""
+    from usdarm import binding
+
+    _, _, _, tabled = layers
+    restored = muscle_tables.restore(binding.bind(Rig(Usd.Stage.Open(str(tabled)))))
+    for muscle in restored.muscles:
+        if muscle.spec.name not in TABULATED:
+            continue
+        table, stored = muscle.table, muscle.muscle.stored_pose_table
+        assert table.offsets.dtype == np.int16 and stored.offsets.dtype == np.int16
+        assert np.shares_memory(table.offsets, stored.offsets)
+        assert table.nbytes == (table.scales.nbytes + table.volumes.nbytes + table.paper_volumes.nbytes
+                                + 2 * 3 * table.grid.nodes * len(muscle.preview.rest_points))
+        scale = _offset_scale(tabled, muscle.spec.name)
+        assert table.offset_scale == scale
+        largest = int(np.argmax(np.abs(table.offsets).reshape(table.grid.nodes, -1).max(axis=1)))
+        assert np.abs(table.offsets[largest]).max() == muscle_tables.OFFSET_LEVELS
+        for node in (0, largest):
+            expected = (table.offsets[node].astype(np.float64) * scale).astype(np.float32)
+            offsets = table.node_offsets(node)
+            assert offsets.dtype == np.float32 and np.array_equal(offsets, expected)

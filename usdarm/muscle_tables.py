@@ -81,8 +81,10 @@ MAX_NODES = 160
 @dataclass(eq=False)
 class MuscleTable:
     """One muscle's states at the nodes of a PoseGrid (module doc); arrays (nodes,) and offsets
-    (nodes, v, 3) float32. volume_mode: the arm:volumeMode the states were held with. key:
-    table_key of what it was built from ("" where not known)."""
+    (nodes, v, 3): float32 stage units, or with offset_scale the stored integer steps of
+    offset_scale stage units (restore_table; node_offsets gives either as float32).
+    volume_mode: the arm:volumeMode the states were held with. key: table_key of what it was
+    built from ("" where not known)."""
 
     grid: PoseGrid
     pivot: np.ndarray
@@ -93,6 +95,14 @@ class MuscleTable:
     paper_volumes: np.ndarray
     offsets: np.ndarray
     key: str = ""
+    offset_scale: float | None = None
+
+    def node_offsets(self, node: int) -> np.ndarray:
+        """(v, 3) float32 preview offsets of one node, stage units (stored steps times
+        offset_scale in doubles, rounded to float32 once)."""
+        if self.offset_scale is None:
+            return self.offsets[node]
+        return np.multiply(self.offsets[node], self.offset_scale, dtype=np.float64).astype(np.float32)
 
     def coordinates(self, relative: np.ndarray) -> np.ndarray:
         return pose_coordinates(relative, self.pivot, self.length)
@@ -119,7 +129,7 @@ class MuscleTable:
         points = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
         for node, weight in zip(nodes, weights):
             if weight != 0.0:
-                points += weight * self.offsets[node]
+                points += weight * self.node_offsets(node)
         # the interpolated offsets of a preview that folds (the inside of a bend) blend two
         # relaxed folds, which need not enclose what either does: the mesh is offset along its
         # normals to the held volume (reported volumes are the rest preview's times the ratio held)
@@ -281,17 +291,16 @@ def quantize_offsets(offsets: np.ndarray) -> tuple[np.ndarray, float]:
 
 def restore_table(stored, vertices: int) -> MuscleTable | None:
     """The MuscleTable of a rig.StoredPoseTable for a preview of ``vertices`` points, None where
-    its offsets are not (nodes, vertices, 3); offsets dequantized to float32."""
+    its offsets are not (nodes, vertices, 3). The table keeps the stored integer steps (a view,
+    no copy) and dequantizes a node's offsets where a frame blends it (MuscleTable.node_offsets):
+    a float32 copy of them would double the table's memory for the whole bake."""
     grid = stored.grid
     if stored.offsets.size != grid.nodes * vertices * 3:
         return None
     steps = stored.offsets.reshape(grid.nodes, vertices, 3)
-    offsets = np.empty(steps.shape, dtype=np.float32)
-    for node in range(grid.nodes):  # node by node: no float64 copy of the whole table at once
-        offsets[node] = steps[node] * float(stored.offset_scale)
     return MuscleTable(grid, stored.pivot, stored.length, stored.volume_mode, stored.scales,
                        stored.volumes.astype(np.float64), stored.paper_volumes.astype(np.float64),
-                       offsets, key=stored.key)
+                       steps, key=stored.key, offset_scale=float(stored.offset_scale))
 
 
 def restore(bound, times=None, *, volume_mode: str | None = None):

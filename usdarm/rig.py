@@ -167,8 +167,9 @@ class StoredPoseTable:
 
     key: muscle_tables.table_key of what it was built from. grid: its PoseGrid; pivot (3,),
     length, volume_mode; scales (nodes,) float64, volumes and paper_volumes (nodes,) float32;
-    offsets (nodes * v * 3,) int32 in [-32767, 32767], times offset_scale the preview offsets in
-    stage units.
+    offsets (nodes * v * 3,) int16 (int32 where a value lies outside int16's range) steps, times
+    offset_scale the preview offsets in stage units: the authored int32 in half the memory (the
+    sample's tables hold 16.7 MB of them as int32), which the restored table keeps as they are.
     """
 
     key: str
@@ -209,6 +210,8 @@ def read_stored_pose_table(prim: Usd.Prim) -> StoredPoseTable | None:
     volumes = np.asarray(volumes, dtype=np.float32)
     paper_volumes = np.asarray(paper_volumes, dtype=np.float32)
     offsets = np.asarray(offsets, dtype=np.int32)
+    if offsets.size and np.iinfo(np.int16).min <= offsets.min() and offsets.max() <= np.iinfo(np.int16).max:
+        offsets = offsets.astype(np.int16)  # a copy: the authored Vt array is let go
     nodes = int(np.prod(counts))
     if (center.shape != (6,) or axes.shape != (len(counts), 6) or low.shape != counts.shape
             or step.shape != counts.shape or np.any(counts < 1) or len(scales) != nodes
