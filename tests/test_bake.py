@@ -106,6 +106,24 @@ def test_a_bake_of_a_bound_layer_polygonizes_nothing_and_imports_no_solver(tube,
     assert (tmp_path / "one.usda").is_file()
 
 
+def test_frames_as_written_write_the_layer_of_float64_frames(tube):
+    """bake_file's frames (bake_frames(as_written=True): float32 points, half the memory while in
+    flight) write the very layer that the Evaluator's float64 frames do."""
+    from pxr import Sdf
+
+    bound = binding.bind(Rig(Usd.Stage.Open(str(tube))))
+    times = bound.rig.time_codes()
+    layers = []
+    for as_written in (False, True):
+        frames = list(bake.bake_frames(bound, times, threads=2, as_written=as_written))
+        dtypes = {p.dtype for f in frames for p in f.skin_points + f.muscle_points}
+        assert dtypes == ({np.dtype(np.float32)} if as_written else {np.dtype(np.float64)})
+        layer = Sdf.Layer.CreateAnonymous(".usda")
+        bake.write_bake(layer, bound, iter(frames))
+        layers.append(layer.ExportToString())
+    assert layers[0] == layers[1]
+
+
 def test_bake_previews_and_pose_tables(tube, tmp_path):
     """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
     --previews rest writes the rest previews carried by their origin joints; --pose-tables

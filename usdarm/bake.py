@@ -218,7 +218,10 @@ def write_pose_table(layer: Sdf.Layer, muscle) -> None:
 
     table = muscle.table
     grid = table.grid
-    steps, scale = quantize_offsets(table.offsets)
+    if table.offset_scale is None:
+        steps, scale = quantize_offsets(table.offsets)
+    else:  # a restored table: its stored steps as they are
+        steps, scale = table.offsets.astype(np.int32), table.offset_scale
     prim = _over(layer, muscle.spec.path)
     values = [
         (tokens.POSE_TABLE_KEY, Sdf.ValueTypeNames.String, table.key),
@@ -484,8 +487,23 @@ def map_large_blocks() -> None:
     mallopt(m_mmap_threshold, MMAP_THRESHOLD_BYTES)
 
 
+def frame_as_written(frame):
+    """A FrameResult whose skin points, normals and muscle points are the float32 arrays
+    write_bake authors (the same values: write_bake rounds float64 points to float32 alike), in
+    half the memory of float64 ones while the frame waits to be written (2 * threads frames; at
+    16x the sample's skin, 5.9 MB less a frame)."""
+    import dataclasses
+
+    def f32(points):
+        return None if points is None else np.ascontiguousarray(points, dtype=np.float32)
+
+    return dataclasses.replace(frame, skin_points=[f32(p) for p in frame.skin_points],
+                               skin_normals=[f32(n) for n in frame.skin_normals],
+                               muscle_points=[f32(p) for p in frame.muscle_points])
+
+
 def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
-                progress=None, threads: int | None = None, previews: str = "animated"):
+                progress=None, threads: int | None = None, previews: str = "animated", as_written: bool = False):
     """Evaluate every time, yielding FrameResults in time order (no writes).
 
     Frames are independent of each other, so ``threads`` of them (default bake_threads())
@@ -494,17 +512,23 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
     so the output is the same for any number of threads. At most 2 * threads frames are held at
     a time. ``progress`` is called once per frame. ``previews``: Evaluator's (evaluate.PREVIEW_MODES;
     "none" yields frames without muscle previews or volumes, and write_bake writes none).
+    as_written: each frame as frame_as_written gives it, converted in the thread that evaluated
+    it (for write_bake, which writes the same values from either).
     """
     from .evaluate import Evaluator
 
     evaluator = Evaluator(bound, muscles=muscles, volume_mode=volume_mode, previews=previews)
+    evaluate = evaluator.evaluate
+    if as_written:
+        def evaluate(t, evaluate=evaluator.evaluate):
+            return frame_as_written(evaluate(t))
     if muscles:  # (a global-only Evaluator prepares skinning alone: little to hand back)
         release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
     upcoming = iter(times)
     for t in upcoming:
         start = time.perf_counter()
-        frame = evaluator.evaluate(t)
+        frame = evaluate(t)
         cheap = time.perf_counter() - start < SERIAL_FRAME_SECONDS
         if progress is not None:
             progress()
@@ -520,14 +544,14 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
         pending = collections.deque()
         try:
             for t in upcoming:
-                pending.append(pool.submit(evaluator.evaluate, t))
+                pending.append(pool.submit(evaluate, t))
                 if len(pending) >= 2 * threads:
                     break
             while pending:
                 frame = pending.popleft().result()
                 t = next(upcoming, None)
                 if t is not None:
-                    pending.append(pool.submit(evaluator.evaluate, t))
+                    pending.append(pool.submit(evaluate, t))
                 if progress is not None:
                     progress()
                 yield frame
@@ -589,7 +613,8 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            frames = bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance, previews=previews)
+            frames = bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance, previews=previews,
+                                 as_written=True)
             report = write_bake(layer, bound, frames, others=others)
         layer.Save()
     return report
