@@ -49,6 +49,30 @@ def test_missing_input_is_one_line_and_no_traceback(tmp_path):
     assert not out.exists()
 
 
+def test_the_process_entry_exits_with_the_command_s_code_after_freezing_the_collector(tube, tmp_path):
+    """cli.run (the `usdarm` script's and `python -m usdarm`'s entry): the command's exit status,
+    its output complete, and every object alive at its end frozen (gc.freeze) before the
+    interpreter's exit collections, which then walk none of them."""
+    script = (
+        "import atexit, gc, sys\n"
+        "atexit.register(lambda: print('frozen', gc.get_freeze_count()))\n"
+        "from usdarm import cli\n"
+        "sys.argv = ['usdarm', *sys.argv[1:]]\n"
+        "cli.run()\n"
+    )
+    out = tmp_path / "one.usda"
+    done = subprocess.run([sys.executable, "-c", script, "bake", "-q", str(tube), "-o", str(out), "--start", "1",
+                           "--end", "1"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert out.is_file() and int(done.stdout.split("frozen")[-1]) > 10_000
+    missing = subprocess.run([sys.executable, "-c", script, "bake", str(tmp_path / "nope.usda"), "-o", str(out)],
+                             capture_output=True, text=True)
+    assert missing.returncode == 2 and "nope.usda" in missing.stderr
+    from importlib.metadata import entry_points
+
+    assert [e.value for e in entry_points(group="console_scripts", name="usdarm")] == ["usdarm.cli:run"]
+
+
 def _one_error_line(capsys, *words) -> None:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("usdarm: error:"), err

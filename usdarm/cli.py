@@ -456,5 +456,19 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_FINDINGS
 
 
+def run() -> None:
+    """The process entry point (the ``usdarm`` script, ``python -m usdarm``): main's exit status,
+    and a cheap exit. The objects alive when the command is done (numba's and USD's Python
+    objects, ~130,000 after a bake) are moved out of the garbage collector's reach first
+    (gc.freeze), so the collections the interpreter runs as it exits do not walk them: a
+    one-frame bake of the sample spends 0.3 s in them otherwise. The process frees them as it
+    ends; every output is complete and closed by then."""
+    code = main()
+    import gc
+
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()
