@@ -124,6 +124,39 @@ def test_frames_as_written_write_the_layer_of_float64_frames(tube):
     assert layers[0] == layers[1]
 
 
+def test_the_collector_skips_what_was_alive_and_is_left_as_it_was(tube, tmp_path, monkeypatch):
+    """bake_file's collections skip the objects alive before them (gc.freeze at its start and
+    after the bind) and the collector is left as it was, unfrozen, afterwards; where a caller
+    froze objects already, nothing is frozen or unfrozen."""
+    import gc
+
+    counts = []
+    bind = binding.bind
+
+    def counting_bind(rig, **kwargs):
+        counts.append(gc.get_freeze_count())
+        return bind(rig, **kwargs)
+
+    monkeypatch.setattr(binding, "bind", counting_bind)
+    assert gc.get_freeze_count() == 0
+    bake.bake_file(tube, tmp_path / "a.usdc", progress=False, start=1, end=1)
+    assert counts[0] > 10_000 and gc.get_freeze_count() == 0
+    with bake.collector_skipping_older_objects() as skip:
+        frozen = gc.get_freeze_count()
+        alive = [[] for _ in range(1000)]  # (lists: tracked by the collector)
+        skip()
+        assert frozen > 0 and gc.get_freeze_count() >= frozen + len(alive)
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        theirs = gc.get_freeze_count()
+        bake.bake_file(tube, tmp_path / "b.usdc", progress=False, start=1, end=1)
+        # neither frozen more (the bake's objects) nor unfrozen (theirs), some of theirs freed since
+        assert theirs - 1000 < gc.get_freeze_count() <= theirs
+    finally:
+        gc.unfreeze()
+
+
 def test_bake_previews_and_pose_tables(tube, tmp_path):
     """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
     --previews rest writes the rest previews carried by their origin joints; --pose-tables

@@ -73,6 +73,21 @@ def test_the_process_entry_exits_with_the_command_s_code_after_freezing_the_coll
     assert [e.value for e in entry_points(group="console_scripts", name="usdarm")] == ["usdarm.cli:run"]
 
 
+def test_a_command_s_imports_pause_the_collector_and_leave_it_as_it_was():
+    import gc
+
+    from usdarm.cli import _collector_paused
+
+    for enabled in (True, False):
+        (gc.enable if enabled else gc.disable)()
+        try:
+            with _collector_paused():
+                assert not gc.isenabled()
+            assert gc.isenabled() == enabled
+        finally:
+            gc.enable()
+
+
 def _one_error_line(capsys, *words) -> None:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("usdarm: error:"), err

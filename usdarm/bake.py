@@ -16,7 +16,9 @@ result (usdarm/other_prims.py).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import gc
 import logging
 import os
 import time
@@ -587,6 +589,40 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     from .progress import ProgressBar
 
     map_large_blocks()
+    with collector_skipping_older_objects() as skip_older:
+        return _bake_file(input_path, output_path, skip_older, start=start, end=end, volume_mode=volume_mode,
+                          progress=progress, clip_range=clip_range, times=times, previews=previews,
+                          pose_tables=pose_tables, pose_table_times=pose_table_times)
+
+
+@contextlib.contextmanager
+def collector_skipping_older_objects():
+    """Yields skip(): every object alive when it is called (and at the block's start) is out of
+    the garbage collector's reach (gc.freeze) until the block ends (gc.unfreeze), so the
+    collections in between walk only what the block made since. A bake's process holds ~130,000
+    objects of numba, scipy and USD (imports, kernels loaded) that no frame frees, and each
+    full collection walks them all under the GIL: 0.2-0.35 s of a bake of the sample, a tenth
+    of a one-frame bake. Nothing is frozen where objects are frozen already (a caller's own
+    gc.freeze): the block then leaves the collector as it was."""
+    own = gc.get_freeze_count() == 0
+
+    def skip():
+        if own:
+            gc.freeze()
+
+    skip()
+    try:
+        yield skip
+    finally:
+        if own:
+            gc.unfreeze()
+
+
+def _bake_file(input_path: Path, output_path: Path, skip_older, *, start, end, volume_mode, progress, clip_range,
+               times, previews, pose_tables, pose_table_times) -> BakeReport:
+    """bake_file's work; skip_older: collector_skipping_older_objects' skip."""
+    from .progress import ProgressBar
+
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
@@ -596,6 +632,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     times = rig.time_codes(start, end) if times is None else sorted(float(t) for t in times)
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
+    skip_older()
     bound = binding.bind(rig)
     if pose_tables:
         from . import muscle_tables
@@ -606,6 +643,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
         from . import muscle_tables
 
         bound = muscle_tables.restore(bound, volume_mode=volume_mode)
+    skip_older()  # the objects of the kernels bind loaded
     others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")

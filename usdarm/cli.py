@@ -13,6 +13,7 @@ stderr as ``usdarm: ...`` lines; ``-q`` leaves only the errors.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 import textwrap
@@ -265,7 +266,8 @@ def _cmd_sample(args) -> int:
 
 
 def _cmd_bind(args) -> int:
-    from . import bake
+    with _collector_paused():
+        from . import bake
 
     bake.bind_file(args.input, args.output, rebind=args.rebind, pose_tables=args.pose_tables)
     _done(args, f"wrote {args.output}: {args.input}'s skin bindings")
@@ -273,7 +275,8 @@ def _cmd_bind(args) -> int:
 
 
 def _cmd_bake(args) -> int:
-    from . import bake
+    with _collector_paused():
+        from . import bake
 
     volume_mode = None if args.volume_mode == "auto" else args.volume_mode
     if args.chunk_frames is None and (args.workers is not None or args.scheduler is not None):
@@ -401,6 +404,23 @@ COMMANDS = {
     "import-scan": _cmd_import_scan,
     "activate": _cmd_activate,
 }
+
+
+@contextlib.contextmanager
+def _collector_paused():
+    """No garbage collection within the block (gc.disable; enabled after it unless it was off
+    already), for a command's imports: they allocate ~100,000 objects that all stay alive
+    (numba, scipy, USD, the kernels), so the ~200 collections they set off find nothing to free
+    (0.1-0.2 s of a bake's start-up)."""
+    import gc
+
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 class _StderrHandler(logging.StreamHandler):
