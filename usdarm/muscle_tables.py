@@ -52,7 +52,7 @@ from .kernels import muscles as kmuscles
 from .kernels import preview as kpreview
 from .kernels.delta_mush import rigid_transforms
 from .kernels.parameterize import reconstruct
-from .kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates
+from .kernels.pose_table import PoseGrid, add_quantized, pose_coordinates, relative_from_coordinates
 
 __all__ = ["MAX_NODES", "NODE_RTOL", "NODE_SPACING", "OFFSET_LEVELS", "TABLE_FORMAT", "MuscleTable", "quantize_offsets",
            "restore", "restore_table", "table_key", "tabulate", "tabulate_muscles"]
@@ -127,9 +127,12 @@ class MuscleTable:
         if not with_points:
             return shape, None, volume, paper_volume, scale
         points = reconstruct(muscle.shape, shape, muscle.preview.element, muscle.preview.coords)
-        for node, weight in zip(nodes, weights):
-            if weight != 0.0:
-                points += weight * self.node_offsets(node)
+        if self.offset_scale is None:
+            for node, weight in zip(nodes, weights):
+                if weight != 0.0:
+                    points += weight * self.offsets[node]
+        else:  # node_offsets' values, blended in one pass
+            add_quantized(points, self.offsets, nodes, weights, self.offset_scale)
         # the interpolated offsets of a preview that folds (the inside of a bend) blend two
         # relaxed folds, which need not enclose what either does: the mesh is offset along its
         # normals to the held volume (reported volumes are the rest preview's times the ratio held)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from usdarm.kernels.pose_table import PoseGrid, pose_coordinates, relative_from_coordinates, rotation_vector
+from usdarm.kernels.pose_table import (PoseGrid, add_quantized, pose_coordinates, relative_from_coordinates,
+                                      rotation_vector)
 
 
 def _rotation(axis, angle):
@@ -104,3 +105,26 @@ def test_an_end_pose_moved_by_rounding_is_still_on_a_thin_axis():
         assert cell is not None and cell[1].sum() == pytest.approx(1.0)
     beyond = grid.center + (grid.low - np.array([0.0, 3.0 * grid.residual])) @ grid.axes
     assert grid.cell(beyond) is None
+
+
+def test_add_quantized_gives_numpy_s_per_node_blend_exactly():
+    """The compiled blend is, bit for bit, numpy's node by node: each node's steps times the scale
+    rounded to float32, times its weight, added in node order; a node of weight 0 adds nothing
+    (not even 0.0 onto -0.0)."""
+    rng = np.random.default_rng(5)
+    steps = rng.integers(-32767, 32768, size=(9, 40, 3)).astype(np.int16)
+    scale = 3.7e-6
+    points = rng.normal(size=(40, 3))
+    points[0, 0] = -0.0
+    nodes = np.array([4, 0, 7, 2], dtype=np.int64)
+    weights = np.array([0.5, 0.0, 0.3125, 0.1875])
+    expected = points.copy()
+    for node, weight in zip(nodes, weights):
+        if weight != 0.0:
+            expected += weight * (steps[node] * scale).astype(np.float32)
+    ours = points.copy()
+    add_quantized(ours, steps, nodes, weights, scale)
+    assert ours.tobytes() == expected.tobytes()
+    still = np.full((40, 3), -0.0)
+    add_quantized(still, steps, nodes[1:2], weights[1:2], scale)
+    assert np.all(np.signbit(still))

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
-__all__ = ["MAX_AXES", "PoseGrid", "pose_coordinates", "relative_from_coordinates", "rotation_vector"]
+__all__ = ["MAX_AXES", "PoseGrid", "add_quantized", "pose_coordinates", "relative_from_coordinates",
+           "rotation_vector"]
 
 #: Principal axes of the poses a grid spans at most (2^MAX_AXES nodes per interpolation).
 MAX_AXES = 3
@@ -160,3 +162,26 @@ class PoseGrid:
         weights = np.prod(np.where(corners == 1, frac, 1.0 - frac), axis=1)
         nodes = np.ravel_multi_index(tuple((base + corners).T), tuple(self.counts))
         return nodes, weights
+
+
+def add_quantized(points: np.ndarray, steps: np.ndarray, nodes: np.ndarray, weights: np.ndarray,
+                  scale: float) -> None:
+    """points (v, 3) float64 += the sum over a cell's nodes of weight * float32(steps[node] * scale),
+    in place: node values stored as integer steps (nodes, v, 3) of ``scale``, dequantized to float32
+    and blended in one pass, without the per-node float copies numpy makes. Nodes of weight 0 are
+    skipped. The same numbers, element by element and node by node, as
+    ``points += weight * (steps[node] * scale).astype(np.float32)`` for each node of non-zero weight."""
+    _add_quantized(points, np.ascontiguousarray(steps), np.asarray(nodes, dtype=np.int64),
+                   np.asarray(weights, dtype=np.float64), float(scale))
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_quantized(points, steps, nodes, weights, scale):
+    for k in range(nodes.shape[0]):
+        weight = weights[k]
+        if weight == 0.0:
+            continue
+        node = steps[nodes[k]]
+        for i in range(points.shape[0]):
+            for c in range(3):
+                points[i, c] += weight * np.float64(np.float32(node[i, c] * scale))
