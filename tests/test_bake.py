@@ -157,6 +157,32 @@ def test_the_collector_skips_what_was_alive_and_is_left_as_it_was(tube, tmp_path
         gc.unfreeze()
 
 
+def test_a_written_frame_is_let_go_before_the_next_is_evaluated(tube, monkeypatch):
+    """write_bake and bake_frames hold no frame they are done with while the next one is evaluated
+    (one thread: no frame in flight), so a bake's memory holds the output and the frames in flight."""
+    import gc
+    import weakref
+
+    from usdarm import evaluate
+
+    bound = binding.bind(Rig(Usd.Stage.Open(str(tube))))
+    made, alive_at_calls = [], []
+    plain = evaluate.Evaluator.evaluate
+
+    def counting(self, t):
+        gc.collect()
+        alive_at_calls.append(sum(ref() is not None for ref in made))
+        frame = plain(self, t)
+        made.append(weakref.ref(frame))
+        return frame
+
+    monkeypatch.setattr(evaluate.Evaluator, "evaluate", counting)
+    from pxr import Sdf
+
+    bake.write_bake(Sdf.Layer.CreateAnonymous(".usda"), bound, bake.bake_frames(bound, bound.rig.time_codes(), threads=1))
+    assert len(alive_at_calls) == len(bound.rig.time_codes()) >= 3 and alive_at_calls == [0] * len(alive_at_calls)
+
+
 def test_bake_previews_and_pose_tables(tube, tmp_path):
     """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
     --previews rest writes the rest previews carried by their origin joints; --pose-tables

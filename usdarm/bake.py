@@ -369,7 +369,7 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
                 muscle_paths.append((points.path, extent.path, volume.path))
 
     times, volumes, paper_volumes = [], [], []
-    frame = first
+    frame, first = first, None  # no name holds a written frame: only those in flight stay in memory
     while frame is not None:
         t = frame.time
         other = others.evaluate(t) if others is not None and others.prims else None
@@ -390,6 +390,7 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
         times.append(t)
         volumes.append(frame.muscle_volumes)
         paper_volumes.append(frame.paper_volumes)
+        frame = None  # let the written frame go while the next one is awaited
         frame = next(frames, None)
     n = len(muscle_paths)
     return BakeReport(
@@ -535,6 +536,7 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
         if progress is not None:
             progress()
         yield frame
+        del frame  # the caller's now: not held here while the next one is evaluated
         if threads > 1 and not cheap:
             break  # frames worth a thread each: the rest go to the pool
     else:
@@ -557,6 +559,7 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
                 if progress is not None:
                     progress()
                 yield frame
+                del frame  # the caller's now: not held here while the next one is awaited
         finally:
             for future in pending:
                 future.cancel()
