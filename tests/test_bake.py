@@ -183,6 +183,32 @@ def test_a_written_frame_is_let_go_before_the_next_is_evaluated(tube, monkeypatc
     assert len(alive_at_calls) == len(bound.rig.time_codes()) >= 3 and alive_at_calls == [0] * len(alive_at_calls)
 
 
+def test_a_fresh_one_frame_bake_compiles_no_kernel(tube, tmp_path):
+    """A second fresh `usdarm bake` of one frame loads every numba kernel it calls from numba's
+    cache on disk (cache=True): no compilation at start-up (the first process may compile)."""
+    bound = tmp_path / "bound.usdc"
+    bake.bind_file(tube, bound)
+    script = (
+        "import json, sys\n"
+        "import numba.core.registry\n"
+        "from usdarm import cli\n"
+        "code = cli.main(['bake', '-q', sys.argv[1], '-o', sys.argv[2], '--start', '2', '--end', '2'])\n"
+        "hits = misses = 0\n"
+        "for name, module in list(sys.modules.items()):\n"
+        "    if name.startswith('usdarm.kernels.'):\n"
+        "        for value in vars(module).values():\n"
+        "            if isinstance(value, numba.core.registry.CPUDispatcher):\n"
+        "                hits += sum(value.stats.cache_hits.values())\n"
+        "                misses += sum(value.stats.cache_misses.values())\n"
+        "print(json.dumps([hits, misses]))\n"
+        "sys.exit(code)\n"
+    )
+    runs = [subprocess.run([sys.executable, "-c", script, str(bound), str(tmp_path / "one.usdc")], check=True,
+                           capture_output=True, text=True) for _ in range(2)]
+    hits, misses = json.loads(runs[1].stdout.strip().splitlines()[-1])
+    assert hits >= 10 and misses == 0, (hits, misses)
+
+
 def test_bake_previews_and_pose_tables(tube, tmp_path):
     """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
     --previews rest writes the rest previews carried by their origin joints; --pose-tables
