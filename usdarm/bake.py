@@ -493,7 +493,7 @@ def map_large_blocks() -> None:
 def frame_as_written(frame):
     """A FrameResult whose skin points, normals and muscle points are the float32 arrays
     write_bake authors (the same values: write_bake rounds float64 points to float32 alike), in
-    half the memory of float64 ones while the frame waits to be written (2 * threads frames; at
+    half the memory of float64 ones while the frame waits to be written (threads + 1 frames; at
     16x the sample's skin, 5.9 MB less a frame)."""
     import dataclasses
 
@@ -512,9 +512,12 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
     Frames are independent of each other, so ``threads`` of them (default bake_threads())
     are evaluated at once, unless the first frame took less than SERIAL_FRAME_SECONDS; the
     kernels are compiled without the GIL. Each frame's result is a function of its time alone,
-    so the output is the same for any number of threads. At most 2 * threads frames are held at
-    a time. ``progress`` is called once per frame. ``previews``: Evaluator's (evaluate.PREVIEW_MODES;
-    "none" yields frames without muscle previews or volumes, and write_bake writes none).
+    so the output is the same for any number of threads. At most threads + 1 frames are in
+    flight (evaluated or waiting to be taken): one more than the threads keeps every thread busy
+    while the caller writes a frame, and each more holds a frame's points for nothing (5.9 MB
+    at 16x the sample's skin as written). ``progress`` is called once per frame. ``previews``:
+    Evaluator's (evaluate.PREVIEW_MODES; "none" yields frames without muscle previews or
+    volumes, and write_bake writes none).
     as_written: each frame as frame_as_written gives it, converted in the thread that evaluated
     it (for write_bake, which writes the same values from either).
     """
@@ -549,7 +552,7 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
         try:
             for t in upcoming:
                 pending.append(pool.submit(evaluate, t))
-                if len(pending) >= 2 * threads:
+                if len(pending) >= threads + 1:
                     break
             while pending:
                 frame = pending.popleft().result()
