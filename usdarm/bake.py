@@ -592,8 +592,6 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     on the muscles (its default) are interpolated where their key still matches
     (muscle_tables.restore; keyed over the whole animation, so every chunk restores the same).
     """
-    from .progress import ProgressBar
-
     map_large_blocks()
     with collector_skipping_older_objects() as skip_older:
         return _bake_file(input_path, output_path, skip_older, start=start, end=end, volume_mode=volume_mode,
