@@ -106,6 +106,109 @@ def test_a_bake_of_a_bound_layer_polygonizes_nothing_and_imports_no_solver(tube,
     assert (tmp_path / "one.usda").is_file()
 
 
+def test_frames_as_written_write_the_layer_of_float64_frames(tube):
+    """bake_file's frames (bake_frames(as_written=True): float32 points, half the memory while in
+    flight) write the very layer that the Evaluator's float64 frames do."""
+    from pxr import Sdf
+
+    bound = binding.bind(Rig(Usd.Stage.Open(str(tube))))
+    times = bound.rig.time_codes()
+    layers = []
+    for as_written in (False, True):
+        frames = list(bake.bake_frames(bound, times, threads=2, as_written=as_written))
+        dtypes = {p.dtype for f in frames for p in f.skin_points + f.muscle_points}
+        assert dtypes == ({np.dtype(np.float32)} if as_written else {np.dtype(np.float64)})
+        layer = Sdf.Layer.CreateAnonymous(".usda")
+        bake.write_bake(layer, bound, iter(frames))
+        layers.append(layer.ExportToString())
+    assert layers[0] == layers[1]
+
+
+def test_the_collector_skips_what_was_alive_and_is_left_as_it_was(tube, tmp_path, monkeypatch):
+    """bake_file's collections skip the objects alive before them (gc.freeze at its start and
+    after the bind) and the collector is left as it was, unfrozen, afterwards; where a caller
+    froze objects already, nothing is frozen or unfrozen."""
+    import gc
+
+    counts = []
+    bind = binding.bind
+
+    def counting_bind(rig, **kwargs):
+        counts.append(gc.get_freeze_count())
+        return bind(rig, **kwargs)
+
+    monkeypatch.setattr(binding, "bind", counting_bind)
+    assert gc.get_freeze_count() == 0
+    bake.bake_file(tube, tmp_path / "a.usdc", progress=False, start=1, end=1)
+    assert counts[0] > 10_000 and gc.get_freeze_count() == 0
+    with bake.collector_skipping_older_objects() as skip:
+        frozen = gc.get_freeze_count()
+        alive = [[] for _ in range(1000)]  # (lists: tracked by the collector)
+        skip()
+        assert frozen > 0 and gc.get_freeze_count() >= frozen + len(alive)
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        theirs = gc.get_freeze_count()
+        bake.bake_file(tube, tmp_path / "b.usdc", progress=False, start=1, end=1)
+        # neither frozen more (the bake's objects) nor unfrozen (theirs), some of theirs freed since
+        assert theirs - 1000 < gc.get_freeze_count() <= theirs
+    finally:
+        gc.unfreeze()
+
+
+def test_a_written_frame_is_let_go_before_the_next_is_evaluated(tube, monkeypatch):
+    """write_bake and bake_frames hold no frame they are done with while the next one is evaluated
+    (one thread: no frame in flight), so a bake's memory holds the output and the frames in flight."""
+    import gc
+    import weakref
+
+    from usdarm import evaluate
+
+    bound = binding.bind(Rig(Usd.Stage.Open(str(tube))))
+    made, alive_at_calls = [], []
+    plain = evaluate.Evaluator.evaluate
+
+    def counting(self, t):
+        gc.collect()
+        alive_at_calls.append(sum(ref() is not None for ref in made))
+        frame = plain(self, t)
+        made.append(weakref.ref(frame))
+        return frame
+
+    monkeypatch.setattr(evaluate.Evaluator, "evaluate", counting)
+    from pxr import Sdf
+
+    bake.write_bake(Sdf.Layer.CreateAnonymous(".usda"), bound, bake.bake_frames(bound, bound.rig.time_codes(), threads=1))
+    assert len(alive_at_calls) == len(bound.rig.time_codes()) >= 3 and alive_at_calls == [0] * len(alive_at_calls)
+
+
+def test_a_fresh_one_frame_bake_compiles_no_kernel(tube, tmp_path):
+    """A second fresh `usdarm bake` of one frame loads every numba kernel it calls from numba's
+    cache on disk (cache=True): no compilation at start-up (the first process may compile)."""
+    bound = tmp_path / "bound.usdc"
+    bake.bind_file(tube, bound)
+    script = (
+        "import json, sys\n"
+        "import numba.core.registry\n"
+        "from usdarm import cli\n"
+        "code = cli.main(['bake', '-q', sys.argv[1], '-o', sys.argv[2], '--start', '2', '--end', '2'])\n"
+        "hits = misses = 0\n"
+        "for name, module in list(sys.modules.items()):\n"
+        "    if name.startswith('usdarm.kernels.'):\n"
+        "        for value in vars(module).values():\n"
+        "            if isinstance(value, numba.core.registry.CPUDispatcher):\n"
+        "                hits += sum(value.stats.cache_hits.values())\n"
+        "                misses += sum(value.stats.cache_misses.values())\n"
+        "print(json.dumps([hits, misses]))\n"
+        "sys.exit(code)\n"
+    )
+    runs = [subprocess.run([sys.executable, "-c", script, str(bound), str(tmp_path / "one.usdc")], check=True,
+                           capture_output=True, text=True) for _ in range(2)]
+    hits, misses = json.loads(runs[1].stdout.strip().splitlines()[-1])
+    assert hits >= 10 and misses == 0, (hits, misses)
+
+
 def test_bake_previews_and_pose_tables(tube, tmp_path):
     """`usdarm bake --previews none` writes the same skin and no preview meshes or volumes;
     --previews rest writes the rest previews carried by their origin joints; --pose-tables

@@ -16,7 +16,9 @@ result (usdarm/other_prims.py).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import gc
 import logging
 import os
 import time
@@ -218,7 +220,10 @@ def write_pose_table(layer: Sdf.Layer, muscle) -> None:
 
     table = muscle.table
     grid = table.grid
-    steps, scale = quantize_offsets(table.offsets)
+    if table.offset_scale is None:
+        steps, scale = quantize_offsets(table.offsets)
+    else:  # a restored table: its stored steps as they are
+        steps, scale = table.offsets.astype(np.int32), table.offset_scale
     prim = _over(layer, muscle.spec.path)
     values = [
         (tokens.POSE_TABLE_KEY, Sdf.ValueTypeNames.String, table.key),
@@ -364,7 +369,7 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
                 muscle_paths.append((points.path, extent.path, volume.path))
 
     times, volumes, paper_volumes = [], [], []
-    frame = first
+    frame, first = first, None  # no name holds a written frame: only those in flight stay in memory
     while frame is not None:
         t = frame.time
         other = others.evaluate(t) if others is not None and others.prims else None
@@ -385,6 +390,7 @@ def write_bake(layer: Sdf.Layer, bound: BoundRig, frames, *, write_binding_too: 
         times.append(t)
         volumes.append(frame.muscle_volumes)
         paper_volumes.append(frame.paper_volumes)
+        frame = None  # let the written frame go while the next one is awaited
         frame = next(frames, None)
     n = len(muscle_paths)
     return BakeReport(
@@ -484,31 +490,56 @@ def map_large_blocks() -> None:
     mallopt(m_mmap_threshold, MMAP_THRESHOLD_BYTES)
 
 
+def frame_as_written(frame):
+    """A FrameResult whose skin points, normals and muscle points are the float32 arrays
+    write_bake authors (the same values: write_bake rounds float64 points to float32 alike), in
+    half the memory of float64 ones while the frame waits to be written (threads + 1 frames; at
+    16x the sample's skin, 5.9 MB less a frame)."""
+    import dataclasses
+
+    def f32(points):
+        return None if points is None else np.ascontiguousarray(points, dtype=np.float32)
+
+    return dataclasses.replace(frame, skin_points=[f32(p) for p in frame.skin_points],
+                               skin_normals=[f32(n) for n in frame.skin_normals],
+                               muscle_points=[f32(p) for p in frame.muscle_points])
+
+
 def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None = None, muscles: bool = True,
-                progress=None, threads: int | None = None, previews: str = "animated"):
+                progress=None, threads: int | None = None, previews: str = "animated", as_written: bool = False):
     """Evaluate every time, yielding FrameResults in time order (no writes).
 
     Frames are independent of each other, so ``threads`` of them (default bake_threads())
     are evaluated at once, unless the first frame took less than SERIAL_FRAME_SECONDS; the
     kernels are compiled without the GIL. Each frame's result is a function of its time alone,
-    so the output is the same for any number of threads. At most 2 * threads frames are held at
-    a time. ``progress`` is called once per frame. ``previews``: Evaluator's (evaluate.PREVIEW_MODES;
-    "none" yields frames without muscle previews or volumes, and write_bake writes none).
+    so the output is the same for any number of threads. At most threads + 1 frames are in
+    flight (evaluated or waiting to be taken): one more than the threads keeps every thread busy
+    while the caller writes a frame, and each more holds a frame's points for nothing (5.9 MB
+    at 16x the sample's skin as written). ``progress`` is called once per frame. ``previews``:
+    Evaluator's (evaluate.PREVIEW_MODES; "none" yields frames without muscle previews or
+    volumes, and write_bake writes none).
+    as_written: each frame as frame_as_written gives it, converted in the thread that evaluated
+    it (for write_bake, which writes the same values from either).
     """
     from .evaluate import Evaluator
 
     evaluator = Evaluator(bound, muscles=muscles, volume_mode=volume_mode, previews=previews)
+    evaluate = evaluator.evaluate
+    if as_written:
+        def evaluate(t, evaluate=evaluator.evaluate):
+            return frame_as_written(evaluate(t))
     if muscles:  # (a global-only Evaluator prepares skinning alone: little to hand back)
         release_freed_memory()
     threads = bake_threads() if threads is None else max(1, int(threads))
     upcoming = iter(times)
     for t in upcoming:
         start = time.perf_counter()
-        frame = evaluator.evaluate(t)
+        frame = evaluate(t)
         cheap = time.perf_counter() - start < SERIAL_FRAME_SECONDS
         if progress is not None:
             progress()
         yield frame
+        del frame  # the caller's now: not held here while the next one is evaluated
         if threads > 1 and not cheap:
             break  # frames worth a thread each: the rest go to the pool
     else:
@@ -520,17 +551,18 @@ def bake_frames(bound: BoundRig, times: list[float], *, volume_mode: str | None 
         pending = collections.deque()
         try:
             for t in upcoming:
-                pending.append(pool.submit(evaluator.evaluate, t))
-                if len(pending) >= 2 * threads:
+                pending.append(pool.submit(evaluate, t))
+                if len(pending) >= threads + 1:
                     break
             while pending:
                 frame = pending.popleft().result()
                 t = next(upcoming, None)
                 if t is not None:
-                    pending.append(pool.submit(evaluator.evaluate, t))
+                    pending.append(pool.submit(evaluate, t))
                 if progress is not None:
                     progress()
                 yield frame
+                del frame  # the caller's now: not held here while the next one is awaited
         finally:
             for future in pending:
                 future.cancel()
@@ -560,9 +592,41 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     on the muscles (its default) are interpolated where their key still matches
     (muscle_tables.restore; keyed over the whole animation, so every chunk restores the same).
     """
+    map_large_blocks()
+    with collector_skipping_older_objects() as skip_older:
+        return _bake_file(input_path, output_path, skip_older, start=start, end=end, volume_mode=volume_mode,
+                          progress=progress, clip_range=clip_range, times=times, previews=previews,
+                          pose_tables=pose_tables, pose_table_times=pose_table_times)
+
+
+@contextlib.contextmanager
+def collector_skipping_older_objects():
+    """Yields skip(): every object alive when it is called (and at the block's start) is out of
+    the garbage collector's reach (gc.freeze) until the block ends (gc.unfreeze), so the
+    collections in between walk only what the block made since. A bake's process holds ~130,000
+    objects of numba, scipy and USD (imports, kernels loaded) that no frame frees, and each
+    full collection walks them all under the GIL: 0.2-0.35 s of a bake of the sample, a tenth
+    of a one-frame bake. Nothing is frozen where objects are frozen already (a caller's own
+    gc.freeze): the block then leaves the collector as it was."""
+    own = gc.get_freeze_count() == 0
+
+    def skip():
+        if own:
+            gc.freeze()
+
+    skip()
+    try:
+        yield skip
+    finally:
+        if own:
+            gc.unfreeze()
+
+
+def _bake_file(input_path: Path, output_path: Path, skip_older, *, start, end, volume_mode, progress, clip_range,
+               times, previews, pose_tables, pose_table_times) -> BakeReport:
+    """bake_file's work; skip_older: collector_skipping_older_objects' skip."""
     from .progress import ProgressBar
 
-    map_large_blocks()
     stage = open_stage(input_path)
     inputs = layer_stack_paths(stage)
     check_output(output_path, inputs)  # fail before the work, not after
@@ -572,6 +636,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
     times = rig.time_codes(start, end) if times is None else sorted(float(t) for t in times)
     from . import binding  # imports numba and scipy: only once the input is known to be good
 
+    skip_older()
     bound = binding.bind(rig)
     if pose_tables:
         from . import muscle_tables
@@ -582,6 +647,7 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
         from . import muscle_tables
 
         bound = muscle_tables.restore(bound, volume_mode=volume_mode)
+    skip_older()  # the objects of the kernels bind loaded
     others = OtherPrims(rig.skel_root, exclude=[skin.path for skin in rig.skins], file=str(input_path))
     with atomic_output(output_path, inputs=inputs) as tmp:
         layer = new_layer_over(stage, tmp, final_path=output_path, comment="usdarm bake: time-sampled skin and muscles")
@@ -589,7 +655,8 @@ def bake_file(input_path: Path, output_path: Path, *, start=None, end=None, volu
             layer.startTimeCode, layer.endTimeCode = times[0], times[-1]
         with ProgressBar(len(times), label="bake", enabled=progress) as bar:
             # frames are written as they are evaluated: only those in flight stay in memory
-            frames = bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance, previews=previews)
+            frames = bake_frames(bound, times, volume_mode=volume_mode, progress=bar.advance, previews=previews,
+                                 as_written=True)
             report = write_bake(layer, bound, frames, others=others)
         layer.Save()
     return report
