@@ -1,6 +1,7 @@
 """The elbow's contact (kernels/elbow_contact.py) on a folded tube: exact at rest and under rigid
 motion, the forearm's skin out of the upper arm's (few crossing faces left, none up to 110
-degrees), the upper arm's skin untouched, and the order along the push kept."""
+degrees), the upper arm's skin untouched, the order along the push kept, and the move engaging with
+the bend from rest."""
 
 import numpy as np
 import pytest
@@ -142,3 +143,26 @@ def test_order_along_the_push_is_kept(tube):
     front = front[(np.abs(front[:, 0] - 0.3) < 1.0) & (np.abs(front[:, 1] + 0.6 * UPPER) < 1.0), 2].max()
     assert out[0, 2] > front  # the deepest probe now lies outside the upper arm's front
     np.testing.assert_array_equal(out[-1], column[-1])  # one far enough out is left alone
+
+
+def test_engagement_rises_smoothly_with_the_bend_from_rest(tube):
+    # 0 up to ENGAGE_FROM degrees past the rest pose's forearm, 1 from ENGAGE_FULL, rising between
+    contact = tube[4]
+    share = [contact.engagement(moved(WRIST, flexion(d)[1])) for d in np.linspace(0.0, 60.0, 61)]
+    assert share[0] == 0.0 and share[int(kcontact.ENGAGE_FROM) - 1] == 0.0
+    assert share[int(kcontact.ENGAGE_FULL) + 1] == 1.0 and share[-1] == 1.0
+    assert np.all(np.diff(share) >= 0.0)
+    assert 0.0 < share[int(0.5 * (kcontact.ENGAGE_FROM + kcontact.ENGAGE_FULL))] < 1.0
+
+
+def test_a_partly_engaged_contact_moves_its_share_of_the_full_move(tube, monkeypatch):
+    # at 30 degrees (between ENGAGE_FROM and ENGAGE_FULL) each vertex moves the engagement's
+    # share of what the fully engaged contact moves it, along the same push
+    skinned, out, xforms = contact_at(tube, 30.0)
+    share = tube[4].engagement(moved(WRIST, xforms[1]))
+    assert 0.0 < share < 1.0
+    monkeypatch.setattr(kcontact, "ENGAGE_FROM", 0.0)
+    monkeypatch.setattr(kcontact, "ENGAGE_FULL", 1e-3)
+    _, full, _ = contact_at(tube, 30.0)
+    assert np.linalg.norm(full - skinned, axis=1).max() > 0.05  # the full move is there to share
+    np.testing.assert_allclose(out - skinned, share * (full - skinned), atol=1e-12)

@@ -32,7 +32,11 @@ closer than its threshold (or inside, s < 0) moves along n to
 1:1 and smooth in s (slope 1 at s = tau, where the vertex is left alone): every depth inside
 the upper arm is put into the thin layer (g, tau] outside it, in the same order along n (the
 vertices with the full depth share one map), so the compressed skin does not fold along the
-push. Only the forearm's side that meets the front takes part: a vertex in front of the wall's
+push. The move s' - s is scaled by the contact's engagement e in [0, 1], a smoothstep in the
+elbow's bend from rest (the angle between the forearm's rest and current directions) from
+ENGAGE_FROM to ENGAGE_FULL degrees: barely bent, the crease's skin is one surface that the
+front field's 3 x 3 cells place in front of itself, and the full move would stretch its edges
+where skinning does not. (1 - e) s + e s' still keeps the order along n. Only the forearm's side that meets the front takes part: a vertex in front of the wall's
 middle (halfway between its front and back), or on the humerus's side of the forearm's line
 now or at rest (the flexion side), and not behind the wall's back; a vertex of the rest
 fields behind their middle at rest (the back of the elbow) never does.
@@ -40,7 +44,7 @@ fields behind their middle at rest (the back of the elbow) never does.
 Exactness: at rest and under a rigid motion of the whole skeleton every forearm vertex is at
 its threshold or beyond it (to round-off, below TOLERANCE times the skeleton's size), nothing
 moves and the input array is returned; so does a forearm within FOLDED_SINE of the humerus's
-line. The result depends on this frame's points and joints only.
+line or bent less than ENGAGE_FROM from rest. The result depends on this frame's points and joints only.
 
 numpy and scipy.spatial (bind time) only; no USD.
 """
@@ -71,6 +75,13 @@ TOLERANCE = 1e-9
 FOLDED_SINE = 0.05
 #: Wall vertices within this many humerus lengths of the GH-UH segment's ends (along it).
 WALL_ENDS = 0.25
+#: The contact engages with the elbow's bend from rest (degrees between the forearm's rest and
+#: current directions in the humerus's frame): no move below ENGAGE_FROM, the full move from
+#: ENGAGE_FULL, smoothly between. Barely bent, the crease's skin is one surface the front
+#: field's cells overstate (MakeHuman's default body 6 degrees past rest: worst edge stretch
+#: 1.15x with the full move where LBS has 1.08x); skinning crosses faces from about 40 degrees.
+ENGAGE_FROM = 10.0
+ENGAGE_FULL = 40.0
 
 
 class ElbowContact:
@@ -134,6 +145,15 @@ class ElbowContact:
         self.v_low = -radius - cell
         self.v_cells = max(2, int(np.ceil(2.0 * (radius + cell) / cell)) + 1)
 
+    def engagement(self, wrist_now: np.ndarray) -> float:
+        """The share in [0, 1] of the contact's move at the elbow's bend from rest (ENGAGE_FROM,
+        ENGAGE_FULL), wrist_now (3,) in the humerus's rest frame: a smoothstep in the angle."""
+        now, rest = wrist_now - self.elbow, self.wrist - self.elbow
+        cosine = float(now @ rest) / float(np.linalg.norm(now) * np.linalg.norm(rest))
+        bend = float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
+        x = min(max((bend - ENGAGE_FROM) / (ENGAGE_FULL - ENGAGE_FROM), 0.0), 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
     def direction(self, wrist_now: np.ndarray) -> np.ndarray | None:
         """(3,) unit push direction in the humerus's rest frame: the forearm's direction (UH ->
         RA, wrist_now carried into that frame) less its part along the humerus; None where the
@@ -195,11 +215,12 @@ class ElbowContact:
             return points
         rotation, translation = humerus[:3, :3], humerus[3, :3]
         inverse = np.linalg.inv(rotation)
-        normal = self.direction((np.asarray(wrist_now, dtype=np.float64) - translation) @ inverse)
-        if normal is None:
+        wrist = (np.asarray(wrist_now, dtype=np.float64) - translation) @ inverse
+        normal = self.direction(wrist)
+        share = self.engagement(wrist)
+        if normal is None or share <= 0.0:
             return points
         lateral = np.cross(self.axis, normal)
-        wrist = (np.asarray(wrist_now, dtype=np.float64) - translation) @ inverse
         along_now = (wrist - self.elbow) / np.linalg.norm(wrist - self.elbow)
         # the rest pose's clearances along this frame's direction: the thresholds
         wall_rest = self._grid(self.rest[self.wall], lateral, normal)
@@ -242,7 +263,7 @@ class ElbowContact:
         mapped = g.copy()
         layer = tau > g  # (a vertex with no rest clearance is held at its rest depth)
         mapped[layer] += (tau - g)[layer] * np.exp((s - tau)[layer] / (tau - g)[layer])
-        moved = local[near] + np.outer(mapped - s, normal)
+        moved = local[near] + np.outer(share * (mapped - s), normal)
         out = np.array(points, dtype=np.float64, copy=True)
         out[self.rows[near]] = moved @ rotation + translation
         return out
