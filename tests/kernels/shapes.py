@@ -94,3 +94,43 @@ def folding_muscles():
         "chain": (chain, deform_muscle(chain, o, i, np.eye(4), turned(130, np.array([1.5, 0, 0])))),
         "sheet": (sheet, deform_muscle(sheet, so, si, np.eye(4), turned(100, np.array([1.0, 1.0, 0])))),
     }
+
+
+#: The arm tube's humerus and forearm lengths and its radius (cm).
+TUBE_UPPER, TUBE_FORE, TUBE_RADIUS = 30.0, 25.0, 4.5
+
+
+def arm_tube(rings_per_cm=1.0, sections=32, *, blend_from=0.6, blend_width=0.5):
+    """A tube along -y with closed-looking ends (rings from 3 above GH): GH at the origin, UH
+    TUBE_UPPER below, a TUBE_FORE-long forearm, radius TUBE_RADIUS (4 at the wrist). Returns
+    points, triangles, (n, 2) joint indices and weights (GH, UH), weighted like a rig's: all upper
+    arm down to ``blend_from`` of the humerus, then fading to the forearm over ``blend_width``
+    humerus lengths (the crease half-weighted to the forearm)."""
+    y = -np.linspace(-3.0, TUBE_UPPER + TUBE_FORE, int((TUBE_UPPER + TUBE_FORE + 3.0) * rings_per_cm) + 1)
+    angle = np.linspace(0.0, 2.0 * np.pi, sections, endpoint=False)
+    radius = np.interp(-y, [0.0, TUBE_UPPER, TUBE_UPPER + TUBE_FORE], [TUBE_RADIUS, TUBE_RADIUS, 4.0])
+    points = np.stack([np.outer(radius, np.cos(angle)).ravel(), np.repeat(y, sections),
+                       np.outer(radius, np.sin(angle)).ravel()], axis=1)
+    idx = np.arange(points.shape[0]).reshape(len(y), sections)
+    tris = []
+    for i in range(len(y) - 1):
+        for j in range(sections):
+            a, b, c, d = idx[i, j], idx[i, (j + 1) % sections], idx[i + 1, j], idx[i + 1, (j + 1) % sections]
+            tris += [[a, c, b], [b, c, d]]
+    s = -points[:, 1] / TUBE_UPPER
+    forearm = np.clip((s - blend_from) / blend_width, 0.0, 1.0)
+    indices = np.tile([0, 1], (points.shape[0], 1))
+    weights = np.stack([1.0 - forearm, forearm], axis=1)
+    return points, np.array(tris), indices, weights
+
+
+def elbow_flexion(degrees):
+    """(2, 4, 4) skinning transforms of arm_tube: GH still, the forearm flexed about the elbow's
+    x axis (towards +z, the front)."""
+    a = -np.radians(degrees)  # about +x, the forearm swings to +z
+    rot = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), np.sin(a)], [0.0, -np.sin(a), np.cos(a)]])
+    elbow = np.array([0.0, -TUBE_UPPER, 0.0])
+    m = np.eye(4)
+    m[:3, :3] = rot
+    m[3, :3] = elbow - elbow @ rot
+    return np.stack([np.eye(4), m])

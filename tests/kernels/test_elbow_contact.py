@@ -11,41 +11,15 @@ from usdarm.kernels import self_intersect as kself
 from usdarm.kernels.meshes import unique_edges
 from usdarm.kernels.skinning import prepare_lbs, skin_prepared_lbs
 
-UPPER, FORE, RADIUS = 30.0, 25.0, 4.5
+from .shapes import TUBE_FORE as FORE, TUBE_RADIUS as RADIUS, TUBE_UPPER as UPPER, arm_tube, elbow_flexion as flexion
+
 SHOULDER, ELBOW, WRIST = np.zeros(3), np.array([0.0, -UPPER, 0.0]), np.array([0.0, -UPPER - FORE, 0.0])
 
 
 def folded_tube(rings_per_cm=1.5, sections=36):
-    """A closed-ended tube along -y: GH at the origin, UH 30 below, a 25-long forearm, radius
-    4.5 (4 at the wrist); points, triangles, (n, 2) joint indices and weights (GH, UH): the
-    upper arm's down to 85 % of the humerus, then fading to the forearm by 15 % past the elbow."""
-    y = -np.linspace(-3.0, UPPER + FORE, int((UPPER + FORE + 3.0) * rings_per_cm) + 1)
-    angle = np.linspace(0.0, 2.0 * np.pi, sections, endpoint=False)
-    radius = np.interp(-y, [0.0, UPPER, UPPER + FORE], [RADIUS, RADIUS, 4.0])
-    points = np.stack([np.outer(radius, np.cos(angle)).ravel(), np.repeat(y, sections),
-                       np.outer(radius, np.sin(angle)).ravel()], axis=1)
-    idx = np.arange(points.shape[0]).reshape(len(y), sections)
-    tris = []
-    for i in range(len(y) - 1):
-        for j in range(sections):
-            a, b, c, d = idx[i, j], idx[i, (j + 1) % sections], idx[i + 1, j], idx[i + 1, (j + 1) % sections]
-            tris += [[a, c, b], [b, c, d]]
-    s = -points[:, 1] / UPPER
-    forearm = np.clip((s - 0.85) / 0.3, 0.0, 1.0)
-    indices = np.tile([0, 1], (points.shape[0], 1))
-    weights = np.stack([1.0 - forearm, forearm], axis=1)
-    return points, np.array(tris), indices, weights
-
-
-def flexion(degrees):
-    """(2, 4, 4) skinning transforms: GH still, the forearm flexed about the elbow's x axis
-    (towards +z, the front)."""
-    a = -np.radians(degrees)
-    rot = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), np.sin(a)], [0.0, -np.sin(a), np.cos(a)]])
-    m = np.eye(4)
-    m[:3, :3] = rot
-    m[3, :3] = ELBOW - ELBOW @ rot
-    return np.stack([np.eye(4), m])
+    """shapes.arm_tube weighted to the upper arm down to 85 % of the humerus, then fading to the
+    forearm by 15 % past the elbow."""
+    return arm_tube(rings_per_cm, sections, blend_from=0.85, blend_width=0.3)
 
 
 def moved(p, m):

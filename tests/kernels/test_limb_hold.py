@@ -7,42 +7,7 @@ import pytest
 from usdarm.kernels import limb_hold as klimb
 from usdarm.kernels.skinning import prepare_lbs, skin_prepared_lbs
 
-UPPER, FORE, RADIUS = 30.0, 25.0, 4.5
-
-
-def arm_tube(rings_per_cm=1.0, sections=32):
-    """An open tube along -y: GH at the origin, UH 30 below, a 25-long forearm; radius 4.5
-    (4 at the wrist). Returns points, triangles, (n, 2) joint indices and weights (GH, UH),
-    weighted like a rig's: all upper arm down to 60 % of the humerus, then fading to the
-    forearm by 10 % past the elbow (the crease half-weighted to the forearm)."""
-    y = -np.linspace(-3.0, UPPER + FORE, int((UPPER + FORE + 3.0) * rings_per_cm) + 1)
-    angle = np.linspace(0.0, 2.0 * np.pi, sections, endpoint=False)
-    radius = np.interp(-y, [0.0, UPPER, UPPER + FORE], [RADIUS, RADIUS, 4.0])
-    points = np.stack([np.outer(radius, np.cos(angle)).ravel(), np.repeat(y, sections),
-                       np.outer(radius, np.sin(angle)).ravel()], axis=1)
-    idx = np.arange(points.shape[0]).reshape(len(y), sections)
-    tris = []
-    for i in range(len(y) - 1):
-        for j in range(sections):
-            a, b, c, d = idx[i, j], idx[i, (j + 1) % sections], idx[i + 1, j], idx[i + 1, (j + 1) % sections]
-            tris += [[a, c, b], [b, c, d]]
-    s = -points[:, 1] / UPPER
-    forearm = np.clip((s - 0.6) / 0.5, 0.0, 1.0)
-    indices = np.tile([0, 1], (points.shape[0], 1))
-    weights = np.stack([1.0 - forearm, forearm], axis=1)
-    return points, np.array(tris), indices, weights
-
-
-def elbow_transforms(degrees):
-    """(2, 4, 4) skinning transforms: GH still, the forearm flexed about the elbow's x axis
-    (towards +z, the front)."""
-    a = -np.radians(degrees)  # about +x, the forearm swings to +z
-    rot = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), np.sin(a)], [0.0, -np.sin(a), np.cos(a)]])
-    elbow = np.array([0.0, -UPPER, 0.0])
-    m = np.eye(4)
-    m[:3, :3] = rot
-    m[3, :3] = elbow - elbow @ rot
-    return np.stack([np.eye(4), m])
+from .shapes import TUBE_RADIUS as RADIUS, TUBE_UPPER as UPPER, arm_tube, elbow_flexion as elbow_transforms
 
 
 @pytest.fixture(scope="module")
