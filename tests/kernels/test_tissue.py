@@ -28,13 +28,18 @@ def _push(points, layer, centre, height=1.0, sigma=1.5):
     return out[:, 2]
 
 
-def test_rest_thickness_is_the_distance_to_the_nearest_muscle_surface_for_bound_vertices():
-    # a unit cube (closed, outward triangles) as the muscle surface
+def unit_cube_and_skin():
+    """A unit cube (closed, outward triangles) as a muscle surface, and four skin points: 2 and
+    0.25 above its top face, inside it, and beside it unbound; (corners, faces, skin, bound)."""
     corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
     faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
     skin = np.array([[0.5, 0.5, 3.0], [0.5, 0.5, 1.25], [0.5, 0.5, 0.5], [4.0, 0.5, 0.5]])
-    bound = np.array([True, True, True, False])
+    return corners, faces, skin, np.array([True, True, True, False])
+
+
+def test_rest_thickness_is_the_distance_to_the_nearest_muscle_surface_for_bound_vertices():
+    corners, faces, skin, bound = unit_cube_and_skin()
     t = ktissue.rest_thickness(skin, bound, [(corners, faces)])
     np.testing.assert_allclose(t, [2.0, 0.25, 0.0, 0.0], atol=1e-12)  # inside reads 0, unbound 0
     far = corners + [0.0, 0.0, 10.0]
@@ -142,11 +147,7 @@ def test_a_layer_as_thick_as_the_stiffness_length_passes_half():
 
 
 def test_rest_thickness_with_the_fat_reads_no_more_than_the_fat():
-    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
-    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    skin = np.array([[0.5, 0.5, 3.0], [0.5, 0.5, 1.25], [0.5, 0.5, 0.5], [4.0, 0.5, 0.5]])
-    bound = np.array([True, True, True, False])
+    corners, faces, skin, bound = unit_cube_and_skin()
     np.testing.assert_allclose(ktissue.rest_thickness(skin, bound, [(corners, faces)], fat=0.5), [0.5, 0.25, 0.0, 0.0])
     with pytest.raises(ValueError, match="fat"):
         ktissue.rest_thickness(skin, bound, [(corners, faces)], fat=-1.0)
