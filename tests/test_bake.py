@@ -185,7 +185,8 @@ def test_a_written_frame_is_let_go_before_the_next_is_evaluated(tube, monkeypatc
 
 def test_a_fresh_one_frame_bake_compiles_no_kernel(tube, tmp_path):
     """A second fresh `usdarm bake` of one frame loads every numba kernel it calls from numba's
-    cache on disk (cache=True): no compilation at start-up (the first process may compile)."""
+    cache on disk (cache=True): no compilation at start-up (the first process may compile), and
+    each kernel for one signature."""
     bound = tmp_path / "bound.usdc"
     bake.bind_file(tube, bound)
     script = (
@@ -193,6 +194,7 @@ def test_a_fresh_one_frame_bake_compiles_no_kernel(tube, tmp_path):
         "import numba.core.registry\n"
         "from usdarm import cli\n"
         "code = cli.main(['bake', '-q', sys.argv[1], '-o', sys.argv[2], '--start', '2', '--end', '2'])\n"
+        "import gc\n"
         "hits = misses = 0\n"
         "for name, module in list(sys.modules.items()):\n"
         "    if name.startswith('usdarm.kernels.'):\n"
@@ -200,13 +202,19 @@ def test_a_fresh_one_frame_bake_compiles_no_kernel(tube, tmp_path):
         "            if isinstance(value, numba.core.registry.CPUDispatcher):\n"
         "                hits += sum(value.stats.cache_hits.values())\n"
         "                misses += sum(value.stats.cache_misses.values())\n"
-        "print(json.dumps([hits, misses]))\n"
+        "# every dispatcher, the specialized ones (primitives.specialized) too\n"
+        "twice = sorted(o.py_func.__name__ for o in gc.get_objects()\n"
+        "               if isinstance(o, numba.core.registry.CPUDispatcher) and len(o.signatures) > 1)\n"
+        "print(json.dumps([hits, misses, twice]))\n"
         "sys.exit(code)\n"
     )
     runs = [subprocess.run([sys.executable, "-c", script, str(bound), str(tmp_path / "one.usdc")], check=True,
                            capture_output=True, text=True) for _ in range(2)]
-    hits, misses = json.loads(runs[1].stdout.strip().splitlines()[-1])
+    hits, misses, twice = json.loads(runs[1].stdout.strip().splitlines()[-1])
     assert hits >= 10 and misses == 0, (hits, misses)
+    # one overload per kernel: a read-only or differently typed argument makes numba load
+    # (or compile) another
+    assert twice == [], twice
 
 
 def test_bake_previews_and_pose_tables(tube, tmp_path):

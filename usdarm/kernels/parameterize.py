@@ -151,6 +151,14 @@ def _chain_parameterize(shape: ChainShape, x: np.ndarray):
     return j, np.stack([axial, r, theta], axis=1)
 
 
+def writable(array) -> np.ndarray:
+    """``array`` as a C-contiguous float64 array numba types as writable: a read-only argument
+    (a broadcast target, coordinates kept read-only on a shape) would be another signature of
+    the same kernel, another compiled overload for a fresh process to load from the cache."""
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    return array if array.flags.writeable else array.copy()
+
+
 #: Near a knot of a chain, a point's rebuilt position blends the rebuilds on the two segments
 #: that meet there, over this fraction of a segment's length on either side of the knot. The
 #: nearest segment changes across the knot's bisector; rebuilt on one segment only, points
@@ -183,7 +191,7 @@ def _chain_reconstruct(rest: ChainShape, now: ChainShape, j, coords):
     out = np.empty((len(j), 3))
     # copies of the (read-only, kept) frames: the kernel's one signature takes writable arrays
     _chain_reconstruct_kernel(
-        j, np.ascontiguousarray(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
+        j, writable(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
         np.array(e1_rest), np.array(e2_rest), np.array(d_rr), np.array(e1_rr), np.array(e2_rr),
         now.points, np.diff(now.points, axis=0), now.radii / rest.radii,
         np.array(d_now), np.array(e1_now), np.array(e2_now), KNOT_BLEND, out,
@@ -371,7 +379,7 @@ def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords
     rotation = np.ascontiguousarray(nearest_rotation(np.linalg.solve(rest_rows, now_rows)))
     out = np.empty((len(k), 3))
     _mesh_reconstruct_kernel(
-        k, np.ascontiguousarray(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
+        k, writable(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
         np.array(n_r), np.array(near_a), np.array(near_e0), np.array(near_e1), np.array(near_flat),
         np.ascontiguousarray(a_n), np.ascontiguousarray(e0_n), np.ascontiguousarray(e1_n), rotation,
         np.ascontiguousarray(now.radii / rest.radii), out,
@@ -438,9 +446,7 @@ def project_to_level(
     (n, 3) projected points (a new array).
     """
     x = np.array(x, dtype=np.float64).reshape(-1, 3)
-    target = np.ascontiguousarray(
-        np.broadcast_to(np.asarray(target, dtype=np.float64), (len(x),))
-    )
+    target = writable(np.broadcast_to(np.asarray(target, dtype=np.float64), (len(x),)))
     scale = float(np.min(shape_now.support))
     if max_step is None:
         max_step = PROJECT_MAX_STEP * scale
