@@ -22,7 +22,7 @@ rest, bake_frames' and the Evaluator's own bookkeeping, is "other").
     preview fold relax   fold_relax.FoldRelax.apply
     skin LBS             kskinning.skin_prepared_lbs
     skin upper-arm hold  LimbHold.apply
-    skin reconstruct     parameterize.reconstruct for the skin's bound vertices
+    skin reconstruct     parameterize.reconstruct (and reconstruct_with_rest_sizes) for the skin's bound vertices
     skin project         parameterize.project_to_level for them
     skin Delta-Mush      delta_mush.DeltaMush.apply
     skin sliding         skin_slide.SkinSlide.apply
@@ -112,6 +112,7 @@ def instrument(timer: PassTimer) -> None:
     timer.wrap(fold_relax.FoldRelax, "apply", "preview fold relax")
     for module in (preview, evaluate, muscle_tables):  # each imports these by name
         timer.wrap(module, "reconstruct", _by_caller("preview reconstruct", "skin reconstruct"))
+    timer.wrap(evaluate, "reconstruct_with_rest_sizes", "skin reconstruct")
     for module in (preview, polygonize, evaluate):
         timer.wrap(module, "project_to_level", _by_caller("preview project", "skin project"))
     timer.wrap(skinning, "skin_prepared_lbs", "skin LBS")

@@ -37,7 +37,7 @@ from .kernels import skinning as kskinning
 from .kernels import preview as kpreview
 from .kernels import tissue as ktissue
 from .kernels import volume_hold as khold
-from .kernels.parameterize import project_to_level, reconstruct
+from .kernels.parameterize import project_to_level, reconstruct, reconstruct_with_rest_sizes
 from .kernels.tolerances import COINCIDENT_JOINTS_REL, VOLUME_RTOL
 from .binding import BoundMuscle, BoundRig, BoundSkin
 from .rig import Rig
@@ -238,21 +238,21 @@ class _SkinEvaluator:
         for m, subset in self.subsets.items():
             rest_shape, shape_now = shapes[m]
             glob = points[subset.rows]
-            local = reconstruct(rest_shape, shape_now, subset.element, subset.coords)
             if self.bulge:
-                # Joint motion from skinning, shape change from the muscle (see ArmSkinAPI).
-                # The projection only pushes out: skin that skinning drove into the muscle
-                # comes back to its rest field value, but where muscle and skin move apart
-                # (a muscle spanning two joints against skin weighted to one) the skin is
-                # not dragged after the muscle.
-                moved = reconstruct(rest_shape, kmuscles.with_sizes_of(shape_now, rest_shape), subset.element,
-                                    subset.coords)
+                # Joint motion from skinning, shape change from the muscle (see ArmSkinAPI):
+                # the vertex rebuilt on the muscle minus rebuilt on it with its rest sizes
+                # (kmuscles.with_sizes_of). The projection only pushes out: skin that skinning
+                # drove into the muscle comes back to its rest field value, but where muscle
+                # and skin move apart (a muscle spanning two joints against skin weighted to
+                # one) the skin is not dragged after the muscle.
+                local, moved = reconstruct_with_rest_sizes(rest_shape, shape_now, subset.element, subset.coords)
                 local = glob + (local - moved)
                 inside = np.flatnonzero(shape_now.field(local) > subset.target)
                 if inside.size:
                     local[inside] = project_to_level(shape_now, local[inside], subset.target[inside])
             else:
-                local = project_to_level(shape_now, local, subset.target)
+                local = project_to_level(shape_now, reconstruct(rest_shape, shape_now, subset.element, subset.coords),
+                                         subset.target)
             points[subset.rows] = glob + subset.weight * (local - glob)
         if self.smoothing is not None:
             # The local displacement (skin minus skinning) averaged over a small rest-space

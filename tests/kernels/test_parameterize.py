@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from usdarm.kernels.muscles import moved_shape
-from usdarm.kernels.parameterize import parameterize, project_to_level, reconstruct
+from usdarm.kernels.muscles import TriangleMeshShape, deform_muscle, moved_shape, with_sizes_of
+from usdarm.kernels.parameterize import parameterize, project_to_level, reconstruct, reconstruct_with_rest_sizes
 from usdarm.kernels.preview import make_preview
 
 from .shapes import design_muscles, folding_muscles, rotation, stretched
@@ -49,6 +49,25 @@ def test_reconstruct_follows_a_rigid_motion(kind):
     moved = moved_shape(rest, motion)
     np.testing.assert_allclose(reconstruct(rest, moved, element, coords), x @ motion[:3, :3] + motion[3, :3],
                                rtol=0, atol=1e-11 * np.abs(x).max())
+
+
+@pytest.mark.parametrize("kind", [*KINDS, "smooth sheet"])
+def test_reconstruct_with_rest_sizes_is_both_reconstructions_bit_for_bit(kind):
+    """The bulge's pair: on the deformed shape and on it with the rest's sizes, the same numbers
+    as two reconstruct calls (the second on muscles.with_sizes_of), for a shape whose sizes the
+    paper's rule changed (stretched: thinner), so that the two results differ."""
+    if kind == "smooth sheet":
+        sheet, origin, insertion = design_muscles()["sheet"]
+        rest = TriangleMeshShape(sheet.points, sheet.triangles, vertex_radii=np.linspace(0.15, 0.25, 9))
+        now = deform_muscle(rest, origin, insertion, np.eye(4), np.r_[np.eye(4)[:3], [[0.6, 0.1, 0.0, 1.0]]])
+    else:
+        rest, now = stretched(kind, 1.3)
+    x = _points_near(rest, 300, 4)
+    element, coords = parameterize(rest, x)
+    local, moved = reconstruct_with_rest_sizes(rest, now, element, coords)
+    assert np.array_equal(local, reconstruct(rest, now, element, coords))
+    assert np.array_equal(moved, reconstruct(rest, with_sizes_of(now, rest), element, coords))
+    assert not np.array_equal(local, moved)
 
 
 @pytest.mark.parametrize("kind", KINDS)

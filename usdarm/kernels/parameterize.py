@@ -76,7 +76,7 @@ from .tolerances import (
     PROJECT_RESIDUAL,
 )
 
-__all__ = ["parameterize", "project_to_level", "reconstruct"]
+__all__ = ["parameterize", "project_to_level", "reconstruct", "reconstruct_with_rest_sizes"]
 
 
 def parameterize(shape_rest: MuscleShape, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,6 +109,28 @@ def reconstruct(
     raise TypeError(f"not a muscle shape: {type(shape_now).__name__}")
 
 
+def reconstruct_with_rest_sizes(
+    shape_rest: MuscleShape, shape_now: MuscleShape, element: np.ndarray, coords: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(reconstruct on shape_now, reconstruct on muscles.with_sizes_of(shape_now, shape_rest)),
+    bit for bit, the deformed shape's frames computed once for both (the skin's bulge rebuilds
+    every bound vertex on both). The copy with the rest's sizes differs only in its sizes: a
+    chain's or a sheet's radius ratio to rest is then r / r = 1 exactly, an ellipsoid's b and c
+    are the rest's."""
+    element = np.asarray(element, dtype=np.int64).reshape(-1)
+    coords = np.asarray(coords, dtype=np.float64).reshape(-1, 3)
+    if isinstance(shape_now, EllipsoidShape):
+        sized = np.array(shape_now.axes, dtype=np.float64)
+        sized[1:] = np.asarray(shape_rest.axes, dtype=np.float64)[1:]
+        scaled = _ellipsoid_scaled_units(coords)
+        return tuple(shape_now.center + (scaled * axes) @ shape_now.frame for axes in (shape_now.axes, sized))
+    if isinstance(shape_now, (ChainShape, TriangleMeshShape)):
+        grows = (shape_now.radii / shape_rest.radii, np.ones(len(shape_rest.radii)))
+        rebuild = _chain_reconstruct if isinstance(shape_now, ChainShape) else _mesh_reconstruct
+        return rebuild(shape_rest, shape_now, element, coords, grows)
+    raise TypeError(f"not a muscle shape: {type(shape_now).__name__}")
+
+
 # --------------------------------------------------------------------------------------------
 # ellipsoid
 
@@ -121,11 +143,17 @@ def _ellipsoid_coords(shape: EllipsoidShape, x: np.ndarray) -> np.ndarray:
     return np.stack([theta, phi, rho], axis=1)
 
 
-def _ellipsoid_points(shape: EllipsoidShape, coords: np.ndarray) -> np.ndarray:
+def _ellipsoid_scaled_units(coords: np.ndarray) -> np.ndarray:
+    """rho times the unit-sphere direction of (theta, phi), (n, 3): the points before the
+    semi-axes and the frame."""
     theta, phi, rho = coords.T
     sin_t = np.sin(theta)
     unit = np.stack([sin_t * np.cos(phi), sin_t * np.sin(phi), np.cos(theta)], axis=1)
-    return shape.center + ((rho[:, None] * unit) * shape.axes) @ shape.frame
+    return rho[:, None] * unit
+
+
+def _ellipsoid_points(shape: EllipsoidShape, coords: np.ndarray) -> np.ndarray:
+    return shape.center + (_ellipsoid_scaled_units(coords) * shape.axes) @ shape.frame
 
 
 # --------------------------------------------------------------------------------------------
@@ -170,25 +198,28 @@ def _chain_now_frames(rest: ChainShape, now: ChainShape):
     return d_now, e1_now, np.cross(d_now, e1_now)
 
 
-def _chain_reconstruct(rest: ChainShape, now: ChainShape, j, coords):
+def _chain_reconstruct(rest: ChainShape, now: ChainShape, j, coords, grows=None):
     """Rebuild on segment j, blended with the neighbouring segment near a knot (KNOT_BLEND):
     _chain_reconstruct_reference's arithmetic, one point at a time (compiled; the same numbers
-    up to the rounding of its sin, cos and atan2)."""
+    up to the rounding of its sin, cos and atan2). grows: the radius ratios to rebuild with,
+    one (m,) array per result (default now.radii / rest.radii alone); a tuple of results then."""
     d_now, e1_now, e2_now = _chain_now_frames(rest, now)
     _, e1_rest, e2_rest = rest.theta_frames()
     d_rr, e1_rr, e2_rr = rest.kept(
         "rest_rebuild_frames", lambda: _chain_now_frames(rest, rest), ("points", "theta_references")
     )
     rest_vec = np.diff(rest.points, axis=0)
-    out = np.empty((len(j), 3))
     # copies of the (read-only, kept) frames: the kernel's one signature takes writable arrays
-    _chain_reconstruct_kernel(
-        j, np.ascontiguousarray(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
-        np.array(e1_rest), np.array(e2_rest), np.array(d_rr), np.array(e1_rr), np.array(e2_rr),
-        now.points, np.diff(now.points, axis=0), now.radii / rest.radii,
-        np.array(d_now), np.array(e1_now), np.array(e2_now), KNOT_BLEND, out,
-    )
-    return out
+    frames = (np.ascontiguousarray(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
+              np.array(e1_rest), np.array(e2_rest), np.array(d_rr), np.array(e1_rr), np.array(e2_rr),
+              now.points, np.diff(now.points, axis=0))
+    now_frames = (np.array(d_now), np.array(e1_now), np.array(e2_now), KNOT_BLEND)
+    outs = []
+    for grow in ((now.radii / rest.radii,) if grows is None else grows):
+        out = np.empty((len(j), 3))
+        _chain_reconstruct_kernel(j, *frames, np.ascontiguousarray(grow, dtype=np.float64), *now_frames, out)
+        outs.append(out)
+    return outs[0] if grows is None else tuple(outs)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -353,7 +384,9 @@ def _mesh_rest_frames(rest: TriangleMeshShape):
     )
 
 
-def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords):
+def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords, grows=None):
+    """grows: the radius ratios to rebuild with, one (k,) array per result (default
+    now.radii / rest.radii alone); a tuple of results then, on one computation of the frames."""
     # the rest shape's arrays are the same every frame: kept on it (read-only; the kernel gets
     # copies, its one signature takes writable arrays)
     a_r, e0_r, e1_r, n_r, flat_r, rest_rows, near_a, near_e0, near_e1, near_flat = rest.kept(
@@ -369,14 +402,17 @@ def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords
     # rest triangles, which parameterize never chooses
     now_rows = np.where(flat_r[:, None, None], np.stack([e0_n, e1_n, n_n], axis=1), np.eye(3))
     rotation = np.ascontiguousarray(nearest_rotation(np.linalg.solve(rest_rows, now_rows)))
-    out = np.empty((len(k), 3))
-    _mesh_reconstruct_kernel(
-        k, np.ascontiguousarray(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
+    frames = (
+        np.ascontiguousarray(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
         np.array(n_r), np.array(near_a), np.array(near_e0), np.array(near_e1), np.array(near_flat),
         np.ascontiguousarray(a_n), np.ascontiguousarray(e0_n), np.ascontiguousarray(e1_n), rotation,
-        np.ascontiguousarray(now.radii / rest.radii), out,
     )
-    return out
+    outs = []
+    for grow in ((now.radii / rest.radii,) if grows is None else grows):
+        out = np.empty((len(k), 3))
+        _mesh_reconstruct_kernel(k, *frames, np.ascontiguousarray(grow, dtype=np.float64), out)
+        outs.append(out)
+    return outs[0] if grows is None else tuple(outs)
 
 
 @numba.njit(cache=True, nogil=True)
