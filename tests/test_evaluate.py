@@ -129,3 +129,25 @@ def test_muscle_state_moved_from_the_origin_frame_matches_in_place_for_float_tra
     for muscle in rig.muscles:
         evaluator.muscle_state(muscle, scaled)
         assert len(evaluator._relative_states[id(muscle)]) == 0
+
+
+def test_a_frame_after_others_equals_it_evaluated_alone():
+    """The Evaluator reuses a muscle's moved shape and its skin vertices' rebuild from its last
+    frame while the joints hold still; a frame's result is still its alone, bit for bit: after
+    itself (every reuse taken), after another pose, and with the muscles' shapes held but the
+    skinning changed (the skinned vertices differ: nothing reused)."""
+    stage = make_tube_rig(frames=4, flex_deg=120)
+    rig = binding.bind(Rig(stage))
+    alone = {t: Evaluator(rig).evaluate(t) for t in (1, 2)}
+    evaluator = Evaluator(rig)
+    frames = [(t, evaluator.evaluate(t)) for t in (1, 2, 2, 1, 1)]
+    for t, frame in frames:
+        assert np.array_equal(frame.skin_points[0], alone[t].skin_points[0]), t
+        for ours, theirs in zip(frame.muscle_points, alone[t].muscle_points):
+            assert np.array_equal(ours, theirs), t
+    # the repeated frames took the reuse: the same moved shape objects
+    assert any(a is b for a, b in zip(frames[1][1].muscle_shapes, frames[2][1].muscle_shapes))
+    skin = evaluator.skins[0]
+    shapes = [(m.shape, s) for m, s in zip(rig.muscles, frames[4][1].muscle_shapes)]
+    other = rig.rig.skinning_transforms(2)
+    assert np.array_equal(skin.points(other, shapes), Evaluator(rig).skins[0].points(other, shapes))

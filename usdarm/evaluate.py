@@ -102,6 +102,8 @@ class _SkinEvaluator:
         self.identity_mapper = np.array_equal(self.mapper, np.arange(len(rig.joints)))
         self.triangles = kmeshes.triangulate_faces(skin.face_vertex_counts, skin.face_vertex_indices)[0]
         self.subsets: dict[int, _LocalSubset] = {}
+        # per muscle, (shape_now, skinned vertices, result) of its subset's last frame (points)
+        self._last_local: dict[int, tuple] = {}
         self.mush = None
         self.slide = None
         self.smoothing = self.tissue = None
@@ -238,6 +240,12 @@ class _SkinEvaluator:
         for m, subset in self.subsets.items():
             rest_shape, shape_now = shapes[m]
             glob = points[subset.rows]
+            last = self._last_local.get(m)
+            if last is not None and last[0] is shape_now and np.array_equal(last[1], glob):
+                # the same muscle shape object (Evaluator.muscle_state: a joint holding still)
+                # and the same skinned vertices as this subset's last frame: the same result
+                points[subset.rows] = last[2]
+                continue
             if self.bulge:
                 # Joint motion from skinning, shape change from the muscle (see ArmSkinAPI):
                 # the vertex rebuilt on the muscle minus rebuilt on it with its rest sizes
@@ -253,7 +261,10 @@ class _SkinEvaluator:
             else:
                 local = project_to_level(shape_now, reconstruct(rest_shape, shape_now, subset.element, subset.coords),
                                          subset.target)
-            points[subset.rows] = glob + subset.weight * (local - glob)
+            blended = glob + subset.weight * (local - glob)
+            points[subset.rows] = blended
+            # whole, as one entry (threads evaluating frames at once read a consistent one)
+            self._last_local[m] = (shape_now, glob, blended)
         if self.smoothing is not None:
             # The local displacement (skin minus skinning) averaged over a small rest-space
             # neighbourhood (unbound vertices there count with 0): where skinning folds the skin
@@ -351,6 +362,9 @@ class Evaluator:
         self._relative_states: dict[int, collections.OrderedDict] = {
             id(m): collections.OrderedDict() for m in bound.muscles}
         self._sizes = {id(m): max(1.0, float(np.abs(m.preview.rest_points).max(initial=0.0))) for m in bound.muscles}
+        # per muscle, (state, origin transform's bytes, moved shape) of its last rigid-origin
+        # call (muscle_state); each entry replaced whole, so threads read a consistent one
+        self._last_moved: dict[int, tuple] = {}
 
     #: A float-authored origin transform's projective corner (0, 0, 0, 1) is taken as exact
     #: within this (MakeHuman's upper arm: 1 - 2e-16); the state is moved by the rotation and
@@ -417,10 +431,17 @@ class Evaluator:
         else:
             states.move_to_end(name)
         shape, points, volume, paper_volume, scale = state
-        return (
-            kmuscles.moved_shape(shape, m_origin), None if points is None else points @ rotation + m_origin[3, :3],
-            volume, paper_volume, scale,
-        )
+        # the same state under the same origin transform as this muscle's last call (a joint
+        # holding still): the same moved shape object, whose kept packings (the sheets'
+        # shells) and the skin's rebuilt vertices (_SkinEvaluator.points) are then reused
+        origin = m_origin.tobytes()
+        last = self._last_moved.get(id(muscle))
+        if last is not None and last[0] is state and last[1] == origin:
+            moved = last[2]
+        else:
+            moved = kmuscles.moved_shape(shape, m_origin)
+            self._last_moved[id(muscle)] = (state, origin, moved)
+        return moved, None if points is None else points @ rotation + m_origin[3, :3], volume, paper_volume, scale
 
     def _tabulated_state(self, muscle: BoundMuscle, relative: np.ndarray):
         """The state interpolated in the muscle's pose table (BoundMuscle.table), or None: no
