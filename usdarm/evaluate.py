@@ -235,8 +235,9 @@ class _SkinEvaluator:
                 del held  # a whole skin's copy, not to be carried through the passes below
                 points[region] += weights @ move
         if self.smoothing is not None:
-            global_region = points[self.smoothing[0]].copy()
-            global_bound = points[self.smoothing[1]].copy()
+            # (fancy indexing copies: these stay skinning's while points changes below)
+            global_region = points[self.smoothing[0]]
+            global_bound = points[self.smoothing[1]]
         for m, subset in self.subsets.items():
             rest_shape, shape_now = shapes[m]
             glob = points[subset.rows]
