@@ -212,7 +212,7 @@ def test_compact_arrays_growing_mid_iteration_change_nothing():
     deformed[:, 2] = 0.2 * np.cos(deformed[:, 1])
     slide = SkinSlide(rest, edges, tris, 30)
     args = (deformed, slide.triangles, slide.corner_indptr, slide.corner_triangles, slide.indptr, slide.neighbours,
-            slide.rest_length, 30, STEP, BAND, MOMENTUM, TAIL, TAIL_MOMENTUM)
+            slide.rest_length, 30, STEP, BAND, MOMENTUM, TAIL, TAIL_MOMENTUM, slide.fold_cos)
     roomy = _slide_iterations(*args, len(rest))
     grown = _slide_iterations(*args, 1)
     assert np.array_equal(grown, roomy)
@@ -274,3 +274,25 @@ def test_a_fold_limit_keeps_a_flat_crease_from_flipping_faces():
     assert flipped(deformed) == 0 and flipped(free) > 0
     assert flipped(limited) == 0
     assert 1.0 / ratios(rest, limited, edges).min() < 1.0 / ratios(rest, free, edges).min() + 0.01
+
+
+def test_a_per_vertex_fold_limit_holds_where_it_is_set_and_nowhere_else():
+    """fold_limit may be (n,): the flat crease limited on its half y < 0.9 only flips no face
+    whose corners all lie there, and flips faces in the other half as free sliding does; one
+    limit for every vertex given as an array is the scalar's, and 180 everywhere is no limit,
+    bit for bit."""
+    rest, tris, edges = grid()
+    deformed = squeezed(rest)
+    limit = np.where(rest[:, 1] < 0.9, 45.0, 180.0)
+    half = SkinSlide(rest, edges, tris, 30, fold_limit=limit).apply(deformed)
+    a, b, c = half[tris[:, 0]], half[tris[:, 1]], half[tris[:, 2]]
+    flipped = np.cross(b - a, c - a)[:, 2] < 0.0
+    limited_face = (limit[tris] < 180.0).all(axis=1)
+    free_face = (limit[tris] == 180.0).all(axis=1)
+    assert not flipped[limited_face].any()
+    assert flipped[free_face].sum() > 0
+    scalar = SkinSlide(rest, edges, tris, 30, fold_limit=45.0).apply(deformed)
+    assert np.array_equal(SkinSlide(rest, edges, tris, 30, fold_limit=np.full(len(rest), 45.0)).apply(deformed), scalar)
+    free = SkinSlide(rest, edges, tris, 30).apply(deformed)
+    assert np.array_equal(SkinSlide(rest, edges, tris, 30, fold_limit=np.full(len(rest), 180.0)).apply(deformed), free)
+    assert np.array_equal(SkinSlide(rest, edges, tris, 30, fold_limit=limit).apply(rest), rest)

@@ -27,9 +27,10 @@ that fold over (face normal against its corners' mean normal), about 110 of 59k 
 flexion or abduction, inside the elbow's crease (5 without sliding): the crease has too little
 area for its edges, and they are either squashed or folded.
 
-A fold limit (SkinSlide(fold_limit=degrees), arm:slideFoldLimit) halves a step that would turn
-a face around the moving vertex past that angle from the face's orientation on the deformed
-skin, up to FOLD_HALVINGS times, then refuses it: the crease keeps more of its squash and its
+A fold limit (SkinSlide(fold_limit=degrees), arm:slideFoldLimit; one angle for every vertex or
+one per vertex, 180 where a vertex has none) halves a step that would turn a face around the
+moving vertex past that vertex's angle from the face's orientation on the deformed skin, up to
+FOLD_HALVINGS times, then refuses it: the crease keeps more of its squash and its
 faces stop folding through one another (the sample at full flexion, 45 degrees: skin faces
 crossing another 492 -> 297, LBS 238; worst arm stretch 1.42x -> 1.66x, LBS 3.48x). The test
 reads the neighbours' current positions, which are the previous iterate's (Jacobi), so it
@@ -337,12 +338,12 @@ def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, norma
             ox = qx - along * nx
             oy = qy - along * ny
             oz = qz - along * nz
-            if fold_cos >= -1.0:
+            if fold_cos.shape[0] > 0 and fold_cos[i] >= -1.0:
                 # a step that folds a face over is halved, then refused
                 keeps = False
                 for _ in range(FOLD_HALVINGS + 1):
                     if _keeps_faces(i, ox, oy, oz, xi0, xi1, xi2, x, slot_of, points, triangles, corner_indptr, corner_triangles,
-                                    fold_cos):
+                                    fold_cos[i]):
                         keeps = True
                         break
                     ox = xi0 + 0.5 * (ox - xi0)
@@ -396,8 +397,7 @@ def _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band, momentum, tail, tail_momentum, first_slots=_FIRST_SLOTS,
-                      fold_cos=-2.0):
+                      iterations, step, band, momentum, tail, tail_momentum, fold_cos, first_slots=_FIRST_SLOTS):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
     that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
@@ -521,14 +521,19 @@ class SkinSlide:
     """
 
     def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int, *,
-                 vertex_faces: tuple | None = None, fold_limit: float | None = None):
+                 vertex_faces: tuple | None = None, fold_limit: float | np.ndarray | None = None):
         rest = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
         n = len(rest)
         self.iterations = int(iterations)
-        # a step may turn a face around the vertex by at most fold_limit degrees from its
-        # deformed orientation (None or 180 and more: no limit); below -1: no test
-        no_limit = fold_limit is None or fold_limit >= 180.0
-        self.fold_cos = -2.0 if no_limit else float(np.cos(np.radians(fold_limit)))
+        # a step of vertex i may turn a face around it by at most fold_limit[i] degrees from its
+        # deformed orientation (one number for every vertex, or (n,); None or 180 and more: no
+        # limit there): fold_cos[i] its cosine, below -1 where there is no test, and empty
+        # where no vertex has a limit
+        self.fold_cos = np.zeros(0)
+        if fold_limit is not None:
+            limit = np.broadcast_to(np.asarray(fold_limit, dtype=np.float64), (n,))
+            if (limit < 180.0).any():
+                self.fold_cos = np.where(limit < 180.0, np.cos(np.radians(np.minimum(limit, 180.0))), -2.0)
         self.triangles = checked_indices(triangles, n, "triangles").reshape(-1, 3)
         edges = checked_indices(edges, n, "edges").reshape(-1, 2)
         self.indptr, self.neighbours, self.rest_length = _edge_csr(edges, rest, n)
@@ -542,4 +547,4 @@ class SkinSlide:
             return points
         return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
                                  self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM,
-                                 min(TAIL, self.iterations), TAIL_MOMENTUM, _FIRST_SLOTS, self.fold_cos)
+                                 min(TAIL, self.iterations), TAIL_MOMENTUM, self.fold_cos, _FIRST_SLOTS)
