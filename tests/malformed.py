@@ -388,6 +388,8 @@ CASES: list[Case] = [
          tokens.SLIDE_FOLD_LIMIT),
     Case("limb_hold_unknown", _edited(_set(SKIN, tokens.LIMB_HOLD, "wholeArm")), SKIN, tokens.LIMB_HOLD),
     Case("elbow_contact_unknown", _edited(_set(SKIN, tokens.ELBOW_CONTACT, "bothYield")), SKIN, tokens.ELBOW_CONTACT),
+    Case("slide_fold_region_unknown", _edited(_set(SKIN, tokens.SLIDE_FOLD_REGION, "armpit")), SKIN,
+         tokens.SLIDE_FOLD_REGION),
     # --- UsdSkel joint weights that would skin the wrong way (the bind keeps authored weights)
     Case("joint_weights_negative", _edited(_weights_of_point(40, (1.25, -0.25)), weights=True),
          SKIN, JOINT_WEIGHTS),

@@ -1,7 +1,8 @@
 """usdarm.skin_quality on the built-in sample: what the measures see at rest, at full flexion and
-at full abduction, usdarm beside plain LBS, also with sliding's fold limit and with the elbow's
-contact. The bounds are the skin's today (crossings: usdarm 492 and LBS 238 faces at frame 24,
-297 and 98 at frame 48); they catch a skin or a measure that gets worse."""
+at full abduction, usdarm beside plain LBS, also with sliding's fold limit, with the elbow's
+contact, and with the limit held at the elbow only. The bounds are the skin's today (crossings:
+usdarm 492 and LBS 238 faces at frame 24, 297 and 98 at frame 48); they catch a skin or a
+measure that gets worse."""
 
 import numpy as np
 import pytest
@@ -31,6 +32,11 @@ def measured(tmp_path_factory):
     contact = skin_quality.compare(bound, [0.0, 12.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
                                    evaluator=Evaluator(bound))
     measured.update({("contact", t): pair for t, pair in zip((0, 12, 24, 48), contact)})
+    # and with the fold limit held at the elbow only (arm:slideFoldRegion elbow)
+    skin.settings.slide_fold_region = "elbow"
+    elbow = skin_quality.compare(bound, [24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
+                                 evaluator=Evaluator(bound))
+    measured.update({("elbow", t): pair for t, pair in zip((24, 48), elbow)})
     return measured
 
 
@@ -98,3 +104,17 @@ def test_the_elbow_contact_takes_the_forearm_out_of_the_upper_arm(measured):
     assert usdarm.front == pytest.approx(limited.front, abs=0.002) and usdarm.front > 0.02
     assert usdarm.preview_out < limited.preview_out
     assert measured[("contact", 48)][0].row() == measured[("fold limit", 48)][0].row()
+
+
+def test_the_fold_limit_held_at_the_elbow_leaves_the_abducted_arm_to_free_sliding(measured):
+    """arm:slideFoldRegion elbow: at full flexion the crease is limited as with the limit
+    everywhere (46 crossing faces, LBS 238; stretch below LBS's); at full abduction (the elbow
+    back at rest, the contact idle) the skin is free sliding's, measure for measure (302
+    crossing faces, the limit everywhere 113, LBS 98)."""
+    usdarm, lbs = measured[("elbow", 24)]
+    limited, _ = measured[("contact", 24)]
+    assert usdarm.crossing <= 0.25 * lbs.crossing and usdarm.crossing <= limited.crossing + 5
+    assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
+    assert usdarm.front == pytest.approx(limited.front, abs=0.002)
+    assert measured[("elbow", 48)][0].row() == measured[48][0].row()
+    assert measured[("elbow", 48)][0].crossing > 2 * measured[("contact", 48)][0].crossing

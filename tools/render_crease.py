@@ -1,7 +1,7 @@
 """Close-up of a rig's elbow (or any joint) at one time, usdarm beside plain LBS, coloured by stretch.
 
     python tools/render_crease.py RIG.usda OUT.png [--time 24] [--joint UH] [--flip] [--muscles]
-        [--slide-fold-limit DEG] [--elbow-contact none|forearmYields]
+        [--slide-fold-limit DEG] [--slide-fold-region skin|elbow] [--elbow-contact none|forearmYields]
 
 RIG needs ArmSkeletonAPI roles (the sample and `usdarm rig` outputs have them). The camera looks
 along the normal of the plane of GH, UH and RA at that time (the flexion plane), from the side
@@ -9,8 +9,8 @@ away from the thorax (--flip: from the other side), centred on the role given by
 skin vertex is coloured by the largest length ratio of its edges (1 = rest, clipped at 3), so a
 collapse or a tear shows as a bright patch; only the skin within 0.4 humerus lengths of the arm's
 bones is drawn. --muscles adds the preview meshes of the muscles that cross the elbow.
---slide-fold-limit and --elbow-contact evaluate usdarm with that arm:slideFoldLimit and
-arm:elbowContact instead of the ones authored. Off-screen
+--slide-fold-limit, --slide-fold-region and --elbow-contact evaluate usdarm with that
+arm:slideFoldLimit, arm:slideFoldRegion and arm:elbowContact instead of the ones authored. Off-screen
 (pyvista), run by hand; not used by CI.
 """
 
@@ -42,6 +42,8 @@ def main(argv=None) -> int:
     parser.add_argument("--flip", action="store_true", help="look from the other side")
     parser.add_argument("--muscles", action="store_true", help="draw the elbow's muscles too")
     parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
+    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
+                        help="arm:slideFoldRegion to evaluate with")
     parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
     args = parser.parse_args(argv)
     pv.OFF_SCREEN = True
@@ -49,6 +51,8 @@ def main(argv=None) -> int:
     settings = next(sk for sk in loaded.skins if sk.settings is not None).settings
     if args.slide_fold_limit is not None:
         settings.slide_fold_limit = args.slide_fold_limit
+    if args.slide_fold_region is not None:
+        settings.slide_fold_region = args.slide_fold_region
     if args.elbow_contact is not None:
         settings.elbow_contact = args.elbow_contact
     bound = binding.bind(loaded)

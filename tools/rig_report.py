@@ -1,6 +1,6 @@
 """The done-when numbers of `usdarm rig` on a rigged body, usdarm beside plain LBS (same weights).
 
-    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality] [--slide-fold-limit DEG]
+    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality] [--slide-fold-limit DEG] [--slide-fold-region skin|elbow]
         [--elbow-contact none|forearmYields]
 
 RIGGED is the output of `usdarm rig` (it needs ArmSkeletonAPI roles and one skin with
@@ -15,8 +15,8 @@ ArmSkinAPI). Prints, in the stage's units and in metres:
     (metrics.front_of_upper_arm: 50-95 % down the humerus, within 1.6 arm radii, facing anterior);
   * all finite;
   * --quality: usdarm.skin_quality's numbers per frame beside LBS's (tools/skin_report.py).
---slide-fold-limit evaluates with that arm:slideFoldLimit instead of the one authored, and
---elbow-contact with that arm:elbowContact.
+--slide-fold-limit evaluates with that arm:slideFoldLimit instead of the one authored,
+--slide-fold-region with that arm:slideFoldRegion, and --elbow-contact with that arm:elbowContact.
 """
 
 import argparse
@@ -43,6 +43,8 @@ def main(argv=None):
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--quality", action="store_true", help="usdarm.skin_quality's numbers per frame")
     parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
+    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
+                        help="arm:slideFoldRegion to evaluate with")
     parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
     args = parser.parse_args(argv)
     stage = Usd.Stage.Open(args.rig)
@@ -50,6 +52,8 @@ def main(argv=None):
     loaded = Rig(stage)
     if args.slide_fold_limit is not None:
         next(sk for sk in loaded.skins if sk.settings is not None).settings.slide_fold_limit = args.slide_fold_limit
+    if args.slide_fold_region is not None:
+        next(sk for sk in loaded.skins if sk.settings is not None).settings.slide_fold_region = args.slide_fold_region
     if args.elbow_contact is not None:
         next(sk for sk in loaded.skins if sk.settings is not None).settings.elbow_contact = args.elbow_contact
     bound = binding.bind(loaded)

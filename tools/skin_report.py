@@ -1,7 +1,7 @@
 """Skin quality over a rig's animation, usdarm beside plain LBS with the same weights.
 
-    python tools/skin_report.py RIG.usda [--alpha A --band B] [--slide-fold-limit DEG] [--elbow-contact TOKEN]
-        [--every K] [--per-frame] [--quality]
+    python tools/skin_report.py RIG.usda [--alpha A --band B] [--slide-fold-limit DEG]
+        [--slide-fold-region skin|elbow] [--elbow-contact TOKEN] [--every K] [--per-frame] [--quality]
 
 Prints, per evaluator: worst closed-volume ratio, worst edge stretch and squash,
 and the front-of-upper-arm distance from the humerus axis at full flexion vs rest; with
@@ -66,6 +66,8 @@ def main(argv=None):
     parser.add_argument("--alpha", type=float)
     parser.add_argument("--band", type=float)
     parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
+    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
+                        help="arm:slideFoldRegion to evaluate with")
     parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--flex-frame", type=float, default=24)
@@ -81,6 +83,8 @@ def main(argv=None):
         skin.settings.blend_band = args.band
     if args.slide_fold_limit is not None:
         skin.settings.slide_fold_limit = args.slide_fold_limit
+    if args.slide_fold_region is not None:
+        skin.settings.slide_fold_region = args.slide_fold_region
     if args.elbow_contact is not None:
         skin.settings.elbow_contact = args.elbow_contact
     bound = binding.bind(rig)

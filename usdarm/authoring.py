@@ -62,6 +62,7 @@ class SkinSettings:
     relax_iterations: int = 0
     slide_iterations: int = 0
     slide_fold_limit: float = 180.0
+    slide_fold_region: str = "skin"
     elbow_contact: str = "none"
     limb_hold: str = "upperArm"
     tissue_stiffness_length: float = 1.0
@@ -380,6 +381,7 @@ def apply_skin_settings(
     relax_iterations: int = 0,
     slide_iterations: int = 0,
     slide_fold_limit: float = 180.0,
+    slide_fold_region: str = "skin",
     elbow_contact: str = "none",
     limb_hold: str = "upperArm",
     tissue_stiffness_length: float = 1.0,
@@ -405,6 +407,9 @@ def apply_skin_settings(
         raise UsdArmError(path, tokens.SLIDE_ITERATIONS, f"is {slide_iterations}; it must be a whole number >= 0")
     if not (math.isfinite(slide_fold_limit) and 0.0 < slide_fold_limit <= 180.0):
         raise UsdArmError(path, tokens.SLIDE_FOLD_LIMIT, f"is {slide_fold_limit}; it must lie in (0, 180] degrees")
+    if slide_fold_region not in tokens.SLIDE_FOLD_REGIONS:
+        raise UsdArmError(path, tokens.SLIDE_FOLD_REGION,
+                          f"is {slide_fold_region!r}; allowed: {', '.join(tokens.SLIDE_FOLD_REGIONS)}")
     if elbow_contact not in tokens.ELBOW_CONTACTS:
         raise UsdArmError(path, tokens.ELBOW_CONTACT, f"is {elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")
     if limb_hold not in tokens.LIMB_HOLDS:
@@ -431,6 +436,8 @@ def apply_skin_settings(
     mesh.GetAttribute(tokens.SLIDE_ITERATIONS).Set(int(slide_iterations))
     if slide_fold_limit != 180.0:  # the fallback (no limit) is left unauthored
         mesh.GetAttribute(tokens.SLIDE_FOLD_LIMIT).Set(float(slide_fold_limit))
+    if slide_fold_region != "skin":  # the fallback (every vertex) is left unauthored
+        mesh.GetAttribute(tokens.SLIDE_FOLD_REGION).Set(slide_fold_region)
     if elbow_contact != "none":  # the fallback (no contact) is left unauthored
         mesh.GetAttribute(tokens.ELBOW_CONTACT).Set(elbow_contact)
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
@@ -453,6 +460,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         relax_iterations=int(_get(mesh, tokens.RELAX_ITERATIONS, 0)),
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
         slide_fold_limit=float(_get(mesh, tokens.SLIDE_FOLD_LIMIT, 180.0)),
+        slide_fold_region=str(_get(mesh, tokens.SLIDE_FOLD_REGION, "skin")),
         elbow_contact=str(_get(mesh, tokens.ELBOW_CONTACT, "none")),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
         tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),

@@ -126,7 +126,7 @@ class _SkinEvaluator:
                         if skin.settings.slide_iterations > 0 or skin.settings.relax_iterations > 0 else None)
         if skin.settings.slide_iterations > 0:
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations,
-                                          vertex_faces=vertex_faces, fold_limit=skin.settings.slide_fold_limit)
+                                          vertex_faces=vertex_faces, fold_limit=self._fold_limit(rig, skin))
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):
@@ -155,6 +155,29 @@ class _SkinEvaluator:
                     rigid[moved[0]] = -1
             self.mush = kdelta_mush.DeltaMush(skin.bind_points, self.triangles, skin.settings.relax_iterations,
                                          rigid_joint=rigid, vertex_faces=vertex_faces)
+
+    #: arm:slideFoldRegion "elbow": the skin within this many humerus lengths of the elbow (UH)
+    #: at rest. It takes in the whole crease of the sample's and MakeHuman's weights (crossing
+    #: faces at full flexion as with the limit everywhere: the sample's 46, MakeHuman's mean
+    #: build 34, where the blend band alone leaves 109 and 74), and not the armpit, about one
+    #: humerus length away.
+    FOLD_ELBOW_REACH = 0.5
+
+    def _fold_limit(self, rig: Rig, skin):
+        """arm:slideFoldLimit for SkinSlide: one angle, or per vertex (180 where none) under
+        arm:slideFoldRegion "elbow"."""
+        limit = skin.settings.slide_fold_limit
+        if limit >= 180.0 or skin.settings.slide_fold_region != "elbow":
+            return limit
+        roles = rig.skeleton_settings.roles
+        gh, uh = roles.get("GH", ""), roles.get("UH", "")
+        if gh not in rig.joints or uh not in rig.joints:
+            return 180.0
+        bind = rig.bind_transforms[:, 3, :3]
+        elbow = bind[rig.joints.index(uh)]
+        humerus = float(np.linalg.norm(elbow - bind[rig.joints.index(gh)]))
+        near = np.linalg.norm(skin.bind_points - elbow, axis=1) < self.FOLD_ELBOW_REACH * humerus
+        return np.where(near, limit, 180.0)
 
     def _upper_arm_hold(self, rig: Rig, skin):
         """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""

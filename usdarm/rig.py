@@ -583,6 +583,9 @@ class Rig:
                 raise self._error(prim, tokens.LOCAL_DEFORMATION, f"is {settings.local_deformation!r}")
             if settings.projection_target not in tokens.PROJECTION_TARGETS:
                 raise self._error(prim, tokens.PROJECTION_TARGET, f"is {settings.projection_target!r}")
+            if settings.slide_fold_region not in tokens.SLIDE_FOLD_REGIONS:
+                raise self._error(prim, tokens.SLIDE_FOLD_REGION,
+                                  f"is {settings.slide_fold_region!r}; allowed: {', '.join(tokens.SLIDE_FOLD_REGIONS)}")
             if settings.elbow_contact not in tokens.ELBOW_CONTACTS:
                 raise self._error(prim, tokens.ELBOW_CONTACT,
                                   f"is {settings.elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")

@@ -47,6 +47,7 @@ PROJECTION_TARGETS = ("restValue", "alpha")
 LOCAL_DEFORMATIONS = ("bulge", "follow")
 LIMB_HOLDS = ("upperArm", "none")
 ELBOW_CONTACTS = ("none", "forearmYields")
+SLIDE_FOLD_REGIONS = ("skin", "elbow")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
 ROLES = ("thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA")
@@ -72,6 +73,7 @@ LOCAL_DEFORMATION = "arm:localDeformation"
 RELAX_ITERATIONS = "arm:relaxIterations"
 SLIDE_ITERATIONS = "arm:slideIterations"
 SLIDE_FOLD_LIMIT = "arm:slideFoldLimit"
+SLIDE_FOLD_REGION = "arm:slideFoldRegion"
 ELBOW_CONTACT = "arm:elbowContact"
 LIMB_HOLD = "arm:limbHold"
 TISSUE_STIFFNESS_LENGTH = "arm:tissueStiffnessLength"
