@@ -37,6 +37,12 @@ def measured(tmp_path_factory):
     elbow = skin_quality.compare(bound, [24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
                                  evaluator=Evaluator(bound))
     measured.update({("elbow", t): pair for t, pair in zip((24, 48), elbow)})
+    # and with a limit of 90 degrees held on the skin the contact may move (arm:slideFoldRegion contact)
+    skin.settings.slide_fold_region = "contact"
+    skin.settings.slide_fold_limit = 90.0
+    region = skin_quality.compare(bound, [24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
+                                  evaluator=Evaluator(bound))
+    measured.update({("contact region", t): pair for t, pair in zip((24, 48), region)})
     return measured
 
 
@@ -118,3 +124,18 @@ def test_the_fold_limit_held_at_the_elbow_leaves_the_abducted_arm_to_free_slidin
     assert usdarm.front == pytest.approx(limited.front, abs=0.002)
     assert measured[("elbow", 48)][0].row() == measured[48][0].row()
     assert measured[("elbow", 48)][0].crossing > 2 * measured[("contact", 48)][0].crossing
+
+
+def test_the_fold_limit_held_on_the_contact_keeps_sliding_from_folding_its_layer(measured):
+    """arm:slideFoldRegion contact, a limit of 90 degrees, with the elbow's contact: at full
+    flexion the crease crosses fewer faces than LBS (148, LBS 238; without any limit sliding
+    folds the contact's compressed layer: 743) and a third of free sliding's (492), its stretch
+    below LBS's and the biceps side as free sliding's; at full abduction (the elbow back at
+    rest) the skin crosses as free sliding's (302)."""
+    usdarm, lbs = measured[("contact region", 24)]
+    free, _ = measured[24]
+    assert usdarm.crossing <= 0.7 * lbs.crossing and usdarm.crossing <= 0.35 * free.crossing
+    assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
+    assert usdarm.front == pytest.approx(free.front, abs=0.002) and usdarm.front > 0.02
+    assert abs(usdarm.volume - 1.0) < 0.03
+    assert measured[("contact region", 48)][0].crossing == measured[48][0].crossing

@@ -128,7 +128,7 @@ class _SkinEvaluator:
                         if skin.settings.slide_iterations > 0 or skin.settings.relax_iterations > 0 else None)
         if skin.settings.slide_iterations > 0:
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations,
-                                          vertex_faces=vertex_faces, fold_limit=self._fold_limit(rig, skin))
+                                          vertex_faces=vertex_faces, fold_limit=self._fold_limit(rig, skin, edges))
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):
@@ -164,13 +164,27 @@ class _SkinEvaluator:
     #: build 34, where the blend band alone leaves 109 and 74), and not the armpit, about one
     #: humerus length away.
     FOLD_ELBOW_REACH = 0.5
+    #: arm:slideFoldRegion "contact": the elbow contact's rows and this many edge rings around
+    #: them. The contact's rows alone leave sliding to fold the edge of the layer they are
+    #: compressed into (the sample at full flexion with a limit of 90: 148 crossing faces with
+    #: three rings; LBS 238, no limit 743).
+    FOLD_CONTACT_RINGS = 3
 
-    def _fold_limit(self, rig: Rig, skin):
+    def _fold_limit(self, rig: Rig, skin, edges: np.ndarray):
         """arm:slideFoldLimit for SkinSlide: one angle, or per vertex (180 where none) under
-        arm:slideFoldRegion "elbow"."""
+        arm:slideFoldRegion "elbow" or "contact" (after the elbow's contact is built)."""
         limit = skin.settings.slide_fold_limit
-        if limit >= 180.0 or skin.settings.slide_fold_region != "elbow":
+        region = skin.settings.slide_fold_region
+        if limit >= 180.0 or region == "skin":
             return limit
+        if region == "contact":
+            if self.contact is None:
+                return 180.0
+            near = np.zeros(len(skin.points), dtype=bool)
+            near[self.contact.rows] = True
+            for _ in range(self.FOLD_CONTACT_RINGS):
+                near[edges[near[edges[:, 0]] | near[edges[:, 1]]].ravel()] = True
+            return np.where(near, limit, 180.0)
         roles = rig.skeleton_settings.roles
         gh, uh = roles.get("GH", ""), roles.get("UH", "")
         if gh not in rig.joints or uh not in rig.joints:

@@ -47,7 +47,7 @@ PROJECTION_TARGETS = ("restValue", "alpha")
 LOCAL_DEFORMATIONS = ("bulge", "follow")
 LIMB_HOLDS = ("upperArm", "none")
 ELBOW_CONTACTS = ("none", "forearmYields")
-SLIDE_FOLD_REGIONS = ("skin", "elbow")
+SLIDE_FOLD_REGIONS = ("skin", "elbow", "contact")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
 ROLES = ("thorax", "SC", "AC", "ST", "GH", "UH", "UR", "RA")
