@@ -195,6 +195,13 @@ class _SkinEvaluator:
         near = np.linalg.norm(skin.bind_points - elbow, axis=1) < self.FOLD_ELBOW_REACH * humerus
         return np.where(near, limit, 180.0)
 
+    def _weight_below(self, rig: Rig, joint: str) -> np.ndarray:
+        """(n,) each vertex's skinning weight on ``joint`` and every joint below it (for GH the
+        limb: twist helpers, elbow, wrist, hand), which UsdSkel's joint paths name as the joint's
+        path and the paths under it."""
+        below = np.array([j == joint or j.startswith(joint + "/") for j in rig.joints])
+        return (self.prepared.joint_weights * below[self.mapper[self.prepared.joint_indices]]).sum(axis=1)
+
     def _upper_arm_hold(self, rig: Rig, skin):
         """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""
         roles = rig.skeleton_settings.roles
@@ -205,12 +212,7 @@ class _SkinEvaluator:
         bind = rig.bind_transforms[:, 3, :3]
         if not np.linalg.norm(bind[u] - bind[g]) > COINCIDENT_JOINTS_REL * max(1.0, float(np.abs(bind).max())):
             return None, -1  # one joint for both roles: no humerus to hold the skin about
-        # The limb's joints: GH and every joint below it (twist helpers, elbow, wrist, hand), which
-        # UsdSkel's joint paths name as GH's path and the paths under it.
-        below = np.array([j == gh or j.startswith(gh + "/") for j in rig.joints])
-        joints = self.mapper[self.prepared.joint_indices]
-        limb_weight = (self.prepared.joint_weights * below[joints]).sum(axis=1)
-        hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], limb_weight)
+        hold = klimb.LimbHold(skin.bind_points, self.triangles, bind[g], bind[u], self._weight_below(rig, gh))
         return (hold, g) if hold.rows.size else (None, -1)
 
     def _elbow_contact(self, rig: Rig, skin, edges: np.ndarray):
@@ -225,12 +227,8 @@ class _SkinEvaluator:
         if not (np.linalg.norm(bind[u] - bind[g]) > size and np.linalg.norm(bind[r] - bind[u]) > size):
             return None, -1
         self.contact_wrist, self.contact_wrist_bind, self.contact_elbow = r, bind[r], u
-        joints = self.mapper[self.prepared.joint_indices]
-        weights = self.prepared.joint_weights
-        limb = np.array([j == gh or j.startswith(gh + "/") for j in rig.joints])
-        forearm = np.array([j == uh or j.startswith(uh + "/") for j in rig.joints])
         contact = kcontact.ElbowContact(skin.bind_points, edges, bind[g], bind[u], bind[r],
-                                        (weights * forearm[joints]).sum(axis=1), (weights * limb[joints]).sum(axis=1))
+                                        self._weight_below(rig, uh), self._weight_below(rig, gh))
         return (contact, g) if contact.rows.size else (None, -1)
 
     #: The upper arm's hold (arm:limbHold) is averaged over this many median skin edge lengths.

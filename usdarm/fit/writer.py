@@ -43,6 +43,7 @@ def tissue_stiffness_length(muscles: list[FittedMuscle]) -> float:
     a, b = float(biceps.spec.axes[0]), float(biceps.spec.axes[1])
     return ktissue.HALF_PASS / (0.5 * np.pi * np.hypot(1.0 / a, 1.0 / b))
 
+
 def build_fat_depth(muscles: list[FittedMuscle], template_map) -> float:
     """Stage units: the subcutaneous fat of a rigged body, the build's fat over its fitted biceps
     (muscles.fat_depth); the measured tissue layer is capped at it (kernels.tissue.rest_thickness)."""

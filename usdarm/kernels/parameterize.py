@@ -179,7 +179,7 @@ def _chain_parameterize(shape: ChainShape, x: np.ndarray):
     return j, np.stack([axial, r, theta], axis=1)
 
 
-def writable(array) -> np.ndarray:
+def _writable(array) -> np.ndarray:
     """``array`` as a C-contiguous float64 array numba types as writable: a read-only argument
     (a broadcast target, coordinates kept read-only on a shape) would be another signature of
     the same kernel, another compiled overload for a fresh process to load from the cache."""
@@ -218,7 +218,7 @@ def _chain_reconstruct(rest: ChainShape, now: ChainShape, j, coords, grows=None)
     )
     rest_vec = np.diff(rest.points, axis=0)
     # copies of the (read-only, kept) frames: the kernel's one signature takes writable arrays
-    frames = (writable(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
+    frames = (_writable(coords), rest.points, rest_vec, np.linalg.norm(rest_vec, axis=1),
               np.array(e1_rest), np.array(e2_rest), np.array(d_rr), np.array(e1_rr), np.array(e2_rr),
               now.points, np.diff(now.points, axis=0))
     now_frames = (np.array(d_now), np.array(e1_now), np.array(e2_now), KNOT_BLEND)
@@ -411,7 +411,7 @@ def _mesh_reconstruct(rest: TriangleMeshShape, now: TriangleMeshShape, k, coords
     now_rows = np.where(flat_r[:, None, None], np.stack([e0_n, e1_n, n_n], axis=1), np.eye(3))
     rotation = np.ascontiguousarray(nearest_rotation(np.linalg.solve(rest_rows, now_rows)))
     frames = (
-        writable(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
+        _writable(coords), np.array(a_r), np.array(e0_r), np.array(e1_r),
         np.array(n_r), np.array(near_a), np.array(near_e0), np.array(near_e1), np.array(near_flat),
         np.ascontiguousarray(a_n), np.ascontiguousarray(e0_n), np.ascontiguousarray(e1_n), rotation,
     )
@@ -482,7 +482,7 @@ def project_to_level(
     (n, 3) projected points (a new array).
     """
     x = np.array(x, dtype=np.float64).reshape(-1, 3)
-    target = writable(np.broadcast_to(np.asarray(target, dtype=np.float64), (len(x),)))
+    target = _writable(np.broadcast_to(np.asarray(target, dtype=np.float64), (len(x),)))
     scale = float(np.min(shape_now.support))
     if max_step is None:
         max_step = PROJECT_MAX_STEP * scale
