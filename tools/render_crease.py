@@ -1,7 +1,7 @@
 """Close-up of a rig's elbow (or any joint) at one time, usdarm beside plain LBS, coloured by stretch.
 
     python tools/render_crease.py RIG.usda OUT.png [--time 24] [--joint UH] [--flip] [--muscles]
-        [--slide-fold-limit DEG] [--slide-fold-region skin|elbow] [--elbow-contact none|forearmYields]
+        [--slide-fold-limit DEG] [--slide-fold-region skin|elbow|contact] [--elbow-contact none|forearmYields]
 
 RIG needs ArmSkeletonAPI roles (the sample and `usdarm rig` outputs have them). The camera looks
 along the normal of the plane of GH, UH and RA at that time (the flexion plane), from the side
@@ -24,11 +24,13 @@ import pyvista as pv
 from pxr import Usd
 
 import usdarm  # noqa: F401 (registers the schema)
-from usdarm import binding, tokens
+from usdarm import binding
 from usdarm.metrics import segment_distance
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
+
+import skin_overrides  # tools/skin_overrides.py, beside this script
 
 ELBOW_MUSCLES = ("BicepsBrachii", "TricepsBrachii", "Brachialis", "Brachioradialis")
 
@@ -41,20 +43,11 @@ def main(argv=None) -> int:
     parser.add_argument("--joint", default="UH", help="role to centre the view on (default UH)")
     parser.add_argument("--flip", action="store_true", help="look from the other side")
     parser.add_argument("--muscles", action="store_true", help="draw the elbow's muscles too")
-    parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
-    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
-                        help="arm:slideFoldRegion to evaluate with")
-    parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
+    skin_overrides.add_arguments(parser)
     args = parser.parse_args(argv)
     pv.OFF_SCREEN = True
     loaded = Rig(Usd.Stage.Open(args.rig))
-    settings = next(sk for sk in loaded.skins if sk.settings is not None).settings
-    if args.slide_fold_limit is not None:
-        settings.slide_fold_limit = args.slide_fold_limit
-    if args.slide_fold_region is not None:
-        settings.slide_fold_region = args.slide_fold_region
-    if args.elbow_contact is not None:
-        settings.elbow_contact = args.elbow_contact
+    skin_overrides.apply(args, next(sk for sk in loaded.skins if sk.settings is not None).settings)
     bound = binding.bind(loaded)
     rig = bound.rig
     s = next(i for i, skin in enumerate(rig.skins) if skin.settings is not None)

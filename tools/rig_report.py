@@ -1,6 +1,6 @@
 """The done-when numbers of `usdarm rig` on a rigged body, usdarm beside plain LBS (same weights).
 
-    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality] [--slide-fold-limit DEG] [--slide-fold-region skin|elbow]
+    python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality] [--slide-fold-limit DEG] [--slide-fold-region skin|elbow|contact]
         [--elbow-contact none|forearmYields]
 
 RIGGED is the output of `usdarm rig` (it needs ArmSkeletonAPI roles and one skin with
@@ -26,7 +26,7 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 import usdarm  # noqa: F401
-from usdarm import binding, metrics, tokens
+from usdarm import binding, metrics
 from usdarm.fit.roles import split_side
 from usdarm.fit.surface import _unit
 from usdarm.fit.target import up_in_skeleton
@@ -35,6 +35,8 @@ from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
 
+import skin_overrides  # tools/skin_overrides.py, beside this script
+
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -42,20 +44,12 @@ def main(argv=None):
     parser.add_argument("--flex-frame", type=float, default=24)
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--quality", action="store_true", help="usdarm.skin_quality's numbers per frame")
-    parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
-    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
-                        help="arm:slideFoldRegion to evaluate with")
-    parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
+    skin_overrides.add_arguments(parser)
     args = parser.parse_args(argv)
     stage = Usd.Stage.Open(args.rig)
     mpu = UsdGeom.GetStageMetersPerUnit(stage)
     loaded = Rig(stage)
-    if args.slide_fold_limit is not None:
-        next(sk for sk in loaded.skins if sk.settings is not None).settings.slide_fold_limit = args.slide_fold_limit
-    if args.slide_fold_region is not None:
-        next(sk for sk in loaded.skins if sk.settings is not None).settings.slide_fold_region = args.slide_fold_region
-    if args.elbow_contact is not None:
-        next(sk for sk in loaded.skins if sk.settings is not None).settings.elbow_contact = args.elbow_contact
+    skin_overrides.apply(args, next(sk for sk in loaded.skins if sk.settings is not None).settings)
     bound = binding.bind(loaded)
     rig = bound.rig
     s = next(i for i, sk in enumerate(rig.skins) if sk.settings is not None)

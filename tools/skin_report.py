@@ -1,7 +1,7 @@
 """Skin quality over a rig's animation, usdarm beside plain LBS with the same weights.
 
     python tools/skin_report.py RIG.usda [--alpha A --band B] [--slide-fold-limit DEG]
-        [--slide-fold-region skin|elbow] [--elbow-contact TOKEN] [--every K] [--per-frame] [--quality]
+        [--slide-fold-region skin|elbow|contact] [--elbow-contact TOKEN] [--every K] [--per-frame] [--quality]
 
 Prints, per evaluator: worst closed-volume ratio, worst edge stretch and squash,
 and the front-of-upper-arm distance from the humerus axis at full flexion vs rest; with
@@ -19,10 +19,12 @@ import numpy as np
 from pxr import Usd
 
 import usdarm  # noqa: F401
-from usdarm import binding, metrics, skin_quality, tokens
+from usdarm import binding, metrics, skin_quality
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import meshes as kmeshes
 from usdarm.rig import Rig
+
+import skin_overrides  # tools/skin_overrides.py, beside this script
 
 
 def report(rig, evaluator, times, front_rows, gh, uh, triangles, edges, flex_time, per_frame=None):
@@ -65,10 +67,7 @@ def main(argv=None):
     parser.add_argument("rig")
     parser.add_argument("--alpha", type=float)
     parser.add_argument("--band", type=float)
-    parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
-    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
-                        help="arm:slideFoldRegion to evaluate with")
-    parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
+    skin_overrides.add_arguments(parser)
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--flex-frame", type=float, default=24)
     parser.add_argument("--anterior", type=float, nargs=3, default=(0, 0, 1))
@@ -81,12 +80,7 @@ def main(argv=None):
         skin.settings.alpha = args.alpha
     if args.band is not None:
         skin.settings.blend_band = args.band
-    if args.slide_fold_limit is not None:
-        skin.settings.slide_fold_limit = args.slide_fold_limit
-    if args.slide_fold_region is not None:
-        skin.settings.slide_fold_region = args.slide_fold_region
-    if args.elbow_contact is not None:
-        skin.settings.elbow_contact = args.elbow_contact
+    skin_overrides.apply(args, skin.settings)
     bound = binding.bind(rig)
     roles = rig.skeleton_settings.roles
     gh, uh = rig.joints.index(roles["GH"]), rig.joints.index(roles["UH"])

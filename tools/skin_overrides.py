@@ -1,0 +1,26 @@
+"""The skin settings the by-hand tools (skin_report, rig_report, render_crease) evaluate a rig with
+instead of the ones it authors: --slide-fold-limit, --slide-fold-region and --elbow-contact.
+
+    add_arguments(parser)        the three options
+    apply(args, settings)        each one given set on an authoring.SkinSettings
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from usdarm import tokens
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
+    parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
+                        help="arm:slideFoldRegion to evaluate with")
+    parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
+
+
+def apply(args: argparse.Namespace, settings) -> None:
+    for name in ("slide_fold_limit", "slide_fold_region", "elbow_contact"):
+        value = getattr(args, name)
+        if value is not None:
+            setattr(settings, name, value)
