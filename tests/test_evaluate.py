@@ -151,3 +151,26 @@ def test_a_frame_after_others_equals_it_evaluated_alone():
     shapes = [(m.shape, s) for m, s in zip(rig.muscles, frames[4][1].muscle_shapes)]
     other = rig.rig.skinning_transforms(2)
     assert np.array_equal(skin.points(other, shapes), Evaluator(rig).skins[0].points(other, shapes))
+
+
+def test_the_elbow_contacts_fold_limit_holds_on_its_region_where_smaller(tmp_path):
+    """arm:elbowContactFoldLimit: sliding's limit on the contact's rows and FOLD_CONTACT_RINGS rings
+    around them, where it is below arm:slideFoldLimit; arm:slideFoldLimit everywhere else, and
+    everywhere without a contact."""
+    from usdarm.sample_arm import stage as sample
+
+    path = tmp_path / "arm.usda"
+    sample.write_sample(path)
+    bound = binding.bind(Rig(Usd.Stage.Open(str(path))))
+    settings = next(s for s in bound.rig.skins if s.settings is not None).settings
+    settings.elbow_contact, settings.slide_fold_limit, settings.elbow_contact_fold_limit = "forearmYields", 90.0, 60.0
+    skin = Evaluator(bound).skins[0]
+    fold_cos = skin.slide.fold_cos
+    near = np.isclose(fold_cos, np.cos(np.radians(60.0)), rtol=0.0, atol=1e-12)
+    assert np.isin(skin.contact.rows, np.flatnonzero(near)).all()
+    assert skin.contact.rows.size < near.sum() < 0.5 * near.size  # the rows, the rings around them
+    np.testing.assert_allclose(fold_cos[~near], np.cos(np.radians(90.0)), atol=1e-12)
+    settings.elbow_contact_fold_limit = 120.0  # looser than the skin's own: the skin's holds
+    np.testing.assert_allclose(Evaluator(bound).skins[0].slide.fold_cos, np.cos(np.radians(90.0)), atol=1e-12)
+    settings.elbow_contact, settings.elbow_contact_fold_limit = "none", 60.0  # no contact: no region
+    np.testing.assert_allclose(Evaluator(bound).skins[0].slide.fold_cos, np.cos(np.radians(90.0)), atol=1e-12)

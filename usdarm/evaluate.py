@@ -171,8 +171,28 @@ class _SkinEvaluator:
     FOLD_CONTACT_RINGS = 3
 
     def _fold_limit(self, rig: Rig, skin, edges: np.ndarray):
-        """arm:slideFoldLimit for SkinSlide: one angle, or per vertex (180 where none) under
-        arm:slideFoldRegion "elbow" or "contact" (after the elbow's contact is built)."""
+        """The fold limit for SkinSlide: one angle, or per vertex (180 where none). arm:slideFoldLimit
+        holds where arm:slideFoldRegion says; on the elbow contact's region (after the contact is
+        built) arm:elbowContactFoldLimit holds where it is the smaller."""
+        limit = self._slide_fold_limit(rig, skin, edges)
+        contact_limit = skin.settings.elbow_contact_fold_limit
+        if contact_limit >= 180.0 or self.contact is None:
+            return limit
+        per_vertex = np.broadcast_to(np.asarray(limit, dtype=np.float64), (len(skin.points),)).copy()
+        near = self._contact_region(skin, edges)
+        per_vertex[near] = np.minimum(per_vertex[near], contact_limit)
+        return per_vertex
+
+    def _contact_region(self, skin, edges: np.ndarray) -> np.ndarray:
+        """(n,) bool: the rows the elbow's contact may move and FOLD_CONTACT_RINGS edge rings around them."""
+        near = np.zeros(len(skin.points), dtype=bool)
+        near[self.contact.rows] = True
+        for _ in range(self.FOLD_CONTACT_RINGS):
+            near[edges[near[edges[:, 0]] | near[edges[:, 1]]].ravel()] = True
+        return near
+
+    def _slide_fold_limit(self, rig: Rig, skin, edges: np.ndarray):
+        """arm:slideFoldLimit on arm:slideFoldRegion: one angle, or per vertex (180 outside the region)."""
         limit = skin.settings.slide_fold_limit
         region = skin.settings.slide_fold_region
         if limit >= 180.0 or region == "skin":
@@ -180,11 +200,7 @@ class _SkinEvaluator:
         if region == "contact":
             if self.contact is None:
                 return 180.0
-            near = np.zeros(len(skin.points), dtype=bool)
-            near[self.contact.rows] = True
-            for _ in range(self.FOLD_CONTACT_RINGS):
-                near[edges[near[edges[:, 0]] | near[edges[:, 1]]].ravel()] = True
-            return np.where(near, limit, 180.0)
+            return np.where(self._contact_region(skin, edges), limit, 180.0)
         roles = rig.skeleton_settings.roles
         gh, uh = roles.get("GH", ""), roles.get("UH", "")
         if gh not in rig.joints or uh not in rig.joints:

@@ -579,6 +579,9 @@ class Rig:
             if not (np.isfinite(settings.slide_fold_limit) and 0.0 < settings.slide_fold_limit <= 180.0):
                 raise self._error(prim, tokens.SLIDE_FOLD_LIMIT,
                                   f"is {number(settings.slide_fold_limit)}; it must lie in (0, 180] degrees")
+            if not (np.isfinite(settings.elbow_contact_fold_limit) and 0.0 < settings.elbow_contact_fold_limit <= 180.0):
+                raise self._error(prim, tokens.ELBOW_CONTACT_FOLD_LIMIT,
+                                  f"is {number(settings.elbow_contact_fold_limit)}; it must lie in (0, 180] degrees")
             if settings.local_deformation not in tokens.LOCAL_DEFORMATIONS:
                 raise self._error(prim, tokens.LOCAL_DEFORMATION, f"is {settings.local_deformation!r}")
             if settings.projection_target not in tokens.PROJECTION_TARGETS:
