@@ -25,6 +25,7 @@ rest, bake_frames' and the Evaluator's own bookkeeping, is "other").
     skin reconstruct     parameterize.reconstruct (and reconstruct_with_rest_sizes) for the skin's bound vertices
     skin project         parameterize.project_to_level for them
     skin Delta-Mush      delta_mush.DeltaMush.apply
+    skin elbow contact   elbow_contact.ElbowContact.apply
     skin sliding         skin_slide.SkinSlide.apply
     skin normals         kmeshes.vertex_normals (only for skins that author normals)
     evaluator prep.      Evaluator(): the bake's frame-independent preparation
@@ -53,7 +54,8 @@ from pxr import Sdf  # noqa: E402
 from usdarm import bake, binding, evaluate, muscle_tables  # noqa: E402
 from usdarm import rig as rig_module  # noqa: E402
 from usdarm.kernels import (  # noqa: E402
-    delta_mush, fold_relax, lattice_volume, limb_hold, muscles, polygonize, preview, skin_slide, skinning, volume_hold,
+    delta_mush, elbow_contact, fold_relax, lattice_volume, limb_hold, muscles, polygonize, preview, skin_slide,
+    skinning, volume_hold,
 )
 from usdarm.kernels import meshes as kmeshes  # noqa: E402
 from usdarm.rig import Rig  # noqa: E402
@@ -118,6 +120,7 @@ def instrument(timer: PassTimer) -> None:
     timer.wrap(skinning, "skin_prepared_lbs", "skin LBS")
     timer.wrap(limb_hold.LimbHold, "apply", "skin upper-arm hold")
     timer.wrap(delta_mush.DeltaMush, "apply", "skin Delta-Mush")
+    timer.wrap(elbow_contact.ElbowContact, "apply", "skin elbow contact")
     timer.wrap(skin_slide.SkinSlide, "apply", "skin sliding")
     timer.wrap(kmeshes, "vertex_normals", "skin normals")
 
