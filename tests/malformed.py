@@ -390,6 +390,8 @@ CASES: list[Case] = [
     Case("elbow_contact_unknown", _edited(_set(SKIN, tokens.ELBOW_CONTACT, "bothYield")), SKIN, tokens.ELBOW_CONTACT),
     Case("elbow_contact_fold_limit_past_180", _edited(_set(SKIN, tokens.ELBOW_CONTACT_FOLD_LIMIT, 181.0)), SKIN,
          tokens.ELBOW_CONTACT_FOLD_LIMIT),
+    Case("slide_fold_release_inside_the_band", _edited(_set(SKIN, tokens.SLIDE_FOLD_RELEASE, 1.1)), SKIN,
+         tokens.SLIDE_FOLD_RELEASE),
     Case("slide_fold_region_unknown", _edited(_set(SKIN, tokens.SLIDE_FOLD_REGION, "armpit")), SKIN,
          tokens.SLIDE_FOLD_REGION),
     # --- UsdSkel joint weights that would skin the wrong way (the bind keeps authored weights)

@@ -52,7 +52,7 @@ def test_round_trip_through_usda(tmp_path):
     authoring.apply_skin_settings(mesh.GetPrim(), muscles=["/Arm/Muscles/Biceps", "/Arm/Muscles/Sheet"],
                                   alpha=0.2, blend_band=0.05, projection_target="alpha", weight_smoothing=3,
                                   slide_fold_limit=45.0, slide_fold_region="elbow", elbow_contact="forearmYields",
-                                  elbow_contact_fold_limit=30.0)
+                                  elbow_contact_fold_limit=30.0, slide_fold_release=2.0)
     path = tmp_path / "rig.usda"
     stage.GetRootLayer().Export(str(path))
 
@@ -81,6 +81,7 @@ def test_round_trip_through_usda(tmp_path):
     assert skin.alpha == pytest.approx(0.2) and skin.projection_target == "alpha" and skin.weight_smoothing == 3
     assert skin.slide_fold_limit == pytest.approx(45.0) and skin.elbow_contact == "forearmYields"
     assert skin.slide_fold_region == "elbow" and skin.elbow_contact_fold_limit == pytest.approx(30.0)
+    assert skin.slide_fold_release == pytest.approx(2.0)
     assert tokens.SKIN_API in again.GetPrimAtPath("/Arm/Skin").GetAppliedSchemas()
 
 
@@ -181,5 +182,7 @@ def test_bad_settings_name_prim_and_attribute():
         authoring.apply_skin_settings(mesh.GetPrim(), muscles=[], slide_fold_region="armpit")
     with pytest.raises(UsdArmError, match=r"/Arm/Skin\.arm:elbowContactFoldLimit: is 0.0"):
         authoring.apply_skin_settings(mesh.GetPrim(), muscles=[], elbow_contact_fold_limit=0.0)
+    with pytest.raises(UsdArmError, match=r"/Arm/Skin\.arm:slideFoldRelease: is 1.2; it must be 0 \(never\) or above 1.3"):
+        authoring.apply_skin_settings(mesh.GetPrim(), muscles=[], slide_fold_release=1.2)
     with pytest.raises(UsdArmError, match=r"/Arm/Skin\.arm:muscles: targets /Arm/Nope"):
         authoring.apply_skin_settings(mesh.GetPrim(), muscles=["/Arm/Nope"])

@@ -170,6 +170,9 @@ def test_the_elbow_contacts_fold_limit_holds_on_its_region_where_smaller(tmp_pat
     assert np.isin(skin.contact.rows, np.flatnonzero(near)).all()
     assert skin.contact.rows.size < near.sum() < 0.5 * near.size  # the rows, the rings around them
     np.testing.assert_allclose(fold_cos[~near], np.cos(np.radians(90.0)), atol=1e-12)
+    assert skin.slide.fold_release == 0.0
+    settings.slide_fold_release = 2.0
+    assert Evaluator(bound).skins[0].slide.fold_release == 2.0
     settings.elbow_contact_fold_limit = 120.0  # looser than the skin's own: the skin's holds
     np.testing.assert_allclose(Evaluator(bound).skins[0].slide.fold_cos, np.cos(np.radians(90.0)), atol=1e-12)
     settings.elbow_contact, settings.elbow_contact_fold_limit = "none", 60.0  # no contact: no region

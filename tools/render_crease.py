@@ -2,7 +2,7 @@
 
     python tools/render_crease.py RIG.usda OUT.png [--time 24] [--joint UH] [--flip] [--muscles]
         [--slide-fold-limit DEG] [--slide-fold-region skin|elbow|contact] [--elbow-contact none|forearmYields]
-        [--elbow-contact-fold-limit DEG]
+        [--elbow-contact-fold-limit DEG] [--slide-fold-release RATIO]
 
 RIG needs ArmSkeletonAPI roles (the sample and `usdarm rig` outputs have them). The camera looks
 along the normal of the plane of GH, UH and RA at that time (the flexion plane), from the side
@@ -10,9 +10,9 @@ away from the thorax (--flip: from the other side), centred on the role given by
 skin vertex is coloured by the largest length ratio of its edges (1 = rest, clipped at 3), so a
 collapse or a tear shows as a bright patch; only the skin within 0.4 humerus lengths of the arm's
 bones is drawn. --muscles adds the preview meshes of the muscles that cross the elbow.
---slide-fold-limit, --slide-fold-region, --elbow-contact and --elbow-contact-fold-limit evaluate
-usdarm with that arm:slideFoldLimit, arm:slideFoldRegion, arm:elbowContact and
-arm:elbowContactFoldLimit instead of the ones authored. Off-screen
+--slide-fold-limit, --slide-fold-region, --slide-fold-release, --elbow-contact and
+--elbow-contact-fold-limit evaluate usdarm with that arm:slideFoldLimit, arm:slideFoldRegion,
+arm:slideFoldRelease, arm:elbowContact and arm:elbowContactFoldLimit instead of the ones authored. Off-screen
 (pyvista), run by hand; not used by CI.
 """
 

@@ -1,7 +1,7 @@
 """The done-when numbers of `usdarm rig` on a rigged body, usdarm beside plain LBS (same weights).
 
     python tools/rig_report.py RIGGED.usda [--flex-frame 24] [--every 1] [--quality] [--slide-fold-limit DEG] [--slide-fold-region skin|elbow|contact]
-        [--elbow-contact none|forearmYields] [--elbow-contact-fold-limit DEG]
+        [--elbow-contact none|forearmYields] [--elbow-contact-fold-limit DEG] [--slide-fold-release RATIO]
 
 RIGGED is the output of `usdarm rig` (it needs ArmSkeletonAPI roles and one skin with
 ArmSkinAPI). Prints, in the stage's units and in metres:
@@ -16,8 +16,9 @@ ArmSkinAPI). Prints, in the stage's units and in metres:
   * all finite;
   * --quality: usdarm.skin_quality's numbers per frame beside LBS's (tools/skin_report.py).
 --slide-fold-limit evaluates with that arm:slideFoldLimit instead of the one authored,
---slide-fold-region with that arm:slideFoldRegion, --elbow-contact with that arm:elbowContact and
---elbow-contact-fold-limit with that arm:elbowContactFoldLimit.
+--slide-fold-region with that arm:slideFoldRegion, --slide-fold-release with that
+arm:slideFoldRelease, --elbow-contact with that arm:elbowContact and --elbow-contact-fold-limit
+with that arm:elbowContactFoldLimit.
 """
 
 import argparse

@@ -1,8 +1,8 @@
 """The skin settings the by-hand tools (skin_report, rig_report, render_crease) evaluate a rig with
-instead of the ones it authors: --slide-fold-limit, --slide-fold-region, --elbow-contact and
---elbow-contact-fold-limit.
+instead of the ones it authors: --slide-fold-limit, --slide-fold-region, --slide-fold-release,
+--elbow-contact and --elbow-contact-fold-limit.
 
-    add_arguments(parser)        the four options
+    add_arguments(parser)        the five options
     apply(args, settings)        each one given set on an authoring.SkinSettings
 """
 
@@ -17,13 +17,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--slide-fold-limit", type=float, help="arm:slideFoldLimit to evaluate with (degrees)")
     parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
                         help="arm:slideFoldRegion to evaluate with")
+    parser.add_argument("--slide-fold-release", type=float,
+                        help="arm:slideFoldRelease to evaluate with (edge length ratio; 0: never)")
     parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
     parser.add_argument("--elbow-contact-fold-limit", type=float,
                         help="arm:elbowContactFoldLimit to evaluate with (degrees)")
 
 
 def apply(args: argparse.Namespace, settings) -> None:
-    for name in ("slide_fold_limit", "slide_fold_region", "elbow_contact", "elbow_contact_fold_limit"):
+    for name in ("slide_fold_limit", "slide_fold_region", "slide_fold_release", "elbow_contact",
+                 "elbow_contact_fold_limit"):
         value = getattr(args, name)
         if value is not None:
             setattr(settings, name, value)

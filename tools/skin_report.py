@@ -2,7 +2,7 @@
 
     python tools/skin_report.py RIG.usda [--alpha A --band B] [--slide-fold-limit DEG]
         [--slide-fold-region skin|elbow|contact] [--elbow-contact TOKEN]
-        [--elbow-contact-fold-limit DEG] [--every K] [--per-frame] [--quality]
+        [--elbow-contact-fold-limit DEG] [--slide-fold-release RATIO] [--every K] [--per-frame] [--quality]
 
 Prints, per evaluator: worst closed-volume ratio, worst edge stretch and squash,
 and the front-of-upper-arm distance from the humerus axis at full flexion vs rest; with

@@ -22,6 +22,7 @@ from pxr import Gf, Sdf, Usd, UsdSkel, Vt
 
 from . import _plugin, tokens
 from .errors import ERROR, Finding, UsdArmError, number, numbers
+from .kernels.tolerances import SLIDE_BAND
 from .muscle_spec import DEFAULT_MAX_SHORTENING, KIND_POINT, KIND_SEGMENT, KIND_TRIANGLE, MuscleSpec
 
 _plugin.register()  # the schema is known to every stage this module reads or writes
@@ -63,6 +64,7 @@ class SkinSettings:
     slide_iterations: int = 0
     slide_fold_limit: float = 180.0
     slide_fold_region: str = "skin"
+    slide_fold_release: float = 0.0
     elbow_contact: str = "none"
     elbow_contact_fold_limit: float = 180.0
     limb_hold: str = "upperArm"
@@ -383,6 +385,7 @@ def apply_skin_settings(
     slide_iterations: int = 0,
     slide_fold_limit: float = 180.0,
     slide_fold_region: str = "skin",
+    slide_fold_release: float = 0.0,
     elbow_contact: str = "none",
     elbow_contact_fold_limit: float = 180.0,
     limb_hold: str = "upperArm",
@@ -412,6 +415,9 @@ def apply_skin_settings(
     if slide_fold_region not in tokens.SLIDE_FOLD_REGIONS:
         raise UsdArmError(path, tokens.SLIDE_FOLD_REGION,
                           f"is {slide_fold_region!r}; allowed: {', '.join(tokens.SLIDE_FOLD_REGIONS)}")
+    if not (math.isfinite(slide_fold_release) and (slide_fold_release == 0.0 or slide_fold_release > SLIDE_BAND)):
+        raise UsdArmError(path, tokens.SLIDE_FOLD_RELEASE,
+                          f"is {slide_fold_release}; it must be 0 (never) or above {SLIDE_BAND}, sliding's band")
     if elbow_contact not in tokens.ELBOW_CONTACTS:
         raise UsdArmError(path, tokens.ELBOW_CONTACT, f"is {elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")
     if not (math.isfinite(elbow_contact_fold_limit) and 0.0 < elbow_contact_fold_limit <= 180.0):
@@ -443,6 +449,8 @@ def apply_skin_settings(
         mesh.GetAttribute(tokens.SLIDE_FOLD_LIMIT).Set(float(slide_fold_limit))
     if slide_fold_region != "skin":  # the fallback (every vertex) is left unauthored
         mesh.GetAttribute(tokens.SLIDE_FOLD_REGION).Set(slide_fold_region)
+    if slide_fold_release != 0.0:  # the fallback (never released) is left unauthored
+        mesh.GetAttribute(tokens.SLIDE_FOLD_RELEASE).Set(float(slide_fold_release))
     if elbow_contact != "none":  # the fallback (no contact) is left unauthored
         mesh.GetAttribute(tokens.ELBOW_CONTACT).Set(elbow_contact)
     if elbow_contact_fold_limit != 180.0:  # the fallback (the skin's own limit there) is left unauthored
@@ -468,6 +476,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         slide_iterations=int(_get(mesh, tokens.SLIDE_ITERATIONS, 0)),
         slide_fold_limit=float(_get(mesh, tokens.SLIDE_FOLD_LIMIT, 180.0)),
         slide_fold_region=str(_get(mesh, tokens.SLIDE_FOLD_REGION, "skin")),
+        slide_fold_release=float(_get(mesh, tokens.SLIDE_FOLD_RELEASE, 0.0)),
         elbow_contact=str(_get(mesh, tokens.ELBOW_CONTACT, "none")),
         elbow_contact_fold_limit=float(_get(mesh, tokens.ELBOW_CONTACT_FOLD_LIMIT, 180.0)),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),

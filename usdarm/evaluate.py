@@ -128,7 +128,8 @@ class _SkinEvaluator:
                         if skin.settings.slide_iterations > 0 or skin.settings.relax_iterations > 0 else None)
         if skin.settings.slide_iterations > 0:
             self.slide = kslide.SkinSlide(skin.bind_points, edges, self.triangles, skin.settings.slide_iterations,
-                                          vertex_faces=vertex_faces, fold_limit=self._fold_limit(rig, skin, edges))
+                                          vertex_faces=vertex_faces, fold_limit=self._fold_limit(rig, skin, edges),
+                                          fold_release=skin.settings.slide_fold_release)
         use_alpha = skin.settings.projection_target == "alpha"
         self.bulge = skin.settings.local_deformation == "bulge"
         for slot, m in enumerate(skin.muscle_ids):

@@ -579,6 +579,11 @@ class Rig:
             if not (np.isfinite(settings.slide_fold_limit) and 0.0 < settings.slide_fold_limit <= 180.0):
                 raise self._error(prim, tokens.SLIDE_FOLD_LIMIT,
                                   f"is {number(settings.slide_fold_limit)}; it must lie in (0, 180] degrees")
+            release = settings.slide_fold_release
+            if not (np.isfinite(release) and (release == 0.0 or release > authoring.SLIDE_BAND)):
+                raise self._error(prim, tokens.SLIDE_FOLD_RELEASE,
+                                  f"is {number(release)}; it must be 0 (never) or above {authoring.SLIDE_BAND}, "
+                                  "sliding's band")
             if not (np.isfinite(settings.elbow_contact_fold_limit) and 0.0 < settings.elbow_contact_fold_limit <= 180.0):
                 raise self._error(prim, tokens.ELBOW_CONTACT_FOLD_LIMIT,
                                   f"is {number(settings.elbow_contact_fold_limit)}; it must lie in (0, 180] degrees")

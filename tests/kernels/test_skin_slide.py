@@ -212,7 +212,7 @@ def test_compact_arrays_growing_mid_iteration_change_nothing():
     deformed[:, 2] = 0.2 * np.cos(deformed[:, 1])
     slide = SkinSlide(rest, edges, tris, 30)
     args = (deformed, slide.triangles, slide.corner_indptr, slide.corner_triangles, slide.indptr, slide.neighbours,
-            slide.rest_length, 30, STEP, BAND, MOMENTUM, TAIL, TAIL_MOMENTUM, slide.fold_cos)
+            slide.rest_length, 30, STEP, BAND, MOMENTUM, TAIL, TAIL_MOMENTUM, slide.fold_cos, slide.fold_release)
     roomy = _slide_iterations(*args, len(rest))
     grown = _slide_iterations(*args, 1)
     assert np.array_equal(grown, roomy)
@@ -296,3 +296,27 @@ def test_a_per_vertex_fold_limit_holds_where_it_is_set_and_nowhere_else():
     free = SkinSlide(rest, edges, tris, 30).apply(deformed)
     assert np.array_equal(SkinSlide(rest, edges, tris, 30, fold_limit=np.full(len(rest), 180.0)).apply(deformed), free)
     assert np.array_equal(SkinSlide(rest, edges, tris, 30, fold_limit=limit).apply(rest), rest)
+
+
+def test_a_released_fold_limit_lets_no_edge_stay_further_off_than_the_release():
+    """fold_release: the limit yields at a vertex while one of its edges is more than that ratio
+    off its rest length. The tube flexed 120 degrees keeps a 2.2x squash under a 45-degree limit
+    (free sliding 1.3x, LBS 17x); released at 1.5 no edge stays squashed past about 1.5x, and
+    released past every edge's ratio (or 0: never) the limit is the plain one, bit for bit. Rest
+    and rigid motion are still returned unchanged."""
+    rest, tris, edges, flexed = _flexed_arm_tube(120.0)
+    limited = SkinSlide(rest, edges, tris, 60, fold_limit=45.0).apply(flexed)
+    assert 1.0 / ratios(rest, limited, edges).min() > 2.0
+    released = SkinSlide(rest, edges, tris, 60, fold_limit=45.0, fold_release=1.5).apply(flexed)
+    r = ratios(rest, released, edges)
+    assert 1.0 / r.min() < 1.55 and r.max() < 1.55
+    for never in (0.0, None, 1e9):
+        assert np.array_equal(SkinSlide(rest, edges, tris, 60, fold_limit=45.0, fold_release=never).apply(flexed),
+                              limited)
+    slide = SkinSlide(rest, edges, tris, 60, fold_limit=45.0, fold_release=1.5)
+    assert np.array_equal(slide.apply(rest), rest)
+    q, _ = np.linalg.qr(np.random.default_rng(7).normal(size=(3, 3)))
+    moved = rest @ q + [0.5, 1.0, -2.0]
+    assert np.array_equal(slide.apply(moved), moved)
+    with pytest.raises(ValueError, match="fold_release"):
+        SkinSlide(rest, edges, tris, 60, fold_limit=45.0, fold_release=1.2)

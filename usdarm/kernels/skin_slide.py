@@ -37,6 +37,15 @@ reads the neighbours' current positions, which are the previous iterate's (Jacob
 holds for each step against its neighbours' last positions, not for their simultaneous
 steps: it keeps faces from folding, not every face to the limit.
 
+A limit keeps the crease's squash where sliding would have spread it by folding, and around
+the elbow's contact, whose compressed layer only sliding spreads, a few edges keep 4-42x
+squash and 3x stretch. SkinSlide(fold_release=ratio), arm:slideFoldRelease, releases the
+limit at a vertex while one of its edges is more than that ratio off its rest length
+(stretched or squashed), so no edge stays further off than about the ratio where sliding can
+spread it, and the limit holds everywhere else (the sample with the contact, limits 60 / 90 and
+a release at 2: worst edge 2.07x stretched, 2.00x squashed; crossing faces at full flexion 282,
+LBS 238, free sliding 492).
+
 Plain numpy + numba; no USD.
 """
 
@@ -46,10 +55,10 @@ import numba
 import numpy as np
 
 from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_triangles
-from .tolerances import SLIDE_SQUARED_MARGIN, SLIDE_TINY_SQUARE
+from .tolerances import SLIDE_BAND, SLIDE_SQUARED_MARGIN, SLIDE_TINY_SQUARE
 
 #: Edges within [rest / BAND, rest * BAND] exert no force.
-BAND = 1.3
+BAND = SLIDE_BAND
 #: Fraction of the mean edge force applied per iteration. The mean over a vertex's edges is a
 #: normalized graph Laplacian (eigenvalues below 2, about 1.5 on a triangle mesh) and heavy-ball
 #: iterations with momentum b are stable for STEP * eigenvalue < 2 (1 + b), so with 0.9 up to
@@ -223,7 +232,7 @@ def _keeps_faces(i, px, py, pz, ix, iy, iz, x, slot_of, points, triangles, corne
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, normals, has_normal, anchor, mark, slot_of,
                  vertex_of, used, points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                 step, band, band_lo_sq, band_hi_sq, momentum, fold_cos):
+                 step, band, band_lo_sq, band_hi_sq, momentum, fold_cos, fold_release):
     """One iteration's steps of active[first:size] into y, marking (mark == stamp) the next
     iteration's active vertices within [lo, hi]: returns (where it stopped, lo, hi), stopping
     early when fewer than room slots are left (the caller grows the arrays and goes on).
@@ -254,6 +263,7 @@ def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, norma
         fx = 0.0
         fy = 0.0
         fz = 0.0
+        most_off = 1.0  # the largest of length / rest and rest / length over i's off-band edges
         for k in range(start, stop):
             j = neighbours[k]
             sj = slot_of[j]
@@ -272,8 +282,12 @@ def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, norma
             length = np.sqrt(squared)
             if length > rest * band:
                 excess = length - rest * band
+                if length > most_off * rest:
+                    most_off = length / rest
             elif length < rest / band:
                 excess = length - rest / band
+                if length * most_off < rest:
+                    most_off = rest / length if length > 0.0 else np.inf
             else:
                 continue
             if length > 0.0:
@@ -338,8 +352,9 @@ def _step_active(first, size, room, stamp, lo, hi, active, x, y, previous, norma
             ox = qx - along * nx
             oy = qy - along * ny
             oz = qz - along * nz
-            if fold_cos.shape[0] > 0 and fold_cos[i] >= -1.0:
-                # a step that folds a face over is halved, then refused
+            if fold_cos.shape[0] > 0 and fold_cos[i] >= -1.0 and not (fold_release > 0.0 and most_off > fold_release):
+                # a step that folds a face over is halved, then refused (unless the limit is
+                # released at i: an edge of i's is further off its rest length than fold_release)
                 keeps = False
                 for _ in range(FOLD_HALVINGS + 1):
                     if _keeps_faces(i, ox, oy, oz, xi0, xi1, xi2, x, slot_of, points, triangles, corner_indptr, corner_triangles,
@@ -397,7 +412,8 @@ def _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band, momentum, tail, tail_momentum, fold_cos, first_slots=_FIRST_SLOTS):
+                      iterations, step, band, momentum, tail, tail_momentum, fold_cos, fold_release,
+                      first_slots=_FIRST_SLOTS):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
     that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
@@ -458,7 +474,7 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
             done, lo, hi = _step_active(done, size, room, stamp, lo, hi, active, x, y, previous, normals, has_normal,
                                         anchor, mark, slot_of, vertex_of, used, points, triangles, corner_indptr,
                                         corner_triangles, indptr, neighbours, rest_length, step, band, band_lo_sq,
-                                        band_hi_sq, m, fold_cos)
+                                        band_hi_sq, m, fold_cos, fold_release)
             if done == size:
                 break
             capacity = min(n, max(2 * capacity, used[0] + room))
@@ -521,10 +537,17 @@ class SkinSlide:
     """
 
     def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int, *,
-                 vertex_faces: tuple | None = None, fold_limit: float | np.ndarray | None = None):
+                 vertex_faces: tuple | None = None, fold_limit: float | np.ndarray | None = None,
+                 fold_release: float | None = None):
         rest = np.ascontiguousarray(rest_points, dtype=np.float64).reshape(-1, 3)
         n = len(rest)
         self.iterations = int(iterations)
+        # the fold limit is released at a vertex one of whose edges is more than fold_release
+        # times longer or shorter than at rest (None or 0: never); above BAND, or every edge
+        # that exerts a force would release it
+        if fold_release is not None and fold_release != 0.0 and not fold_release > BAND:
+            raise ValueError(f"fold_release must exceed BAND = {BAND} (or be 0 / None: never), got {fold_release}")
+        self.fold_release = float(fold_release or 0.0)
         # a step of vertex i may turn a face around it by at most fold_limit[i] degrees from its
         # deformed orientation (one number for every vertex, or (n,); None or 180 and more: no
         # limit there): fold_cos[i] its cosine, below -1 where there is no test, and empty
@@ -547,4 +570,5 @@ class SkinSlide:
             return points
         return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
                                  self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM,
-                                 min(TAIL, self.iterations), TAIL_MOMENTUM, self.fold_cos, _FIRST_SLOTS)
+                                 min(TAIL, self.iterations), TAIL_MOMENTUM, self.fold_cos, self.fold_release,
+                                 _FIRST_SLOTS)

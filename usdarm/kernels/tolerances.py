@@ -87,3 +87,7 @@ SLIDE_SQUARED_MARGIN = 1e-9
 #: with room for the band's factors, to the exact test.
 SLIDE_TINY_SQUARE = 1e-280
 
+#: Skin sliding's band: an edge within [rest / SLIDE_BAND, rest * SLIDE_BAND] exerts no force
+#: (kernels/skin_slide.py). Here so that authoring validates arm:slideFoldRelease against it
+#: without importing the kernel.
+SLIDE_BAND = 1.3
