@@ -21,41 +21,42 @@ from . import meshes as kmeshes
 
 
 @numba.njit(cache=True, inline="always")
-def _closest_on_triangle(p, a, b, c):
-    """(closest point (3,), barycentric weights (3,)) of p on triangle a-b-c (Ericson's regions)."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = ab @ ap
-    d2 = ac @ ap
+def _closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """(closest point x, y, z, barycentric weights wa, wb, wc) of p on triangle a-b-c (Ericson's
+    regions), in scalars: no array is allocated per test."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
-        return a, 1.0, 0.0, 0.0
-    bp = p - b
-    d3 = ab @ bp
-    d4 = ac @ bp
+        return ax, ay, az, 1.0, 0.0, 0.0
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0.0 and d4 <= d3:
-        return b, 0.0, 1.0, 0.0
+        return bx, by, bz, 0.0, 1.0, 0.0
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
-        return a + v * ab, 1.0 - v, v, 0.0
-    cp = p - c
-    d5 = ab @ cp
-    d6 = ac @ cp
+        return ax + v * abx, ay + v * aby, az + v * abz, 1.0 - v, v, 0.0
+    cpx, cpy, cpz = px - cx, py - cy, pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0.0 and d5 <= d6:
-        return c, 0.0, 0.0, 1.0
+        return cx, cy, cz, 0.0, 0.0, 1.0
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
         w = d2 / (d2 - d6)
-        return a + w * ac, 1.0 - w, 0.0, w
+        return ax + w * acx, ay + w * acy, az + w * acz, 1.0 - w, 0.0, w
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return b + w * (c - b), 0.0, 1.0 - w, w
+        return bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz), 0.0, 1.0 - w, w
     denom = 1.0 / (va + vb + vc)
     v = vb * denom
     w = vc * denom
-    return a + ab * v + ac * w, 1.0 - v - w, v, w
+    return (ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 1.0 - v - w, v, w)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -64,7 +65,7 @@ def _signed(points, normals, triangles, queries, near, ptr, around):
     out = np.empty(q)
     closest = np.empty((q, 3))
     for i in numba.prange(q):
-        p = queries[i]
+        px, py, pz = queries[i, 0], queries[i, 1], queries[i, 2]
         best = np.inf
         sign = 1.0
         for k in range(near.shape[1]):
@@ -72,14 +73,19 @@ def _signed(points, normals, triangles, queries, near, ptr, around):
             for s in range(ptr[v], ptr[v + 1]):
                 f = around[s]
                 ia, ib, ic = triangles[f, 0], triangles[f, 1], triangles[f, 2]
-                c, wa, wb, wc = _closest_on_triangle(p, points[ia], points[ib], points[ic])
-                d = p - c
-                d2 = d @ d
+                cx, cy, cz, wa, wb, wc = _closest_on_triangle(
+                    px, py, pz, points[ia, 0], points[ia, 1], points[ia, 2], points[ib, 0], points[ib, 1],
+                    points[ib, 2], points[ic, 0], points[ic, 1], points[ic, 2])
+                dx, dy, dz = px - cx, py - cy, pz - cz
+                d2 = dx * dx + dy * dy + dz * dz
                 if d2 < best:
                     best = d2
-                    closest[i] = c
-                    n = wa * normals[ia] + wb * normals[ib] + wc * normals[ic]
-                    sign = 1.0 if d @ n >= 0.0 else -1.0
+                    closest[i, 0], closest[i, 1], closest[i, 2] = cx, cy, cz
+                    nd = 0.0
+                    for a in range(3):
+                        n = wa * normals[ia, a] + wb * normals[ib, a] + wc * normals[ic, a]
+                        nd += (dx if a == 0 else dy if a == 1 else dz) * n
+                    sign = 1.0 if nd >= 0.0 else -1.0
         out[i] = sign * np.sqrt(best)
     return out, closest
 
