@@ -96,20 +96,29 @@ def signed_distance(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return closest_points(points, triangles, queries, neighbours=neighbours, tree=tree)[1]
 
 
-def closest_points(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray, *,
-                   neighbours: int = 8, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(closest (q, 3), signed distance (q,)) of queries (q, 3) on the mesh (points (n, 3),
-    triangles (t, 3)): each query's closest mesh point and its signed distance to it (+ outside)."""
+def prepare_surface(points: np.ndarray, triangles: np.ndarray, tree: cKDTree | None = None) -> tuple:
+    """What closest_points computes of the mesh before its queries (points and triangles as
+    contiguous arrays, vertex normals, the triangles around each vertex, the k-d tree), to pass
+    as ``surface=`` to many queries of one mesh."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     triangles = np.ascontiguousarray(triangles, dtype=np.int64)
+    normals = np.ascontiguousarray(kmeshes.vertex_normals(points, triangles), dtype=np.float64)
+    ptr, around = kmeshes.vertex_triangles(triangles, len(points))
+    return (points, triangles, normals, np.asarray(ptr, dtype=np.int64), np.asarray(around, dtype=np.int64),
+            tree if tree is not None else cKDTree(points))
+
+
+def closest_points(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray, *,
+                   neighbours: int = 8, tree: cKDTree | None = None,
+                   surface: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(closest (q, 3), signed distance (q,)) of queries (q, 3) on the mesh (points (n, 3),
+    triangles (t, 3)): each query's closest mesh point and its signed distance to it (+ outside).
+    surface: prepare_surface(points, triangles) of this mesh, computed once for many queries."""
     queries = np.ascontiguousarray(queries, dtype=np.float64)
     if len(queries) == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    normals = kmeshes.vertex_normals(points, triangles)
-    ptr, around = kmeshes.vertex_triangles(triangles, len(points))
-    tree = tree if tree is not None else cKDTree(points)
+    points, triangles, normals, ptr, around, tree = surface or prepare_surface(points, triangles, tree)
     k = min(neighbours, len(points))
     near = tree.query(queries, k=k)[1].reshape(len(queries), k).astype(np.int64)
-    signed, closest = _signed(points, np.ascontiguousarray(normals, dtype=np.float64), triangles, queries, near,
-                              np.asarray(ptr, dtype=np.int64), np.asarray(around, dtype=np.int64))
+    signed, closest = _signed(points, normals, triangles, queries, near, ptr, around)
     return closest, signed
