@@ -25,5 +25,6 @@ Modules, one line each (data flows roughly top to bottom):
     blend_shapes    UsdSkel blend shapes: inbetween sub-shape weights, sparse offsets
     self_intersect  triangles of a mesh that cross another of its triangles (a skin quality measure)
     surface_distance signed distance from points to a closed triangle mesh
+    contain         a muscle's preview pushed inside the skin where it stands out, its volume held
     tissue          the fatty tissue layer: rest thickness, its spreading and damping of the bulge
 """
