@@ -11,6 +11,7 @@ from pxr import Usd
 from usdarm import binding, skin_quality
 from usdarm.evaluate import Evaluator
 from usdarm.sample_arm import stage as sample
+from usdarm.kernels.meshes import closed_mesh_volume
 from usdarm.rig import Rig
 
 
@@ -43,6 +44,15 @@ def measured(tmp_path_factory):
     region = skin_quality.compare(bound, [24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
                                   evaluator=Evaluator(bound))
     measured.update({("contact region", t): pair for t, pair in zip((24, 48), region)})
+    # and with the muscles' previews kept inside the skin (arm:muscleContainment skin)
+    quality = skin_quality.ArmQuality(bound, np.array([0.0, 0.0, 1.0]), max_radius=8.0)
+    free = Evaluator(bound)
+    skin.settings.muscle_containment = "skin"
+    contained = Evaluator(bound)
+    for t in (0.0, 24.0, 44.0):
+        frames = free.evaluate(t), contained.evaluate(t)
+        measured[("contained", int(t))] = frames + tuple(quality.measure(f) for f in frames)
+    measured["faces"] = [m.preview_triangles for m in bound.muscles]
     return measured
 
 
@@ -139,3 +149,25 @@ def test_the_fold_limit_held_on_the_contact_keeps_sliding_from_folding_its_layer
     assert usdarm.front == pytest.approx(free.front, abs=0.002) and usdarm.front > 0.02
     assert abs(usdarm.volume - 1.0) < 0.03
     assert measured[("contact region", 48)][0].crossing == measured[48][0].crossing
+
+
+def test_the_muscles_kept_inside_the_skin(measured):
+    """arm:muscleContainment skin (with the contact and its region's limit of 90): at full flexion
+    the brachialis and brachioradialis cross the crease's contact surface and the triceps and
+    brachioradialis stand past the olecranon's rounded skin (3.3 cm out), and at frame 44 the
+    deltoid stands 5.4 cm out of the shoulder; contained, no preview vertex lies outside the skin
+    (0.2 mm of allowance for the closest-point search) and each keeps its mesh volume to 5 %
+    (the last clamp onto the skin takes what is not given back: the deltoid 4.1 % at frame 44, the
+    brachioradialis 2.3 % and the triceps 1.4 % at full flexion; kernels/contain.py).
+    The skin itself is the same, and at rest every preview is inside and comes back as given."""
+    for t in (0, 24, 44):
+        free, contained, free_q, contained_q = measured[("contained", t)]
+        for a, b in zip(free.skin_points, contained.skin_points):
+            np.testing.assert_array_equal(a, b)
+        assert contained_q.preview_out <= 0.02
+        for a, b, f in zip(free.muscle_points, contained.muscle_points, measured["faces"]):
+            if t == 0:
+                np.testing.assert_array_equal(a, b)
+            assert closed_mesh_volume(b, f) == pytest.approx(closed_mesh_volume(a, f), rel=0.05)
+    assert measured[("contained", 24)][2].preview_out > 2.5
+    assert measured[("contained", 44)][2].preview_out > 4.0

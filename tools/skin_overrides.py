@@ -1,7 +1,8 @@
 """The skin settings the by-hand tools (skin_report, rig_report, render_crease) evaluate a rig with
-instead of the ones it authors: --slide-fold-limit, --slide-fold-region and --elbow-contact.
+instead of the ones it authors: --slide-fold-limit, --slide-fold-region, --elbow-contact and
+--muscle-containment.
 
-    add_arguments(parser)        the three options
+    add_arguments(parser)        the four options
     apply(args, settings)        each one given set on an authoring.SkinSettings
 """
 
@@ -17,10 +18,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--slide-fold-region", choices=tokens.SLIDE_FOLD_REGIONS,
                         help="arm:slideFoldRegion to evaluate with")
     parser.add_argument("--elbow-contact", choices=tokens.ELBOW_CONTACTS, help="arm:elbowContact to evaluate with")
+    parser.add_argument("--muscle-containment", choices=tokens.MUSCLE_CONTAINMENTS,
+                        help="arm:muscleContainment to evaluate with")
 
 
 def apply(args: argparse.Namespace, settings) -> None:
-    for name in ("slide_fold_limit", "slide_fold_region", "elbow_contact"):
+    for name in ("slide_fold_limit", "slide_fold_region", "elbow_contact", "muscle_containment"):
         value = getattr(args, name)
         if value is not None:
             setattr(settings, name, value)

@@ -64,6 +64,7 @@ class SkinSettings:
     slide_fold_limit: float = 180.0
     slide_fold_region: str = "skin"
     elbow_contact: str = "none"
+    muscle_containment: str = "none"
     limb_hold: str = "upperArm"
     tissue_stiffness_length: float = 1.0
     muscle_reach: float = 0.0
@@ -383,6 +384,7 @@ def apply_skin_settings(
     slide_fold_limit: float = 180.0,
     slide_fold_region: str = "skin",
     elbow_contact: str = "none",
+    muscle_containment: str = "none",
     limb_hold: str = "upperArm",
     tissue_stiffness_length: float = 1.0,
     muscle_reach: float = 0.0,
@@ -412,6 +414,9 @@ def apply_skin_settings(
                           f"is {slide_fold_region!r}; allowed: {', '.join(tokens.SLIDE_FOLD_REGIONS)}")
     if elbow_contact not in tokens.ELBOW_CONTACTS:
         raise UsdArmError(path, tokens.ELBOW_CONTACT, f"is {elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")
+    if muscle_containment not in tokens.MUSCLE_CONTAINMENTS:
+        raise UsdArmError(path, tokens.MUSCLE_CONTAINMENT,
+                          f"is {muscle_containment!r}; allowed: {', '.join(tokens.MUSCLE_CONTAINMENTS)}")
     if limb_hold not in tokens.LIMB_HOLDS:
         raise UsdArmError(path, tokens.LIMB_HOLD, f"is {limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
@@ -440,6 +445,8 @@ def apply_skin_settings(
         mesh.GetAttribute(tokens.SLIDE_FOLD_REGION).Set(slide_fold_region)
     if elbow_contact != "none":  # the fallback (no contact) is left unauthored
         mesh.GetAttribute(tokens.ELBOW_CONTACT).Set(elbow_contact)
+    if muscle_containment != "none":  # the fallback (previews as the muscles give them) is left unauthored
+        mesh.GetAttribute(tokens.MUSCLE_CONTAINMENT).Set(muscle_containment)
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
     if tissue_stiffness_length != 1.0:  # the fallback is left unauthored
         mesh.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(float(tissue_stiffness_length))
@@ -462,6 +469,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         slide_fold_limit=float(_get(mesh, tokens.SLIDE_FOLD_LIMIT, 180.0)),
         slide_fold_region=str(_get(mesh, tokens.SLIDE_FOLD_REGION, "skin")),
         elbow_contact=str(_get(mesh, tokens.ELBOW_CONTACT, "none")),
+        muscle_containment=str(_get(mesh, tokens.MUSCLE_CONTAINMENT, "none")),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
         tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),
         muscle_reach=float(_get(mesh, tokens.MUSCLE_REACH, 0.0)),

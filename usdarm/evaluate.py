@@ -26,9 +26,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .global_skinning import GlobalSkinning
+from .kernels import contain as kcontain
 from .kernels import elbow_contact as kcontact
 from .kernels import limb_hold as klimb
 from .kernels import meshes as kmeshes
+from .kernels import surface_distance as kdistance
 from .kernels import contraction as kcontraction
 from .kernels import muscles as kmuscles
 from .kernels import delta_mush as kdelta_mush
@@ -109,6 +111,9 @@ class _SkinEvaluator:
         self.smoothing = self.tissue = None
         self.hold = self.hold_smoothing = None
         self.contact = None
+        # arm:muscleContainment "skin": the Evaluator keeps the muscles' previews inside this skin
+        self.contains_muscles = bool(muscles and skin.settings is not None
+                                     and skin.settings.muscle_containment == "skin")
         if not muscles or skin.settings is None or binding is None:
             return
         edges = kmeshes.unique_edges(skin.face_vertex_counts, skin.face_vertex_indices)
@@ -401,6 +406,8 @@ class Evaluator:
         # per muscle, (state, origin transform's bytes, moved shape) of its last rigid-origin
         # call (muscle_state); each entry replaced whole, so threads read a consistent one
         self._last_moved: dict[int, tuple] = {}
+        # per muscle, its preview's vertex adjacency (arm:muscleContainment), built when first needed
+        self._preview_neighbours: dict[int, tuple] = {}
 
     #: A float-authored origin transform's projective corner (0, 0, 0, 1) is taken as exact
     #: within this (MakeHuman's upper arm: 1 - 2e-16); the state is moved by the rotation and
@@ -493,6 +500,32 @@ class Evaluator:
         return exact_muscle_state(muscle, m_origin, m_insertion, self.volume_mode, activation,
                                   with_points=self.previews == "animated")
 
+    #: arm:muscleContainment "skin": a preview vertex outside the skin is pushed this many of its
+    #: preview's grid cells inside it (kcontain.contain's margin): clear of the skin by more than
+    #: the offset that restores the preview's volume after the push (0.001-0.002 cells on the
+    #: sample and MakeHuman's mean build at full flexion).
+    CONTAIN_MARGIN_CELLS = 0.25
+
+    def _contain(self, muscle_points: list, skin_points: np.ndarray, triangles: np.ndarray) -> list:
+        """Skeleton-space preview points kept inside one skin's skeleton-space points
+        (arm:muscleContainment "skin", kernels/contain.py), each preview's mesh volume as given."""
+        surface = kdistance.prepare_surface(skin_points, triangles)  # once per frame, for every muscle
+        # one query for every preview's vertices; only the previews with one outside are contained
+        outside = kdistance.closest_points(None, None, np.concatenate(muscle_points), surface=surface)[1] > 0.0
+        ends = np.cumsum([len(points) for points in muscle_points])
+        out = []
+        for muscle, points, end in zip(self.muscles, muscle_points, ends):
+            if outside[end - len(points):end].any():
+                neighbours = self._preview_neighbours.get(id(muscle))
+                if neighbours is None:  # the preview's topology is constant: built once
+                    neighbours = kcontain.adjacency(muscle.preview_triangles, len(points))
+                    self._preview_neighbours[id(muscle)] = neighbours
+                points = kcontain.contain(points, muscle.preview_triangles, skin_points, triangles,
+                                          margin=self.CONTAIN_MARGIN_CELLS * muscle.preview.spacing,
+                                          surface=surface, neighbours=neighbours)
+            out.append(points)
+        return out
+
     def evaluate(self, time: float) -> FrameResult:
         """The skin and muscle preview points at ``time`` (a time code); nothing is written."""
         rig = self.rig
@@ -508,12 +541,14 @@ class Evaluator:
             if self.previews == "rest":
                 origin = skinning[muscle.origin_joint]
                 points = muscle.preview.rest_points @ origin[:3, :3] + origin[3, :3]
-            muscle_points.append(_transform(points, self.skel_to_root))
+            muscle_points.append(points)  # skeleton space until the skins below have contained them
             volumes.append(volume)
             paper_volumes.append(paper_volume)
         skin_points, skin_normals = [], []
         for evaluator in self.skins:
             skel_points = evaluator.points(skinning, shapes, time)
+            if muscle_points and evaluator.contains_muscles:
+                muscle_points = self._contain(muscle_points, skel_points, evaluator.triangles)
             local = _transform(skel_points, evaluator.skin.skel_to_local)
             skin_points.append(local)
             if evaluator.skin.has_normals:
@@ -527,7 +562,7 @@ class Evaluator:
             time=float(time),
             skin_points=skin_points,
             skin_normals=skin_normals,
-            muscle_points=muscle_points,
+            muscle_points=[_transform(points, self.skel_to_root) for points in muscle_points],
             muscle_volumes=np.array(volumes, dtype=np.float64),
             paper_volumes=np.array(paper_volumes, dtype=np.float64),
             muscle_scales=np.array(scales, dtype=np.float64),

@@ -589,6 +589,9 @@ class Rig:
             if settings.elbow_contact not in tokens.ELBOW_CONTACTS:
                 raise self._error(prim, tokens.ELBOW_CONTACT,
                                   f"is {settings.elbow_contact!r}; allowed: {', '.join(tokens.ELBOW_CONTACTS)}")
+            if settings.muscle_containment not in tokens.MUSCLE_CONTAINMENTS:
+                raise self._error(prim, tokens.MUSCLE_CONTAINMENT,
+                                  f"is {settings.muscle_containment!r}; allowed: {', '.join(tokens.MUSCLE_CONTAINMENTS)}")
             if settings.limb_hold not in tokens.LIMB_HOLDS:
                 raise self._error(prim, tokens.LIMB_HOLD,
                                   f"is {settings.limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")

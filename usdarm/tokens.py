@@ -47,6 +47,7 @@ PROJECTION_TARGETS = ("restValue", "alpha")
 LOCAL_DEFORMATIONS = ("bulge", "follow")
 LIMB_HOLDS = ("upperArm", "none")
 ELBOW_CONTACTS = ("none", "forearmYields")
+MUSCLE_CONTAINMENTS = ("none", "skin")
 SLIDE_FOLD_REGIONS = ("skin", "elbow", "contact")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
@@ -75,6 +76,7 @@ SLIDE_ITERATIONS = "arm:slideIterations"
 SLIDE_FOLD_LIMIT = "arm:slideFoldLimit"
 SLIDE_FOLD_REGION = "arm:slideFoldRegion"
 ELBOW_CONTACT = "arm:elbowContact"
+MUSCLE_CONTAINMENT = "arm:muscleContainment"
 LIMB_HOLD = "arm:limbHold"
 TISSUE_STIFFNESS_LENGTH = "arm:tissueStiffnessLength"
 MUSCLE_REACH = "arm:muscleReach"
