@@ -67,6 +67,7 @@ class SkinSettings:
     slide_fold_release: float = 0.0
     elbow_contact: str = "none"
     elbow_contact_fold_limit: float = 180.0
+    muscle_containment: str = "none"
     limb_hold: str = "upperArm"
     tissue_stiffness_length: float = 1.0
     muscle_reach: float = 0.0
@@ -388,6 +389,7 @@ def apply_skin_settings(
     slide_fold_release: float = 0.0,
     elbow_contact: str = "none",
     elbow_contact_fold_limit: float = 180.0,
+    muscle_containment: str = "none",
     limb_hold: str = "upperArm",
     tissue_stiffness_length: float = 1.0,
     muscle_reach: float = 0.0,
@@ -423,6 +425,9 @@ def apply_skin_settings(
     if not (math.isfinite(elbow_contact_fold_limit) and 0.0 < elbow_contact_fold_limit <= 180.0):
         raise UsdArmError(path, tokens.ELBOW_CONTACT_FOLD_LIMIT,
                           f"is {elbow_contact_fold_limit}; it must lie in (0, 180] degrees")
+    if muscle_containment not in tokens.MUSCLE_CONTAINMENTS:
+        raise UsdArmError(path, tokens.MUSCLE_CONTAINMENT,
+                          f"is {muscle_containment!r}; allowed: {', '.join(tokens.MUSCLE_CONTAINMENTS)}")
     if limb_hold not in tokens.LIMB_HOLDS:
         raise UsdArmError(path, tokens.LIMB_HOLD, f"is {limb_hold!r}; allowed: {', '.join(tokens.LIMB_HOLDS)}")
     if int(weight_smoothing) != weight_smoothing or weight_smoothing < 0:
@@ -455,6 +460,8 @@ def apply_skin_settings(
         mesh.GetAttribute(tokens.ELBOW_CONTACT).Set(elbow_contact)
     if elbow_contact_fold_limit != 180.0:  # the fallback (the skin's own limit there) is left unauthored
         mesh.GetAttribute(tokens.ELBOW_CONTACT_FOLD_LIMIT).Set(float(elbow_contact_fold_limit))
+    if muscle_containment != "none":  # the fallback (previews as the muscles give them) is left unauthored
+        mesh.GetAttribute(tokens.MUSCLE_CONTAINMENT).Set(muscle_containment)
     mesh.GetAttribute(tokens.LIMB_HOLD).Set(limb_hold)
     if tissue_stiffness_length != 1.0:  # the fallback is left unauthored
         mesh.GetAttribute(tokens.TISSUE_STIFFNESS_LENGTH).Set(float(tissue_stiffness_length))
@@ -479,6 +486,7 @@ def read_skin_settings(mesh: Usd.Prim) -> SkinSettings:
         slide_fold_release=float(_get(mesh, tokens.SLIDE_FOLD_RELEASE, 0.0)),
         elbow_contact=str(_get(mesh, tokens.ELBOW_CONTACT, "none")),
         elbow_contact_fold_limit=float(_get(mesh, tokens.ELBOW_CONTACT_FOLD_LIMIT, 180.0)),
+        muscle_containment=str(_get(mesh, tokens.MUSCLE_CONTAINMENT, "none")),
         limb_hold=str(_get(mesh, tokens.LIMB_HOLD, "upperArm")),
         tissue_stiffness_length=float(_get(mesh, tokens.TISSUE_STIFFNESS_LENGTH, 1.0)),
         muscle_reach=float(_get(mesh, tokens.MUSCLE_REACH, 0.0)),

@@ -47,6 +47,7 @@ PROJECTION_TARGETS = ("restValue", "alpha")
 LOCAL_DEFORMATIONS = ("bulge", "follow")
 LIMB_HOLDS = ("upperArm", "none")
 ELBOW_CONTACTS = ("none", "forearmYields")
+MUSCLE_CONTAINMENTS = ("none", "skin")
 SLIDE_FOLD_REGIONS = ("skin", "elbow", "contact")
 
 # ArmSkeletonAPI: the paper's joint roles -> attribute names.
@@ -77,6 +78,7 @@ SLIDE_FOLD_REGION = "arm:slideFoldRegion"
 SLIDE_FOLD_RELEASE = "arm:slideFoldRelease"
 ELBOW_CONTACT = "arm:elbowContact"
 ELBOW_CONTACT_FOLD_LIMIT = "arm:elbowContactFoldLimit"
+MUSCLE_CONTAINMENT = "arm:muscleContainment"
 LIMB_HOLD = "arm:limbHold"
 TISSUE_STIFFNESS_LENGTH = "arm:tissueStiffnessLength"
 MUSCLE_REACH = "arm:muscleReach"
