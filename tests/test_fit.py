@@ -465,3 +465,21 @@ def test_a_heavier_build_of_the_same_skeleton_has_the_same_biceps_under_a_thicke
     np.testing.assert_allclose(heavy_biceps.spec.axes, lean_biceps.spec.axes, rtol=0.005)  # a with the line o -> i as laid
     assert 0.75 < heavy_fat - lean_fat < 1.25, (lean_fat, heavy_fat)
     assert 0.6 < heavy_ridge - lean_ridge < 1.4, (lean_ridge, heavy_ridge)
+
+
+def test_the_elbow_contact_and_fold_limits_go_with_sliding(rigged):
+    """`usdarm rig` authors the sample's elbow contact, fold limits and release on a body that
+    slides, and none of them on one too coarse to slide (the contact's compressed layer would
+    keep its stretch)."""
+    from usdarm.fit.writer import crease_settings
+    from usdarm.sample_arm import stage as sample
+
+    assert crease_settings(0) == {}
+    assert crease_settings(60) == dict(elbow_contact=sample.ELBOW_CONTACT, slide_fold_limit=sample.SLIDE_FOLD_LIMIT,
+                                       elbow_contact_fold_limit=sample.ELBOW_CONTACT_FOLD_LIMIT,
+                                       slide_fold_release=sample.SLIDE_FOLD_RELEASE)
+    rig = Rig(Usd.Stage.Open(str(rigged)))
+    settings = next(s for s in rig.skins if s.settings is not None).settings
+    assert settings.slide_iterations == 0
+    assert settings.elbow_contact == "none" and settings.slide_fold_limit == 180.0
+    assert settings.elbow_contact_fold_limit == 180.0 and settings.slide_fold_release == 0.0

@@ -139,18 +139,20 @@ def test_every_preview_mesh_keeps_its_rest_volume_within_one_percent(rig):
 
 def test_upper_arm_hold_needs_a_humerus(rig):
     """arm:limbHold moves the flexed sample's skin; with GH and UH mapped to one joint (no
-    humerus to hold about) the evaluator gives what limbHold = none gives."""
+    humerus to hold about) the evaluator gives what limbHold = none gives. The elbow's contact,
+    which needs the same roles, is off throughout."""
     flex = sample_motion.FULL_FLEXION_FRAME
     settings, roles = rig.skins[0].skin.settings, rig.rig.skeleton_settings.roles
-    uh = roles["UH"]
-    held = Evaluator(rig).evaluate(flex).skin_points[0]
+    uh, contact = roles["UH"], settings.elbow_contact
     try:
+        settings.elbow_contact = "none"
+        held = Evaluator(rig).evaluate(flex).skin_points[0]
         settings.limb_hold = "none"
         plain = Evaluator(rig).evaluate(flex).skin_points[0]
         settings.limb_hold = "upperArm"
         roles["UH"] = roles["GH"]
         one_joint = Evaluator(rig).evaluate(flex).skin_points[0]
     finally:
-        settings.limb_hold, roles["UH"] = "upperArm", uh
+        settings.limb_hold, roles["UH"], settings.elbow_contact = "upperArm", uh, contact
     assert np.abs(held - plain).max() > 0.5  # cm
     np.testing.assert_array_equal(one_joint, plain)

@@ -1,8 +1,10 @@
 """usdarm.skin_quality on the built-in sample: what the measures see at rest, at full flexion and
-at full abduction, usdarm beside plain LBS, also with sliding's fold limit, with the elbow's
-contact, and with the limit held at the elbow only. The bounds are the skin's today (crossings:
-usdarm 492 and LBS 238 faces at frame 24, 297 and 98 at frame 48); they catch a skin or a
-measure that gets worse."""
+at full abduction, usdarm beside plain LBS: the sample as it is authored (the elbow's contact,
+fold limits of 60 / 90 degrees released past 2x), free sliding (no contact, no limit), and the
+opt-in variants from free sliding: the fold limit everywhere, with the contact, at the elbow only,
+on the contact's region, and the previews kept inside the skin. The bounds are the skin's today
+(crossings at frames 24 and 48: the sample 282 and 170, free sliding 492 and 302, LBS 238 and 98);
+they catch a skin or a measure that gets worse."""
 
 import numpy as np
 import pytest
@@ -22,8 +24,14 @@ def measured(tmp_path_factory):
     bound = binding.bind(Rig(Usd.Stage.Open(str(path))))
     rows = skin_quality.compare(bound, [0.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0)
     measured = {t: pair for t, pair in zip((0, 24, 48), rows)}
-    # the same skin with sliding's fold limit (arm:slideFoldLimit) at 45 degrees
+    # free sliding: no contact, no fold limit
     skin = next(s for s in bound.rig.skins if s.settings is not None)
+    skin.settings.elbow_contact, skin.settings.slide_fold_limit = "none", 180.0
+    skin.settings.elbow_contact_fold_limit, skin.settings.slide_fold_release = 180.0, 0.0
+    free = skin_quality.compare(bound, [24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
+                                evaluator=Evaluator(bound))
+    measured.update({("free", t): pair for t, pair in zip((24, 48), free)})
+    # from free sliding: sliding's fold limit (arm:slideFoldLimit) at 45 degrees
     skin.settings.slide_fold_limit = 45.0
     limited = skin_quality.compare(bound, [0.0, 24.0, 48.0], np.array([0.0, 0.0, 1.0]), max_radius=8.0,
                                    evaluator=Evaluator(bound))
@@ -70,7 +78,7 @@ def test_full_flexion_measures_the_crease(measured):
     usdarm, lbs = measured[24]
     # LBS folds the crease through itself; usdarm's skin crosses itself too, at most as much as today
     assert 150 <= lbs.crossing <= 300
-    assert usdarm.crossing <= 540
+    assert usdarm.crossing <= 320
     # muscles come out of both skins at the crease, by about 4 cm
     assert 2.0 < lbs.preview_out < 5.0 and usdarm.preview_out < 4.5
     # usdarm's arm stretches less than LBS's, and its biceps side moves out where LBS's moves in
@@ -81,9 +89,25 @@ def test_full_flexion_measures_the_crease(measured):
 
 def test_full_abduction_stays_within_todays_bounds(measured):
     usdarm, lbs = measured[48]
-    assert lbs.crossing > 0 and usdarm.crossing <= 330
+    assert lbs.crossing > 0 and usdarm.crossing <= 200
     assert usdarm.stretch_max < lbs.stretch_max
     assert abs(usdarm.volume - 1.0) < 0.03
+
+
+def test_the_contact_and_released_fold_limits_cross_fewer_faces_than_free_sliding(measured):
+    """The sample as authored (the elbow's contact, fold limits 60 / 90 released past 2x): at full
+    flexion 282 crossing faces where free sliding has 492 (LBS 238), at full abduction 170 where
+    it has 302 (LBS 98); the stretch below LBS's, the biceps side out as far as free sliding's,
+    the volume within 3 % (every edge within 2.5x at every frame: test_sample_arm_stage)."""
+    for t in (24, 48):
+        usdarm, lbs = measured[t]
+        free, _ = measured[("free", t)]
+        assert usdarm.crossing <= 0.65 * free.crossing, (t, usdarm.crossing, free.crossing)
+        assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
+        assert abs(usdarm.volume - 1.0) < 0.03
+    usdarm, free = measured[24][0], measured[("free", 24)][0]
+    assert usdarm.crossing <= 1.25 * measured[24][1].crossing
+    assert usdarm.front == pytest.approx(free.front, abs=0.002) and usdarm.front > 0.02
 
 
 def test_the_fold_limit_keeps_sliding_from_folding_the_crease_through_itself(measured):
@@ -93,7 +117,7 @@ def test_the_fold_limit_keeps_sliding_from_folding_the_crease_through_itself(mea
     rest, _ = measured[("fold limit", 0)]
     assert rest.crossing == 0 and rest.stretch_max == pytest.approx(1.0, abs=1e-4)
     for t in (24, 48):
-        free, lbs = measured[t]
+        free, lbs = measured[("free", t)]
         limited, _ = measured[("fold limit", t)]
         assert limited.crossing <= 1.35 * lbs.crossing and limited.crossing < 0.7 * free.crossing
         assert limited.stretch_max < 0.6 * lbs.stretch_max and limited.stretch_p999 < 0.8 * lbs.stretch_p999
@@ -132,7 +156,7 @@ def test_the_fold_limit_held_at_the_elbow_leaves_the_abducted_arm_to_free_slidin
     assert usdarm.crossing <= 0.25 * lbs.crossing and usdarm.crossing <= limited.crossing + 5
     assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
     assert usdarm.front == pytest.approx(limited.front, abs=0.002)
-    assert measured[("elbow", 48)][0].row() == measured[48][0].row()
+    assert measured[("elbow", 48)][0].row() == measured[("free", 48)][0].row()
     assert measured[("elbow", 48)][0].crossing > 2 * measured[("contact", 48)][0].crossing
 
 
@@ -143,12 +167,12 @@ def test_the_fold_limit_held_on_the_contact_keeps_sliding_from_folding_its_layer
     below LBS's and the biceps side as free sliding's; at full abduction (the elbow back at
     rest) the skin crosses as free sliding's (302)."""
     usdarm, lbs = measured[("contact region", 24)]
-    free, _ = measured[24]
+    free, _ = measured[("free", 24)]
     assert usdarm.crossing <= 0.7 * lbs.crossing and usdarm.crossing <= 0.35 * free.crossing
     assert usdarm.stretch_max < lbs.stretch_max and usdarm.stretch_p999 < lbs.stretch_p999
     assert usdarm.front == pytest.approx(free.front, abs=0.002) and usdarm.front > 0.02
     assert abs(usdarm.volume - 1.0) < 0.03
-    assert measured[("contact region", 48)][0].crossing == measured[48][0].crossing
+    assert measured[("contact region", 48)][0].crossing == measured[("free", 48)][0].crossing
 
 
 def test_the_muscles_kept_inside_the_skin(measured):

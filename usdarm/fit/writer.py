@@ -17,6 +17,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 from .. import authoring, tokens
 from ..sample_arm import muscles as sample_muscles
 from ..sample_arm import skeleton as sample_skeleton
+from ..sample_arm import stage as sample_stage
 from ..sample_arm.stage import muscle_prim_name
 from ..errors import UsdArmError
 from ..kernels import meshes as kmeshes
@@ -75,6 +76,18 @@ def slide_iterations_for(median_edge: float, target) -> int:
     coarse one a vertex slides off the surface along facets a third of the arm's radius long (the
     test humanoid, 0.09-0.10: 2.0x -> 3.4x), so those keep 0."""
     return SLIDE_ITERATIONS if median_edge <= SLIDE_MAX_EDGE * target.frames.humerus else 0
+
+
+def crease_settings(slide_iterations: int) -> dict:
+    """The sample's elbow contact and sliding's fold limits and release, for a body that slides:
+    the contact compresses the forearm's skin into a thin layer whose stretch only sliding spreads
+    (the test humanoid, too coarse to slide: worst arm stretch 2.64x with the contact, LBS 1.98x),
+    so a body that does not slide gets none of them."""
+    if slide_iterations <= 0:
+        return {}
+    return dict(elbow_contact=sample_stage.ELBOW_CONTACT, slide_fold_limit=sample_stage.SLIDE_FOLD_LIMIT,
+                elbow_contact_fold_limit=sample_stage.ELBOW_CONTACT_FOLD_LIMIT,
+                slide_fold_release=sample_stage.SLIDE_FOLD_RELEASE)
 
 
 @dataclass
@@ -148,9 +161,11 @@ def rig_stage(stage: Usd.Stage, layer: Sdf.Layer, *, roles: dict[str, str], side
     edges = kmeshes.unique_edges(skin0.face_vertex_counts, skin0.face_vertex_indices)
     edge = float(np.median(np.linalg.norm(skin0.bind_points[edges[:, 0]] - skin0.bind_points[edges[:, 1]], axis=1)))
     smoothing = int(np.clip(round((SMOOTHING_SPREAD * target.frames.humerus / max(edge, EDGE_FLOOR)) ** 2), *SMOOTHING_PASSES))
+    slide_iterations = slide_iterations_for(edge, target)
     authoring.apply_skin_settings(over.GetPrimAtPath(skin0.path), muscles=paths, alpha=sample_muscles.ALPHA,
                                   blend_band=sample_muscles.BLEND_BAND, projection_target="restValue",
-                                  weight_smoothing=smoothing, slide_iterations=slide_iterations_for(edge, target),
+                                  weight_smoothing=smoothing, slide_iterations=slide_iterations,
+                                  **crease_settings(slide_iterations),
                                   tissue_stiffness_length=tissue_stiffness_length(muscles),
                                   muscle_reach=MUSCLE_REACH_HUMERUS * target.frames.humerus)
 

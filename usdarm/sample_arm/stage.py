@@ -37,6 +37,18 @@ RELAX_ITERATIONS = 20
 #: 7.9x -> 2.4x). The upper arm's hold (arm:limbHold) keeps the crease's upper side in place, so
 #: the crease starts squashed 14x; 60 iterations leave the armpit at 2.6x stretch, 80 at 2.39x.
 SLIDE_ITERATIONS = 80
+#: The flexed elbow's contact (the forearm's skin compressed into a layer outside the upper arm's)
+#: and sliding's fold limits: 60 degrees on the contact's layer, which free sliding folds through
+#: itself, 90 on the rest of the skin, both released at a vertex while one of its edges is more
+#: than 2x off its rest length (a limit alone leaves a few edges of the layer 4-42x squashed).
+#: Every 4th frame on the sample and eight MakeHuman bodies and builds: the crease at full
+#: flexion crosses 0.2-1.1x LBS's faces where free sliding crosses 1.6-2.5x, every edge stays
+#: within 2.07x of its rest length on the sample (DESIGN 4.8). `usdarm rig` authors the same on a
+#: body that slides.
+ELBOW_CONTACT = "forearmYields"
+SLIDE_FOLD_LIMIT = 90.0
+ELBOW_CONTACT_FOLD_LIMIT = 60.0
+SLIDE_FOLD_RELEASE = 2.0
 
 
 def muscle_prim_name(name: str) -> str:
@@ -117,7 +129,9 @@ def build_sample(stage: Usd.Stage) -> Usd.Stage:
     authoring.apply_skin_settings(
         mesh.GetPrim(), muscles=muscle_paths, alpha=ALPHA, blend_band=BLEND_BAND,
         projection_target="restValue", weight_smoothing=WEIGHT_SMOOTHING, local_deformation="bulge",
-        relax_iterations=RELAX_ITERATIONS, slide_iterations=SLIDE_ITERATIONS,
+        relax_iterations=RELAX_ITERATIONS, slide_iterations=SLIDE_ITERATIONS, slide_fold_limit=SLIDE_FOLD_LIMIT,
+        slide_fold_release=SLIDE_FOLD_RELEASE, elbow_contact=ELBOW_CONTACT,
+        elbow_contact_fold_limit=ELBOW_CONTACT_FOLD_LIMIT,
     )
     return stage
 
