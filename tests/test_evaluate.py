@@ -164,6 +164,7 @@ def test_the_elbow_contacts_fold_limit_holds_on_its_region_where_smaller(tmp_pat
     bound = binding.bind(Rig(Usd.Stage.Open(str(path))))
     settings = next(s for s in bound.rig.skins if s.settings is not None).settings
     settings.elbow_contact, settings.slide_fold_limit, settings.elbow_contact_fold_limit = "forearmYields", 90.0, 60.0
+    settings.slide_fold_release = 0.0
     skin = Evaluator(bound).skins[0]
     fold_cos = skin.slide.fold_cos
     near = np.isclose(fold_cos, np.cos(np.radians(60.0)), rtol=0.0, atol=1e-12)
