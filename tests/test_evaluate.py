@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdSkel, Vt
 
-from usdarm import binding
+from usdarm import binding, tokens
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import delta_mush as kdelta_mush
 from usdarm.rig import Rig
@@ -151,3 +151,28 @@ def test_a_frame_after_others_equals_it_evaluated_alone():
     shapes = [(m.shape, s) for m, s in zip(rig.muscles, frames[4][1].muscle_shapes)]
     other = rig.rig.skinning_transforms(2)
     assert np.array_equal(skin.points(other, shapes), Evaluator(rig).skins[0].points(other, shapes))
+
+
+def test_the_evaluator_keeps_one_copy_of_the_rest_data_and_changes_none_of_it():
+    """A bake holds the Evaluator's preparation all through its frames: the skinning's rest
+    points and joint indices are the rig's and the binding's arrays (an identity
+    geomBindTransform), not copies; Delta-Mush and sliding write their results into each
+    frame's own points, never into those."""
+    stage = make_tube_rig(frames=4, flex_deg=120)
+    prim = stage.GetPrimAtPath("/Arm/Skin")
+    prim.GetAttribute(tokens.RELAX_ITERATIONS).Set(3)
+    prim.GetAttribute(tokens.SLIDE_ITERATIONS).Set(40)
+    bound = binding.bind(Rig(stage))
+    skin, bound_skin = bound.skins[0].skin, bound.skins[0]
+    assert np.array_equal(skin.geom_bind, np.eye(4))
+    kept = [a.copy() for a in (skin.points, bound_skin.joint_indices, bound_skin.joint_weights)]
+    evaluator = Evaluator(bound)
+    prepared = evaluator.skins[0].prepared
+    assert evaluator.skins[0].mush is not None and evaluator.skins[0].slide is not None
+    assert np.shares_memory(skin.bind_points, skin.points) and np.shares_memory(prepared.bind_points, skin.points)
+    assert prepared.joint_indices.dtype == np.int32 and np.shares_memory(prepared.joint_indices, bound_skin.joint_indices)
+    frames = [evaluator.evaluate(t).skin_points[0] for t in bound.rig.time_codes()]
+    assert not np.array_equal(frames[-1], skin.points)
+    for array, copy in zip((skin.points, bound_skin.joint_indices, bound_skin.joint_weights), kept):
+        assert np.array_equal(array, copy)
+    assert all(not np.shares_memory(points, skin.points) for points in frames)

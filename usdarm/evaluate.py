@@ -313,8 +313,10 @@ class _SkinEvaluator:
             region, bound, weights = self.smoothing
             move = weights @ (points[bound] - global_bound)
             points[region] = global_region + (move if self.tissue is None else self.tissue.damp(move))
+        # (points is this frame's own array from skinning on: Delta-Mush and sliding write
+        # their results into it rather than into copies)
         if self.mush is not None:
-            points = self.mush.apply(points, xforms)
+            points = self.mush.apply(points, xforms, overwrite=True)
         if self.contact is not None:
             # After Delta-Mush (which would smooth the forearm's skin back into the upper arm)
             # and before sliding (which spreads the layer's squash): the sample at full
@@ -323,7 +325,7 @@ class _SkinEvaluator:
             points = self.contact.apply(points, skinning[self.contact_joint], skinning[self.contact_elbow],
                                         self.contact_wrist_bind @ wrist[:3, :3] + wrist[3, :3])
         if self.slide is not None:
-            points = self.slide.apply(points)
+            points = self.slide.apply(points, overwrite=True)
         return points
 
 

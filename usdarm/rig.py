@@ -84,7 +84,8 @@ class Skin:
     """A skinned mesh at rest.
 
     points: (n, 3) float64 mesh-local rest points; bind_points = points @ geom_bind,
-    the skeleton's bind space. face_vertex_counts / face_vertex_indices as
+    the skeleton's bind space (points itself where that changes no bit: neither is changed in
+    place). face_vertex_counts / face_vertex_indices as
     stored; triangles (t, 3) a fan triangulation for volumes and renders.
     """
 
@@ -558,6 +559,10 @@ class Rig:
                 raise self._error(prim, "skel:joints", f"names {j!r}, which is not a joint of {self.skeleton.GetPath()}")
             mapper.append(self.joints.index(j))
         bind_points = points @ geom_bind[:3, :3] + geom_bind[3, :3]
+        if np.array_equal(bind_points.view(np.int64), points.view(np.int64)):
+            # an identity geomBindTransform: one array for both, bit for bit the same values (a
+            # bake holds it all through: 11 MB at 490k vertices)
+            bind_points = points
 
         settings = authoring.read_skin_settings(prim) if authoring.has_skin_api(prim) else None
         muscle_ids = []

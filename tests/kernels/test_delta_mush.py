@@ -85,6 +85,22 @@ def test_delta_mush_restricted_matches_full(capsule):
         assert np.abs(got - reference).max() <= 1e-12 * scale
 
 
+def test_delta_mush_overwrite_writes_the_same_values_into_the_given_points(capsule):
+    points, triangles, indices, weights = capsule
+    rigid = kskinning.rigid_influence(indices, weights)
+    xforms = np.stack([_xform(np.eye(3), [0.0, 0.0, 0.0]), _xform(_rotation([1, 0.2, 0], 0.9), [0.3, -0.2, 0.5])])
+    moved = _pose(points, indices, weights, xforms)
+    for iterations in (0, 1, 4):
+        for mush in (kdelta_mush.DeltaMush(points, triangles, iterations),
+                     kdelta_mush.DeltaMush(points, triangles, iterations, rigid_joint=rigid)):
+            expected = mush.apply(moved, xforms)
+            given = moved.copy()
+            got = mush.apply(given, xforms, overwrite=True)
+            assert np.array_equal(got, expected)
+            # no copy but where no smoothing ran (its result then is its input, read to the end)
+            assert (np.shares_memory(got, given) and np.array_equal(given, expected)) == (iterations > 0)
+
+
 def test_delta_mush_restriction_needs_rigid_transforms(capsule):
     points, triangles, indices, weights = capsule
     rigid = kskinning.rigid_influence(indices, weights)

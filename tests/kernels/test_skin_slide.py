@@ -87,6 +87,17 @@ def test_result_does_not_depend_on_the_thread_count():
     assert np.array_equal(one, slide.apply(deformed))
 
 
+def test_overwrite_writes_the_same_values_into_the_given_points():
+    rest, tris, edges = grid()
+    slide = SkinSlide(rest, edges, tris, 40)
+    deformed = squeezed(rest)
+    expected = slide.apply(deformed)
+    given = deformed.copy()
+    got = slide.apply(given, overwrite=True)
+    assert got is given and np.array_equal(got, expected) and not np.array_equal(expected, deformed)
+    assert not np.array_equal(deformed, expected)  # (the default leaves its input alone)
+
+
 def test_edges_inside_the_band_exert_no_force():
     rest, tris, edges = grid()
     stretched = rest * [0.95 * BAND, 1.0, 1.0]  # every edge at most BAND long: nothing to do

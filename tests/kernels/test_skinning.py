@@ -104,6 +104,32 @@ def test_prepared_lbs_reuses_bind_data_across_frames():
             np.testing.assert_allclose(result, direct, rtol=1e-12, atol=1e-9)
 
 
+def test_prepared_lbs_keeps_usdskels_int32_indices_and_identity_bound_points_uncopied():
+    """A bake holds the prepared data all through (a 490k-vertex skin: 15 MB for int64 indices,
+    11 MB for a copy of the points): int32 indices as given stay the caller's array, and bind
+    points that an identity geomBindTransform leaves bit for bit are the given points."""
+    rng = np.random.default_rng(5)
+    points, indices, weights = random_influences(rng, 500, 4, 8)
+    points = points.astype(np.float64)  # (the rig's skin points: float64 arrays)
+    points[0] = [-0.0, 1.0, 2.0]  # (a -0.0 comes out of [p, 1] @ I as +0.0: not the same bits)
+    usd_indices = np.ascontiguousarray(indices, dtype=np.int32)
+    prepared = skinning.prepare_lbs(points, usd_indices, weights)
+    assert np.shares_memory(prepared.joint_indices, usd_indices)
+    assert not np.shares_memory(prepared.bind_points, points) and np.array_equal(prepared.bind_points, points)
+    points[0, 0] = 0.0
+    prepared = skinning.prepare_lbs(points, indices.astype(np.int64), weights, np.eye(4))
+    assert prepared.joint_indices.dtype == np.int32 and np.array_equal(prepared.joint_indices, indices)
+    assert np.shares_memory(prepared.bind_points, points)
+    xforms = random_affine(rng, 8)
+    for backend in BACKENDS:
+        np.testing.assert_array_equal(skinning.skin_prepared_lbs(prepared, xforms, backend=backend),
+                                      skinning.skin_points_lbs(points, indices, weights, xforms, np.eye(4), backend=backend))
+    # moved by the transform: its own array
+    assert not np.shares_memory(skinning.prepare_lbs(points, indices, weights, random_affine(rng, 1)[0]).bind_points, points)
+    with pytest.raises(ValueError, match="32 bits"):
+        skinning.prepare_lbs(points, np.full(indices.shape, 2**31, dtype=np.int64), weights)
+
+
 def test_lbs_rejects_out_of_range_joint_like_usdskel():
     points = np.zeros((2, 3))
     with pytest.raises(ValueError, match="out of range"):

@@ -242,7 +242,8 @@ class DeltaMush:
         return _smooth_rows(self._indptr, self._indices, self._diagonal, self._off, x, self.iterations, distance,
                             self._reach, a, b)
 
-    def apply(self, points: np.ndarray, skinning_xforms: np.ndarray | None = None) -> np.ndarray:
+    def apply(self, points: np.ndarray, skinning_xforms: np.ndarray | None = None, *,
+              overwrite: bool = False) -> np.ndarray:
         """(n, 3) relaxed points.
 
         skinning_xforms (J, 4, 4): this frame's skinning transforms in the order of the
@@ -250,6 +251,10 @@ class DeltaMush:
         outside ``affected`` are returned unchanged when every joint that moves a rigid region
         is rigid this frame (rotation and translation, RIGID_TOLERANCE); without them, or when
         one is not, every vertex is relaxed.
+        overwrite: the result goes into ``points`` itself where it is a float64 C-contiguous
+        array (a caller's own, which it gives up) and there are iterations, not into a copy:
+        the same values, one (n, 3) array less at once (11 MB at 490k vertices, per frame in
+        flight).
         """
         x = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         if x.shape[0] != len(self.neighbour):
@@ -259,8 +264,10 @@ class DeltaMush:
             xforms = np.asarray(skinning_xforms, dtype=np.float64)
             if xforms.shape[0] > self._rigid_joints.max() and rigid_transforms(xforms[self._rigid_joints]).all():
                 distance, affected = self._distance, self.affected
-        out = x.copy()
+        out = None if overwrite and self.iterations > 0 else x.copy()
         smooth = self._smooth(x, distance)
+        if out is None:
+            out = x  # the smoothing read x in its first product only: free to take the result
         _mush_frames(smooth, self.triangles, self._face_ptr, self._faces, self.neighbour, self.delta,
                      affected, out)
         return out

@@ -397,7 +397,8 @@ def _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr, neighbours, rest_length,
-                      iterations, step, band, momentum, tail, tail_momentum, fold_cos, first_slots=_FIRST_SLOTS):
+                      iterations, step, band, momentum, tail, tail_momentum, fold_cos, first_slots=_FIRST_SLOTS,
+                      overwrite=False):
     """Jacobi iterations with momentum, each over the vertices whose step can be non-zero: those
     that moved in the previous iteration and their neighbours (a vertex whose whole one-ring
     stood still keeps its force, which is 0 if it stood still itself, and has no velocity), starting from the vertices on an
@@ -414,7 +415,9 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
     A vertex's step reads only the previous iterate and its own anchor (normals are a cache of
     values fixed for the frame), so the order the active vertices are visited in does not
     change the result; they are visited in increasing order for memory locality. first_slots:
-    the compact arrays' least first length (tests: a small one makes them grow)."""
+    the compact arrays' least first length (tests: a small one makes them grow); overwrite:
+    the result is written into ``points`` once the iterations are done (which read it to the
+    end) rather than into a copy."""
     n = points.shape[0]
     if iterations <= 0:
         return points
@@ -469,7 +472,7 @@ def _slide_iterations(points, triangles, corner_indptr, corner_triangles, indptr
                 _grown(has_normal, capacity, used[0]), _grown(anchor, capacity, used[0]),
                 _grown(mark, capacity, used[0]), _grown(vertex_of, capacity, used[0]), _grown(active, capacity, size))
         size = _next_active(size, stamp, lo, hi, active, x, y, previous, mark, slot_of)
-    result = points.copy()
+    result = points if overwrite else points.copy()
     for s in range(used[0]):
         v = vertex_of[s]
         result[v, 0] = x[s, 0]
@@ -517,7 +520,10 @@ class SkinSlide:
 
     rest_points (n, 3), edges (e, 2) unique undirected, triangles (t, 3) for the normals;
     vertex_faces: meshes.vertex_triangles(triangles, n) when the caller has it.
-    ``apply(points)`` returns (n, 3), a new array (``points`` itself when no edge is off band).
+    ``apply(points)`` returns (n, 3), a new array (``points`` itself when no edge is off band);
+    ``apply(points, overwrite=True)`` writes the result into ``points`` where it is a float64
+    C-contiguous array (a caller's own, which it gives up): the same values, one (n, 3) array
+    less at once (11 MB at 490k vertices, per frame in flight).
     """
 
     def __init__(self, rest_points: np.ndarray, edges: np.ndarray, triangles: np.ndarray, iterations: int, *,
@@ -541,10 +547,11 @@ class SkinSlide:
         # (vertex_faces: the caller's meshes.vertex_triangles of these triangles, shared)
         self.corner_indptr, self.corner_triangles = vertex_faces or vertex_triangles(self.triangles, n)
 
-    def apply(self, points: np.ndarray) -> np.ndarray:
+    def apply(self, points: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
         points = np.ascontiguousarray(points, dtype=np.float64)
         if self.iterations <= 0:
             return points
         return _slide_iterations(points, self.triangles, self.corner_indptr, self.corner_triangles, self.indptr,
                                  self.neighbours, self.rest_length, self.iterations, STEP, BAND, MOMENTUM,
-                                 min(TAIL, self.iterations), TAIL_MOMENTUM, self.fold_cos, _FIRST_SLOTS)
+                                 min(TAIL, self.iterations), TAIL_MOMENTUM, self.fold_cos, _FIRST_SLOTS,
+                                 bool(overwrite))

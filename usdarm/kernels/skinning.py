@@ -47,8 +47,9 @@ __all__ = [
 class PreparedLbs:
     """Frame-independent part of linear blend skinning, computed once per skin.
 
-    bind_points   : (n, 3) float64, rest points already multiplied by geomBindTransform
-    joint_indices : (n, k) int64, all >= 0
+    bind_points   : (n, 3) float64, rest points already multiplied by geomBindTransform (the
+                    points prepare_lbs was given where that changes no bit)
+    joint_indices : (n, k) int32, all >= 0 (the caller's array where it is one)
     joint_weights : (n, k) float64, as authored (UsdSkel does not normalize them)
     min_joints    : number of skinning transforms a frame must supply (max index + 1)
     """
@@ -94,15 +95,22 @@ def _transform_points(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
 
 
 def _influences(n: int, joint_indices, joint_weights) -> tuple[np.ndarray, np.ndarray]:
-    """(n, k) int64 indices and float64 weights; flat (n*k,) USD arrays are accepted."""
-    indices = np.asarray(joint_indices, dtype=np.int64)
+    """(n, k) int32 indices and float64 weights; flat (n*k,) USD arrays are accepted."""
+    indices = np.asarray(joint_indices)
+    if indices.size and indices.dtype != np.int32:
+        limits = np.iinfo(np.int32)
+        if not limits.min <= indices.min() <= indices.max() <= limits.max:
+            raise ValueError("joint indices must fit in 32 bits (UsdSkel's int)")
+    # int32 as UsdSkel stores them: the caller's array, not a copy, where it is one already
+    # (an int64 copy is 15 MB at 490k vertices of 4 influences, held all through a bake)
+    indices = indices.astype(np.int32, copy=False)
     weights = np.asarray(joint_weights, dtype=np.float64)
     if indices.size != weights.size:
         raise ValueError(
             f"jointIndices has {indices.size} entries but jointWeights has {weights.size}"
         )
     if n == 0:
-        return np.zeros((0, 1), dtype=np.int64), np.zeros((0, 1))
+        return np.zeros((0, 1), dtype=np.int32), np.zeros((0, 1))
     if indices.size % n:
         raise ValueError(f"{indices.size} influences do not divide among {n} points")
     # Contiguous (n, k) so the numba kernel compiles one specialization.
@@ -132,8 +140,13 @@ def prepare_lbs(points, joint_indices, joint_weights, geom_bind=None) -> Prepare
     if lowest < 0:
         point = int(np.argwhere(indices < 0)[0, 0])
         raise ValueError(f"negative joint index {lowest} at point {point}")
+    bind_points = _transform_points(points, geom_bind)
+    if points.flags.c_contiguous and np.array_equal(bind_points.view(np.int64), points.view(np.int64)):
+        # an identity geomBindTransform: the caller's points themselves, not a copy of them
+        # (a skin's evaluator holds them all through a bake: 11 MB at 490k vertices)
+        bind_points = points
     return PreparedLbs(
-        bind_points=_transform_points(points, geom_bind),
+        bind_points=bind_points,
         joint_indices=indices,
         joint_weights=weights,
         min_joints=int(indices.max()) + 1 if indices.size else 0,
