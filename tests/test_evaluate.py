@@ -155,7 +155,7 @@ def test_a_frame_after_others_equals_it_evaluated_alone():
 
 def test_the_evaluator_keeps_one_copy_of_the_rest_data_and_changes_none_of_it():
     """A bake holds the Evaluator's preparation all through its frames: the skinning's rest
-    points and joint indices are the rig's and the binding's arrays (an identity
+    points, joint indices and weights are the rig's and the binding's arrays (an identity
     geomBindTransform), not copies; Delta-Mush and sliding write their results into each
     frame's own points, never into those."""
     stage = make_tube_rig(frames=4, flex_deg=120)
@@ -171,6 +171,7 @@ def test_the_evaluator_keeps_one_copy_of_the_rest_data_and_changes_none_of_it():
     assert evaluator.skins[0].mush is not None and evaluator.skins[0].slide is not None
     assert np.shares_memory(skin.bind_points, skin.points) and np.shares_memory(prepared.bind_points, skin.points)
     assert prepared.joint_indices.dtype == np.int32 and np.shares_memory(prepared.joint_indices, bound_skin.joint_indices)
+    assert prepared.joint_weights.dtype == np.float32 and np.shares_memory(prepared.joint_weights, bound_skin.joint_weights)
     frames = [evaluator.evaluate(t).skin_points[0] for t in bound.rig.time_codes()]
     assert not np.array_equal(frames[-1], skin.points)
     for array, copy in zip((skin.points, bound_skin.joint_indices, bound_skin.joint_weights), kept):

@@ -200,7 +200,8 @@ class _SkinEvaluator:
         limb: twist helpers, elbow, wrist, hand), which UsdSkel's joint paths name as the joint's
         path and the paths under it."""
         below = np.array([j == joint or j.startswith(joint + "/") for j in rig.joints])
-        return (self.prepared.joint_weights * below[self.mapper[self.prepared.joint_indices]]).sum(axis=1)
+        weights = self.prepared.joint_weights.astype(np.float64, copy=False)  # (summed in float64)
+        return (weights * below[self.mapper[self.prepared.joint_indices]]).sum(axis=1)
 
     def _upper_arm_hold(self, rig: Rig, skin):
         """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""

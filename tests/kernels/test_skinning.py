@@ -124,6 +124,14 @@ def test_prepared_lbs_keeps_usdskels_int32_indices_and_identity_bound_points_unc
     for backend in BACKENDS:
         np.testing.assert_array_equal(skinning.skin_prepared_lbs(prepared, xforms, backend=backend),
                                       skinning.skin_points_lbs(points, indices, weights, xforms, np.eye(4), backend=backend))
+    # UsdSkel's float32 weights are kept as given and skin as their exact float64 widening does
+    weights32 = weights.astype(np.float32)
+    prepared32 = skinning.prepare_lbs(points, usd_indices, weights32)
+    assert np.shares_memory(prepared32.joint_weights, weights32)
+    for backend in BACKENDS:
+        np.testing.assert_array_equal(
+            skinning.skin_prepared_lbs(prepared32, xforms, backend=backend),
+            skinning.skin_points_lbs(points, indices, weights32.astype(np.float64), xforms, backend=backend))
     # moved by the transform: its own array
     assert not np.shares_memory(skinning.prepare_lbs(points, indices, weights, random_affine(rng, 1)[0]).bind_points, points)
     with pytest.raises(ValueError, match="32 bits"):

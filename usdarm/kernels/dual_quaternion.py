@@ -118,7 +118,8 @@ def skin_prepared_dqs(prepared: PreparedLbs, skinning_xforms) -> np.ndarray:
     if n == 0:
         return np.zeros((0, 3))
     real, dual, scales, has_scale = joint_dual_quaternions(xforms)
-    indices, weights = prepared.joint_indices, prepared.joint_weights
+    # (float32 weights as given are blended in float64, as the LBS kernel blends them)
+    indices, weights = prepared.joint_indices, prepared.joint_weights.astype(np.float64, copy=False)
     rows = np.arange(n)
     pivot = real[indices[rows, np.argmax(weights, axis=1)]]  # (n, 4)
     q = real[indices]  # (n, k, 4)

@@ -50,7 +50,10 @@ class PreparedLbs:
     bind_points   : (n, 3) float64, rest points already multiplied by geomBindTransform (the
                     points prepare_lbs was given where that changes no bit)
     joint_indices : (n, k) int32, all >= 0 (the caller's array where it is one)
-    joint_weights : (n, k) float64, as authored (UsdSkel does not normalize them)
+    joint_weights : (n, k) float32 or float64, as authored (UsdSkel does not normalize them); the
+                    caller's array where it is one: float32 weights are widened (exactly)
+                    where they are used, not copied (a skin's evaluator holds them all
+                    through a bake: a float64 copy is 15 MB at 490k vertices of 4 influences)
     min_joints    : number of skinning transforms a frame must supply (max index + 1)
     """
 
@@ -95,7 +98,7 @@ def _transform_points(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
 
 
 def _influences(n: int, joint_indices, joint_weights) -> tuple[np.ndarray, np.ndarray]:
-    """(n, k) int32 indices and float64 weights; flat (n*k,) USD arrays are accepted."""
+    """(n, k) int32 indices and float32 or float64 weights; flat (n*k,) USD arrays are accepted."""
     indices = np.asarray(joint_indices)
     if indices.size and indices.dtype != np.int32:
         limits = np.iinfo(np.int32)
@@ -104,7 +107,9 @@ def _influences(n: int, joint_indices, joint_weights) -> tuple[np.ndarray, np.nd
     # int32 as UsdSkel stores them: the caller's array, not a copy, where it is one already
     # (an int64 copy is 15 MB at 490k vertices of 4 influences, held all through a bake)
     indices = indices.astype(np.int32, copy=False)
-    weights = np.asarray(joint_weights, dtype=np.float64)
+    weights = np.asarray(joint_weights)
+    if weights.dtype not in (np.float32, np.float64):
+        weights = weights.astype(np.float64)
     if indices.size != weights.size:
         raise ValueError(
             f"jointIndices has {indices.size} entries but jointWeights has {weights.size}"
