@@ -156,7 +156,7 @@ def test_a_frame_after_others_equals_it_evaluated_alone():
 def test_the_evaluator_keeps_one_copy_of_the_rest_data_and_changes_none_of_it():
     """A bake holds the Evaluator's preparation all through its frames: the skinning's rest
     points, joint indices and weights are the rig's and the binding's arrays (an identity
-    geomBindTransform), not copies; Delta-Mush and sliding write their results into each
+    geomBindTransform), not copies, and its tables are as narrow as their values allow; Delta-Mush and sliding write their results into each
     frame's own points, never into those."""
     stage = make_tube_rig(frames=4, flex_deg=120)
     prim = stage.GetPrimAtPath("/Arm/Skin")
@@ -172,6 +172,10 @@ def test_the_evaluator_keeps_one_copy_of_the_rest_data_and_changes_none_of_it():
     assert np.shares_memory(skin.bind_points, skin.points) and np.shares_memory(prepared.bind_points, skin.points)
     assert prepared.joint_indices.dtype == np.int32 and np.shares_memory(prepared.joint_indices, bound_skin.joint_indices)
     assert prepared.joint_weights.dtype == np.float32 and np.shares_memory(prepared.joint_weights, bound_skin.joint_weights)
+    # its CSR tables' row starts and the faces' counts: int32, as the values allow
+    mush, slide = evaluator.skins[0].mush, evaluator.skins[0].slide
+    assert skin.face_vertex_counts.dtype == np.int32
+    assert all(a.dtype == np.int32 for a in (mush._indptr, mush._face_ptr, slide.indptr, slide.corner_indptr))
     frames = [evaluator.evaluate(t).skin_points[0] for t in bound.rig.time_codes()]
     assert not np.array_equal(frames[-1], skin.points)
     for array, copy in zip((skin.points, bound_skin.joint_indices, bound_skin.joint_weights), kept):

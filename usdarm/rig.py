@@ -85,8 +85,8 @@ class Skin:
 
     points: (n, 3) float64 mesh-local rest points; bind_points = points @ geom_bind,
     the skeleton's bind space (points itself where that changes no bit: neither is changed in
-    place). face_vertex_counts / face_vertex_indices as
-    stored; triangles (t, 3) a fan triangulation for volumes and renders.
+    place). face_vertex_counts (F,) int32 as stored, face_vertex_indices (N,) int64;
+    triangles (t, 3) a fan triangulation for volumes and renders.
     """
 
     path: str
@@ -535,7 +535,10 @@ class Rig:
         if not np.all(np.isfinite(points)):
             bad = int(np.flatnonzero(~np.all(np.isfinite(points), axis=1))[0])
             raise self._error(prim, "points", f"point {bad} is not finite")
-        counts = np.array(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int64)
+        # counts as USD stores them (int32: the kernels widen them as they need; 3.7 MB less
+        # at 980k faces); the indices as int64, which the kernels take as they are (a triangle
+        # mesh's are its triangles: triangulate_faces gives a view of them)
+        counts = np.array(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int32)
         indices = np.array(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int64)
         if counts.size == 0:
             raise self._error(prim, "faceVertexCounts", "is empty")

@@ -180,7 +180,7 @@ def test_vertex_triangles_counting_sort_equals_a_stable_argsort():
     want_ptr = np.concatenate([[0], np.cumsum(np.bincount(corners, minlength=60))])
     want_around = (np.argsort(corners, kind="stable") // 3).astype(np.int32)
     ptr, around = vertex_triangles(tris, 60)
-    assert ptr.dtype == np.int64 and np.array_equal(ptr, want_ptr)
+    assert ptr.dtype == np.int32 and np.array_equal(ptr, want_ptr)  # (narrow: a bake holds it)
     assert around.dtype == np.int32 and np.array_equal(around, want_around)
     with pytest.raises(ValueError, match="triangles must index"):
         vertex_triangles(tris, 10)

@@ -19,6 +19,7 @@ import scipy.sparse
 from .meshes import (
     checked_indices,
     corner_row_starts,
+    narrow_offsets,
     sort_csr_rows,
     vertex_normal_at,
     vertex_normals,
@@ -44,7 +45,7 @@ def _csr_matrix(indptr, indices, diagonal, off) -> scipy.sparse.csr_matrix:
     n = len(indptr) - 1
     rows = np.repeat(np.arange(n, dtype=np.int32), np.diff(indptr))
     data = np.where(indices == rows, diagonal[rows], off[rows])
-    if indptr[-1] < 2 ** 31:
+    if indptr.dtype != np.int32 and indptr[-1] < 2 ** 31:
         indptr = indptr.astype(np.int32)  # scipy's index type where it fits: no copies of its own
     return scipy.sparse.csr_matrix((data, indices, indptr), shape=(n, n))
 
@@ -161,6 +162,7 @@ class DeltaMush:
         # the umbrella operator as CSR rows with one diagonal and one off-diagonal weight each
         # (``operator`` builds the scipy matrix when asked), umbrella_operator's default step
         self._indptr, self._indices, self._diagonal, self._off = _umbrella_csr(self.triangles, n, 0.5)
+        self._indptr = narrow_offsets(self._indptr)
         # one neighbour per vertex gives the tangent direction of its frame
         self.neighbour = _frame_neighbours(self.triangles, n)
         # faces around each vertex, in increasing face order (vertex_normals' summation order)

@@ -373,11 +373,19 @@ def vertex_normals(points, triangles) -> np.ndarray:
 
 
 def vertex_triangles(triangles, n_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """The triangles around each vertex as CSR: (ptr (m + 1,) int64, triangle (3t,) int32),
-    vertex v's in triangle[ptr[v]:ptr[v + 1]], in increasing triangle order (vertex_normals'
-    summation order, so vertex_normal_at sums as it does)."""
+    """The triangles around each vertex as CSR: (ptr (m + 1,) int32 (narrow_offsets), triangle
+    (3t,) int32), vertex v's in triangle[ptr[v]:ptr[v + 1]], in increasing triangle order
+    (vertex_normals' summation order, so vertex_normal_at sums as it does)."""
     triangles = checked_indices(triangles, n_points, "triangles").reshape(-1, 3)
-    return _vertex_triangles(triangles, int(n_points))
+    ptr, around = _vertex_triangles(triangles, int(n_points))
+    return narrow_offsets(ptr), around
+
+
+def narrow_offsets(ptr: np.ndarray) -> np.ndarray:
+    """A CSR table's row starts as int32 where its last one fits (int64 beyond): the tables a
+    skin's evaluator holds all through a bake are 1.9 MB smaller each at 490k vertices, and
+    the compiled kernels read either alike."""
+    return ptr.astype(np.int32) if ptr.dtype != np.int32 and (ptr.size == 0 or ptr[-1] < 2**31) else ptr
 
 
 @numba.njit(cache=True, nogil=True)

@@ -45,7 +45,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .meshes import checked_indices, sort_csr_rows, vertex_normal_at, vertex_triangles
+from .meshes import checked_indices, narrow_offsets, sort_csr_rows, vertex_normal_at, vertex_triangles
 from .tolerances import SLIDE_SQUARED_MARGIN, SLIDE_TINY_SQUARE
 
 #: Edges within [rest / BAND, rest * BAND] exert no force.
@@ -543,6 +543,7 @@ class SkinSlide:
         self.triangles = checked_indices(triangles, n, "triangles").reshape(-1, 3)
         edges = checked_indices(edges, n, "edges").reshape(-1, 2)
         self.indptr, self.neighbours, self.rest_length = _edge_csr(edges, rest, n)
+        self.indptr = narrow_offsets(self.indptr)
         # the triangles around each vertex (CSR), for normals where a vertex slides
         # (vertex_faces: the caller's meshes.vertex_triangles of these triangles, shared)
         self.corner_indptr, self.corner_triangles = vertex_faces or vertex_triangles(self.triangles, n)
