@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdSkel, Vt
 
-from usdarm import binding
+from usdarm import binding, tokens
 from usdarm.evaluate import Evaluator
 from usdarm.kernels import delta_mush as kdelta_mush
 from usdarm.rig import Rig
@@ -178,3 +178,33 @@ def test_the_elbow_contacts_fold_limit_holds_on_its_region_where_smaller(tmp_pat
     np.testing.assert_allclose(Evaluator(bound).skins[0].slide.fold_cos, np.cos(np.radians(90.0)), atol=1e-12)
     settings.elbow_contact, settings.elbow_contact_fold_limit = "none", 60.0  # no contact: no region
     np.testing.assert_allclose(Evaluator(bound).skins[0].slide.fold_cos, np.cos(np.radians(90.0)), atol=1e-12)
+
+
+def test_the_evaluator_keeps_one_copy_of_the_rest_data_and_changes_none_of_it():
+    """A bake holds the Evaluator's preparation all through its frames: the skinning's rest
+    points, joint indices and weights are the rig's and the binding's arrays (an identity
+    geomBindTransform), not copies, and its tables are as narrow as their values allow; Delta-Mush and sliding write their results into each
+    frame's own points, never into those."""
+    stage = make_tube_rig(frames=4, flex_deg=120)
+    prim = stage.GetPrimAtPath("/Arm/Skin")
+    prim.GetAttribute(tokens.RELAX_ITERATIONS).Set(3)
+    prim.GetAttribute(tokens.SLIDE_ITERATIONS).Set(40)
+    bound = binding.bind(Rig(stage))
+    skin, bound_skin = bound.skins[0].skin, bound.skins[0]
+    assert np.array_equal(skin.geom_bind, np.eye(4))
+    kept = [a.copy() for a in (skin.points, bound_skin.joint_indices, bound_skin.joint_weights)]
+    evaluator = Evaluator(bound)
+    prepared = evaluator.skins[0].prepared
+    assert evaluator.skins[0].mush is not None and evaluator.skins[0].slide is not None
+    assert np.shares_memory(skin.bind_points, skin.points) and np.shares_memory(prepared.bind_points, skin.points)
+    assert prepared.joint_indices.dtype == np.int32 and np.shares_memory(prepared.joint_indices, bound_skin.joint_indices)
+    assert prepared.joint_weights.dtype == np.float32 and np.shares_memory(prepared.joint_weights, bound_skin.joint_weights)
+    # its CSR tables' row starts and the faces' counts: int32, as the values allow
+    mush, slide = evaluator.skins[0].mush, evaluator.skins[0].slide
+    assert skin.face_vertex_counts.dtype == np.int32
+    assert all(a.dtype == np.int32 for a in (mush._indptr, mush._face_ptr, slide.indptr, slide.corner_indptr))
+    frames = [evaluator.evaluate(t).skin_points[0] for t in bound.rig.time_codes()]
+    assert not np.array_equal(frames[-1], skin.points)
+    for array, copy in zip((skin.points, bound_skin.joint_indices, bound_skin.joint_weights), kept):
+        assert np.array_equal(array, copy)
+    assert all(not np.shares_memory(points, skin.points) for points in frames)

@@ -222,7 +222,8 @@ class _SkinEvaluator:
         limb: twist helpers, elbow, wrist, hand), which UsdSkel's joint paths name as the joint's
         path and the paths under it."""
         below = np.array([j == joint or j.startswith(joint + "/") for j in rig.joints])
-        return (self.prepared.joint_weights * below[self.mapper[self.prepared.joint_indices]]).sum(axis=1)
+        weights = self.prepared.joint_weights.astype(np.float64, copy=False)  # (summed in float64)
+        return (weights * below[self.mapper[self.prepared.joint_indices]]).sum(axis=1)
 
     def _upper_arm_hold(self, rig: Rig, skin):
         """(LimbHold of the upper arm, the humerus's joint index), or (None, -1) without GH and UH roles."""
@@ -335,8 +336,10 @@ class _SkinEvaluator:
             region, bound, weights = self.smoothing
             move = weights @ (points[bound] - global_bound)
             points[region] = global_region + (move if self.tissue is None else self.tissue.damp(move))
+        # (points is this frame's own array from skinning on: Delta-Mush and sliding write
+        # their results into it rather than into copies)
         if self.mush is not None:
-            points = self.mush.apply(points, xforms)
+            points = self.mush.apply(points, xforms, overwrite=True)
         if self.contact is not None:
             # After Delta-Mush (which would smooth the forearm's skin back into the upper arm)
             # and before sliding (which spreads the layer's squash): the sample at full
@@ -345,7 +348,7 @@ class _SkinEvaluator:
             points = self.contact.apply(points, skinning[self.contact_joint], skinning[self.contact_elbow],
                                         self.contact_wrist_bind @ wrist[:3, :3] + wrist[3, :3])
         if self.slide is not None:
-            points = self.slide.apply(points)
+            points = self.slide.apply(points, overwrite=True)
         return points
 
 

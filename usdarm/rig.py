@@ -84,8 +84,9 @@ class Skin:
     """A skinned mesh at rest.
 
     points: (n, 3) float64 mesh-local rest points; bind_points = points @ geom_bind,
-    the skeleton's bind space. face_vertex_counts / face_vertex_indices as
-    stored; triangles (t, 3) a fan triangulation for volumes and renders.
+    the skeleton's bind space (points itself where that changes no bit: neither is changed in
+    place). face_vertex_counts (F,) int32 as stored, face_vertex_indices (N,) int64;
+    triangles (t, 3) a fan triangulation for volumes and renders.
     """
 
     path: str
@@ -534,7 +535,10 @@ class Rig:
         if not np.all(np.isfinite(points)):
             bad = int(np.flatnonzero(~np.all(np.isfinite(points), axis=1))[0])
             raise self._error(prim, "points", f"point {bad} is not finite")
-        counts = np.array(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int64)
+        # counts as USD stores them (int32: the kernels widen them as they need; 3.7 MB less
+        # at 980k faces); the indices as int64, which the kernels take as they are (a triangle
+        # mesh's are its triangles: triangulate_faces gives a view of them)
+        counts = np.array(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int32)
         indices = np.array(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int64)
         if counts.size == 0:
             raise self._error(prim, "faceVertexCounts", "is empty")
@@ -558,6 +562,10 @@ class Rig:
                 raise self._error(prim, "skel:joints", f"names {j!r}, which is not a joint of {self.skeleton.GetPath()}")
             mapper.append(self.joints.index(j))
         bind_points = points @ geom_bind[:3, :3] + geom_bind[3, :3]
+        if np.array_equal(bind_points.view(np.int64), points.view(np.int64)):
+            # an identity geomBindTransform: one array for both, bit for bit the same values (a
+            # bake holds it all through: 11 MB at 490k vertices)
+            bind_points = points
 
         settings = authoring.read_skin_settings(prim) if authoring.has_skin_api(prim) else None
         muscle_ids = []

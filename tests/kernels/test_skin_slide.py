@@ -87,6 +87,17 @@ def test_result_does_not_depend_on_the_thread_count():
     assert np.array_equal(one, slide.apply(deformed))
 
 
+def test_overwrite_writes_the_same_values_into_the_given_points():
+    rest, tris, edges = grid()
+    slide = SkinSlide(rest, edges, tris, 40)
+    deformed = squeezed(rest)
+    expected = slide.apply(deformed)
+    given = deformed.copy()
+    got = slide.apply(given, overwrite=True)
+    assert got is given and np.array_equal(got, expected) and not np.array_equal(expected, deformed)
+    assert not np.array_equal(deformed, expected)  # (the default leaves its input alone)
+
+
 def test_edges_inside_the_band_exert_no_force():
     rest, tris, edges = grid()
     stretched = rest * [0.95 * BAND, 1.0, 1.0]  # every edge at most BAND long: nothing to do
@@ -169,7 +180,7 @@ def test_vertex_triangles_counting_sort_equals_a_stable_argsort():
     want_ptr = np.concatenate([[0], np.cumsum(np.bincount(corners, minlength=60))])
     want_around = (np.argsort(corners, kind="stable") // 3).astype(np.int32)
     ptr, around = vertex_triangles(tris, 60)
-    assert ptr.dtype == np.int64 and np.array_equal(ptr, want_ptr)
+    assert ptr.dtype == np.int32 and np.array_equal(ptr, want_ptr)  # (narrow: a bake holds it)
     assert around.dtype == np.int32 and np.array_equal(around, want_around)
     with pytest.raises(ValueError, match="triangles must index"):
         vertex_triangles(tris, 10)
