@@ -140,3 +140,25 @@ def test_a_partly_engaged_contact_moves_its_share_of_the_full_move(tube, monkeyp
     _, full, _ = contact_at(tube, 30.0)
     assert np.linalg.norm(full - skinned, axis=1).max() > 0.05  # the full move is there to share
     np.testing.assert_allclose(out - skinned, share * (full - skinned), atol=1e-12)
+
+
+def test_the_threshold_pairs_are_kept_grouped_and_narrow(tube):
+    """The contact's neighbour pairs (millions on a skin subdivided twice) are kept grouped by
+    row, no row index per pair, band indices int32 and distances float32; each row's partners
+    are those within the layer's depth over the slope, as a direct search finds them."""
+    from scipy.spatial import cKDTree
+
+    contact = tube[-1]
+    assert contact.pair_band.dtype == np.int32 and contact.pair_distance.dtype == np.float32
+    assert contact.pair_band.size > 10 * contact.pair_rows.size > 0
+    assert contact.pair_starts.size == contact.pair_rows.size and contact.pair_starts[0] == 0
+    assert np.all(np.diff(contact.pair_rows) > 0)
+    rest = contact.rest[contact.rows]
+    band = rest[contact.band]
+    radius = contact.width / kcontact.THRESHOLD_SLOPE
+    ends = np.r_[contact.pair_starts[1:], contact.pair_band.size]
+    for k in (0, contact.pair_rows.size // 2, contact.pair_rows.size - 1):
+        row = contact.pair_rows[k]
+        found = np.sort(contact.pair_band[contact.pair_starts[k]:ends[k]])
+        expected = np.sort(cKDTree(band).query_ball_point(rest[row], radius))
+        assert np.array_equal(found, expected), k

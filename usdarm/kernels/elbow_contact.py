@@ -133,14 +133,24 @@ class ElbowContact:
         # distance, so that neighbours' thresholds differ by at most that much
         rest_u = along[self.rows]
         self.band = np.flatnonzero(rest_u < float(along[self.wall].max()) + edge / self.length)
-        self.pair_row = self.pair_band = np.zeros(0, dtype=np.int64)
-        self.pair_distance = np.zeros(0)
+        # the pairs grouped by row: pair_rows[k]'s band partners are pair_band[pair_starts[k]:
+        # pair_starts[k + 1]] (int32: a band index), at pair_distance (times the slope; float32,
+        # a bound on how fast thresholds may change, far coarser than its rounding); a skin
+        # subdivided twice has millions of pairs, so no per-pair row index is kept
+        self.pair_rows = self.pair_starts = np.zeros(0, dtype=np.int64)
+        self.pair_band = np.zeros(0, dtype=np.int32)
+        self.pair_distance = np.zeros(0, dtype=np.float32)
         if self.band.size and threshold_slope > 0.0:
             pairs = cKDTree(rest[self.rows]).sparse_distance_matrix(
                 cKDTree(rest[self.rows[self.band]]), self.width / threshold_slope, output_type="coo_matrix")
             order = np.argsort(pairs.row, kind="stable")
-            self.pair_row, self.pair_band = pairs.row[order].astype(np.int64), pairs.col[order].astype(np.int64)
-            self.pair_distance = threshold_slope * pairs.data[order]
+            pair_row = pairs.row[order]
+            if pair_row.size:
+                self.pair_starts = np.flatnonzero(np.r_[True, pair_row[1:] != pair_row[:-1]])
+                self.pair_rows = pair_row[self.pair_starts].astype(np.int64)
+            self.pair_band = pairs.col[order].astype(np.int32)
+            self.pair_distance = (threshold_slope * pairs.data[order]).astype(np.float32)
+            del pairs, pair_row, order
         radius = float(distance.max())
         self.v_low = -radius - cell
         self.v_cells = max(2, int(np.ceil(2.0 * (radius + cell) / cell)) + 1)
@@ -234,12 +244,10 @@ class ElbowContact:
         covered = np.isfinite(clearance)
         offset = np.where(covered, np.minimum(clearance, 0.0), 0.0)
         threshold = np.where(covered, np.clip(clearance - offset, 0.0, self.width), self.width)
-        if self.pair_row.size:
+        if self.pair_rows.size:
             candidate = threshold[self.band][self.pair_band] + self.pair_distance
-            starts = np.flatnonzero(np.r_[True, self.pair_row[1:] != self.pair_row[:-1]])
-            lowest = np.minimum.reduceat(candidate, starts)
-            rows = self.pair_row[starts]
-            threshold[rows] = np.minimum(threshold[rows], lowest)
+            lowest = np.minimum.reduceat(candidate, self.pair_starts)
+            threshold[self.pair_rows] = np.minimum(threshold[self.pair_rows], lowest)
         wall = (points[self.wall] - translation) @ inverse
         front, back = self._heights(*self._grid(wall, lateral, normal))
         local = (points[self.rows] - translation) @ inverse
