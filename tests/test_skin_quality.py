@@ -3,7 +3,7 @@ at full abduction, usdarm beside plain LBS: the sample as it is authored (the el
 fold limits of 60 / 90 degrees released past 2x), free sliding (no contact, no limit), and the
 opt-in variants from free sliding: the fold limit everywhere, with the contact, at the elbow only,
 on the contact's region, and the previews kept inside the skin. The bounds are the skin's today
-(crossings at frames 24 and 48: the sample 282 and 170, free sliding 492 and 302, LBS 238 and 98);
+(crossings at frames 24 and 48: the sample 278 and 170, free sliding 492 and 302, LBS 238 and 98);
 they catch a skin or a measure that gets worse."""
 
 import numpy as np
@@ -96,7 +96,7 @@ def test_full_abduction_stays_within_todays_bounds(measured):
 
 def test_the_contact_and_released_fold_limits_cross_fewer_faces_than_free_sliding(measured):
     """The sample as authored (the elbow's contact, fold limits 60 / 90 released past 2x): at full
-    flexion 282 crossing faces where free sliding has 492 (LBS 238), at full abduction 170 where
+    flexion 278 crossing faces where free sliding has 492 (LBS 238), at full abduction 170 where
     it has 302 (LBS 98); the stretch below LBS's, the biceps side out as far as free sliding's,
     the volume within 3 % (every edge within 2.5x at every frame: test_sample_arm_stage)."""
     for t in (24, 48):

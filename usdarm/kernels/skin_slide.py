@@ -43,7 +43,7 @@ squash and 3x stretch. SkinSlide(fold_release=ratio), arm:slideFoldRelease, rele
 limit at a vertex while one of its edges is more than that ratio off its rest length
 (stretched or squashed), so no edge stays further off than about the ratio where sliding can
 spread it, and the limit holds everywhere else (the sample with the contact, limits 60 / 90 and
-a release at 2: worst edge 2.07x stretched, 2.00x squashed; crossing faces at full flexion 282,
+a release at 2: worst edge 2.07x stretched, 2.00x squashed; crossing faces at full flexion 278,
 LBS 238, free sliding 492).
 
 Plain numpy + numba; no USD.
