@@ -180,12 +180,14 @@ class _SkinEvaluator:
         """The fold limit for SkinSlide: one angle, or per vertex (180 where none). arm:slideFoldLimit
         holds where arm:slideFoldRegion says; on the elbow contact's region (after the contact is
         built) arm:elbowContactFoldLimit holds where it is the smaller."""
-        limit = self._slide_fold_limit(rig, skin, edges)
-        contact_limit = skin.settings.elbow_contact_fold_limit
-        if contact_limit >= 180.0 or self.contact is None:
+        settings = skin.settings
+        contact_limit = settings.elbow_contact_fold_limit
+        wanted = contact_limit < 180.0 or (settings.slide_fold_region == "contact" and settings.slide_fold_limit < 180.0)
+        near = self._contact_region(skin, edges) if wanted and self.contact is not None else None
+        limit = self._slide_fold_limit(rig, skin, near)
+        if contact_limit >= 180.0 or near is None:
             return limit
         per_vertex = np.broadcast_to(np.asarray(limit, dtype=np.float64), (len(skin.points),)).copy()
-        near = self._contact_region(skin, edges)
         per_vertex[near] = np.minimum(per_vertex[near], contact_limit)
         return per_vertex
 
@@ -197,16 +199,15 @@ class _SkinEvaluator:
             near[edges[near[edges[:, 0]] | near[edges[:, 1]]].ravel()] = True
         return near
 
-    def _slide_fold_limit(self, rig: Rig, skin, edges: np.ndarray):
-        """arm:slideFoldLimit on arm:slideFoldRegion: one angle, or per vertex (180 outside the region)."""
+    def _slide_fold_limit(self, rig: Rig, skin, contact_region: np.ndarray | None):
+        """arm:slideFoldLimit on arm:slideFoldRegion: one angle, or per vertex (180 outside the
+        region); contact_region: _contact_region's mask, None without a contact."""
         limit = skin.settings.slide_fold_limit
         region = skin.settings.slide_fold_region
         if limit >= 180.0 or region == "skin":
             return limit
         if region == "contact":
-            if self.contact is None:
-                return 180.0
-            return np.where(self._contact_region(skin, edges), limit, 180.0)
+            return 180.0 if contact_region is None else np.where(contact_region, limit, 180.0)
         roles = rig.skeleton_settings.roles
         gh, uh = roles.get("GH", ""), roles.get("UH", "")
         if gh not in rig.joints or uh not in rig.joints:

@@ -25,6 +25,7 @@ from . import activation, authoring, tokens
 from .authoring import MuscleSpec, SkinSettings
 from .errors import ERROR, UsdArmError, number
 from .kernels.pose_table import PoseGrid
+from .kernels.tolerances import SLIDE_BAND
 
 log = logging.getLogger("usdarm")
 
@@ -588,9 +589,9 @@ class Rig:
                 raise self._error(prim, tokens.SLIDE_FOLD_LIMIT,
                                   f"is {number(settings.slide_fold_limit)}; it must lie in (0, 180] degrees")
             release = settings.slide_fold_release
-            if not (np.isfinite(release) and (release == 0.0 or release > authoring.SLIDE_BAND)):
+            if not (np.isfinite(release) and (release == 0.0 or release > SLIDE_BAND)):
                 raise self._error(prim, tokens.SLIDE_FOLD_RELEASE,
-                                  f"is {number(release)}; it must be 0 (never) or above {authoring.SLIDE_BAND}, "
+                                  f"is {number(release)}; it must be 0 (never) or above {SLIDE_BAND}, "
                                   "sliding's band")
             if not (np.isfinite(settings.elbow_contact_fold_limit) and 0.0 < settings.elbow_contact_fold_limit <= 180.0):
                 raise self._error(prim, tokens.ELBOW_CONTACT_FOLD_LIMIT,

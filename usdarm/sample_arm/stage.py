@@ -42,7 +42,7 @@ SLIDE_ITERATIONS = 80
 #: itself, 90 on the rest of the skin, both released at a vertex while one of its edges is more
 #: than 2x off its rest length (a limit alone leaves a few edges of the layer 4-42x squashed).
 #: Every 4th frame on the sample and eight MakeHuman bodies and builds: the crease at full
-#: flexion crosses 0.2-1.1x LBS's faces where free sliding crosses 1.6-2.5x, every edge stays
+#: flexion crosses 0.2-1.2x LBS's faces where free sliding crosses 1.6-2.5x, every edge stays
 #: within 2.07x of its rest length on the sample (DESIGN 4.8). `usdarm rig` authors the same on a
 #: body that slides.
 ELBOW_CONTACT = "forearmYields"
